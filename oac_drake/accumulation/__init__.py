@@ -1,0 +1,1 @@
+"""Paper E §4: RBM prediction, Bayesian confidence (Eq. 7), gripper elimination (no pydrake)."""

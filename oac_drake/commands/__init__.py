@@ -1,0 +1,1 @@
+"""Sub-commands of the ``oac-drake`` CLI; each module defines ``register(subparsers)``."""

@@ -1,0 +1,1 @@
+"""Paper E §3 (EGAs) and paper C (MVBB, fit-and-split, box grasps, grasp quality) (no pydrake)."""

@@ -1,0 +1,1 @@
+"""Paper D (CCH, growing neural gas) and paper B (NIM-CLASS, NIM-CLASS^TD) (no pydrake)."""

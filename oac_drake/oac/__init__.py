@@ -1,0 +1,1 @@
+"""OAC records and the supervisor that sequences the behaviours."""

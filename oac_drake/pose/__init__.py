@@ -1,0 +1,1 @@
+"""Paper A: SE(3) kernel densities, feature hierarchy, nonparametric belief propagation (no pydrake)."""
