@@ -1,0 +1,531 @@
+"""Elementary grasping actions (EGAs) from co-planar primitive pairs, and their reduction.
+
+Paper E ("Birth of the Object"), §3.1–§3.3, Fig. 3, Eq. 3, Table 1. An *EGA* is an
+object-independent grasp hypothesis for a parallel-jaw gripper, derived from a pair
+Γ = {Π_1, Π_2} of co-planar 3D primitives spanning a plane with normal n = ∇(p):
+
+* **EGA1** – "pinch" on a thin edge, approach along the plane normal (gripper centre on one
+  primitive, jaws closing across the edge, inside the plane). Two per pair (i = 1, 2).
+* **EGA2** – "inverted" grasp inside two edges, approach along the normal, starts closed and
+  opens until the jaws touch the two edges from inside. One per pair.
+* **EGA3** – "pinch" on one edge with the approach *perpendicular* to the normal (inside the
+  plane, towards the surface), jaws closing along the normal. Two per pair.
+* **EGA4** – wide grasp on the two edges, approach along the normal, jaws closing along the line
+  joining the primitives. One per pair.
+
+That is six grasps per co-planar pair, as in the paper. Each EGA has the paper's seven parameters
+(x, y, z, roll, pitch, yaw, δ): the position p of the gripper centre (here the origin of the grasp
+frame G: midway between the finger pads, at the pads' centre), the roll/pitch/yaw of the gripper
+orientation R_WG (Drake's convention R = Rz(yaw)·Ry(pitch)·Rx(roll)) and the initial jaw opening
+δ (m). Eq. 3 gives p = Λ(Π_i), n = ∇(p), a = perp_n(Θ(Π_i))/‖perp_n(Θ(Π_i))‖ for EGA1; here a
+(the edge direction inside the plane) is the x axis of G, so the jaws close across the edge.
+Gripper frame G (``oac_drake.gripper``): +z approach, +y closing axis, x = y × z.
+
+The reduction (§3.2–§3.3) is a chain of stages, each a function that returns the indices it
+keeps: clustering by collinear groups (one EGA per group), co-colority of the two edges of the
+two-edge grasps, region of interest, reachability (a callable, e.g. the station's IK),
+collision with table/floor (the gripper's bounding boxes at the EGA's opening), self-collision
+(a callable). :func:`reduce_egas` runs them and returns a count table like the paper's Table 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from oac_drake import gripper as pg70
+from oac_drake.errors import InputError
+from oac_drake.perception.types import Primitives3D
+
+EGA_NAMES = {1: "EGA1 pinch (normal)", 2: "EGA2 inverted", 3: "EGA3 pinch (side)", 4: "EGA4 wide"}
+PINCH_TYPES = (1, 3)
+TWO_EDGE_TYPES = (2, 4)
+
+
+# --------------------------------------------------------------------------------------------
+# rotations
+# --------------------------------------------------------------------------------------------
+def rotation_from_rpy(rpy) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) (Drake's RollPitchYaw convention); rpy (..., 3) → (..., 3, 3)."""
+    a = np.asarray(rpy, float)
+    r, p, y = a[..., 0], a[..., 1], a[..., 2]
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    R = np.empty(a.shape[:-1] + (3, 3))
+    R[..., 0, 0] = cy * cp
+    R[..., 0, 1] = cy * sp * sr - sy * cr
+    R[..., 0, 2] = cy * sp * cr + sy * sr
+    R[..., 1, 0] = sy * cp
+    R[..., 1, 1] = sy * sp * sr + cy * cr
+    R[..., 1, 2] = sy * sp * cr - cy * sr
+    R[..., 2, 0] = -sp
+    R[..., 2, 1] = cp * sr
+    R[..., 2, 2] = cp * cr
+    return R
+
+
+def rpy_from_rotation(R) -> np.ndarray:
+    """Inverse of :func:`rotation_from_rpy` (pitch in [-π/2, π/2]); R (..., 3, 3) → (..., 3)."""
+    R = np.asarray(R, float)
+    pitch = np.arcsin(np.clip(-R[..., 2, 0], -1.0, 1.0))
+    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
+    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    # gimbal lock (|pitch| = π/2): put everything into yaw
+    lock = np.abs(R[..., 2, 0]) > 1.0 - 1e-9
+    if np.any(lock):
+        roll = np.where(lock, 0.0, roll)
+        yaw = np.where(lock, np.arctan2(-R[..., 0, 1], R[..., 1, 1]), yaw)
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+# --------------------------------------------------------------------------------------------
+# EGA set
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Egas:
+    """M elementary grasping actions as a struct of arrays (paper E Eq. 3, 7 parameters each).
+
+    Attributes:
+        X_WG: (M, 4, 4) final gripper pose (grasp frame G in W).
+        opening: (M,) initial jaw opening δ (m) set before the approach.
+        ega_type: (M,) int in {1, 2, 3, 4}.
+        pair: (M, 2) indices of the two primitives of the co-planar pair; for EGA1/EGA3 column 0
+            is the primitive the pinch is placed on.
+        pair_id: (M,) index of the co-planar pair (row of ``pairs`` given to the generator).
+        score: (M,) co-planarity score of the source pair (higher is better).
+    """
+
+    X_WG: np.ndarray
+    opening: np.ndarray
+    ega_type: np.ndarray
+    pair: np.ndarray
+    pair_id: np.ndarray
+    score: np.ndarray
+
+    def __post_init__(self):
+        X = np.asarray(self.X_WG, float).reshape(-1, 4, 4)
+        m = len(X)
+        object.__setattr__(self, "X_WG", X)
+        object.__setattr__(self, "opening", np.asarray(self.opening, float).reshape(m))
+        object.__setattr__(self, "ega_type", np.asarray(self.ega_type, int).reshape(m))
+        object.__setattr__(self, "pair", np.asarray(self.pair, int).reshape(m, 2))
+        object.__setattr__(self, "pair_id", np.asarray(self.pair_id, int).reshape(m))
+        object.__setattr__(self, "score", np.asarray(self.score, float).reshape(m))
+
+    def __len__(self) -> int:
+        return int(self.X_WG.shape[0])
+
+    @staticmethod
+    def empty() -> "Egas":
+        return Egas(np.zeros((0, 4, 4)), np.zeros(0), np.zeros(0, int), np.zeros((0, 2), int),
+                    np.zeros(0, int), np.zeros(0))
+
+    def subset(self, idx) -> "Egas":
+        idx = np.asarray(idx)
+        return Egas(self.X_WG[idx], self.opening[idx], self.ega_type[idx], self.pair[idx],
+                    self.pair_id[idx], self.score[idx])
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.X_WG[:, :3, 3]
+
+    @property
+    def approach(self) -> np.ndarray:
+        """(M, 3) approach direction (+z of G) in W."""
+        return self.X_WG[:, :3, 2]
+
+    @property
+    def params(self) -> np.ndarray:
+        """(M, 7) the paper's parameters (x, y, z, roll, pitch, yaw, δ)."""
+        return np.concatenate([self.position, rpy_from_rotation(self.X_WG[:, :3, :3]),
+                               self.opening[:, None]], axis=1)
+
+    def counts_by_type(self) -> dict[int, int]:
+        return {t: int(np.sum(self.ega_type == t)) for t in (1, 2, 3, 4)}
+
+
+@dataclass(frozen=True)
+class EgaParams:
+    """Parameters of EGA generation (distances in m).
+
+    grasp_depth: how far past the edge (along the approach) the gripper centre is placed, so the
+        pads (30 mm long) hold the contour rather than touching it with their tips.
+    pinch_opening: initial opening δ of the pinch grasps EGA1/EGA3.
+    wide_clearance: EGA4 opens to the edge distance plus this on each side (capped at 70 mm).
+    inverted_clearance: EGA2 needs the closed fingers (2 × finger thickness) plus this on each
+        side to fit between the edges.
+    up: the plane normal is flipped to point to this side (approach from above)…
+    view_point_W: …unless the plane is near vertical (|n·up| < 0.3), then it is oriented towards
+        this point (the stereo head), i.e. the visible side of the surface.
+    """
+
+    grasp_depth: float = 0.012
+    pinch_opening: float = 0.030
+    wide_clearance: float = 0.010
+    inverted_clearance: float = 0.004
+    min_edge_distance: float = 0.010
+    up: tuple = (0.0, 0.0, 1.0)
+    view_point_W: tuple | None = (0.0, 0.55, 0.55)
+    types: tuple = (1, 2, 3, 4)
+
+
+def _unit(v, eps=1e-9):
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    ok = n[..., 0] > eps
+    return np.where(n > eps, v / np.maximum(n, eps), 0.0), ok
+
+
+def orient_normals(normals: np.ndarray, midpoints: np.ndarray, params: EgaParams) -> np.ndarray:
+    """Flip plane normals up (or towards the view point for near-vertical planes)."""
+    n, ok = _unit(np.asarray(normals, float))
+    up = np.asarray(params.up, float)
+    s = n @ up
+    flip = s < 0
+    if params.view_point_W is not None:
+        vertical = np.abs(s) < 0.3
+        to_view = np.asarray(params.view_point_W, float) - midpoints
+        flip = np.where(vertical, np.sum(n * to_view, axis=1) < 0, flip)
+    return np.where(flip[:, None], -n, n)
+
+
+def _frames(x, y, z, p):
+    T = np.zeros((len(p), 4, 4))
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2], T[:, :3, 3] = x, y, z, p
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def generate_egas(P: Primitives3D, pairs, normals, scores=None,
+                  params: EgaParams = EgaParams()) -> Egas:
+    """All EGAs (paper E §3.1, Fig. 3, Eq. 3) of the co-planar pairs of ``P``.
+
+    Args:
+        P: 3D primitives (frame W).
+        pairs: (K, 2) int indices into P of co-planar pairs.
+        normals: (K, 3) normal of the plane spanned by each pair (any sign; oriented here).
+        scores: (K,) co-planarity scores (default 1).
+    Returns:
+        :class:`Egas`, up to 6 per pair (degenerate ones – an edge parallel to the normal, two
+        edges too close, too far apart for the 70 mm opening – are not generated).
+    """
+    pairs = np.asarray(pairs, int).reshape(-1, 2) if np.size(pairs) else np.zeros((0, 2), int)
+    normals = np.asarray(normals, float).reshape(-1, 3) if np.size(normals) else np.zeros((0, 3))
+    K = len(pairs)
+    if len(normals) != K:
+        raise InputError(f"generate_egas: normals must be (K, 3) with K = {K} pairs, "
+                         f"got {normals.shape}")
+    if K and (pairs.min() < 0 or pairs.max() >= len(P)):
+        raise InputError(f"generate_egas: pair indices must be in [0, {len(P)}), got "
+                         f"[{pairs.min()}, {pairs.max()}]")
+    if not np.all(np.isfinite(normals)):
+        raise InputError("generate_egas: normals contain NaN/inf")
+    scores = np.ones(K) if scores is None else np.asarray(scores, float).reshape(K)
+    if K == 0:
+        return Egas.empty()
+    Xi, Xj = P.X[pairs[:, 0]], P.X[pairs[:, 1]]
+    n = orient_normals(normals, 0.5 * (Xi + Xj), params)
+    depth = params.grasp_depth
+    out: list[Egas] = []
+
+    def add(T, opening, t, pr, ids):
+        if len(T):
+            out.append(Egas(T, opening, np.full(len(T), t), pr, ids, scores[ids]))
+
+    ids_all = np.arange(K)
+    for col in (0, 1):                                   # EGA1 and EGA3 on Π_1 and on Π_2
+        k, o = pairs[:, col], pairs[:, 1 - col]
+        Xk, Xo = P.X[k], P.X[o]
+        t = P.direction[k]
+        a, ok = _unit(t - np.sum(t * n, axis=1, keepdims=True) * n)   # perp_n(Θ(Π_k)) (Eq. 3)
+        pr = np.stack([k, o], axis=1)
+        if 1 in params.types:
+            z = -n
+            y = np.cross(z, a)
+            T = _frames(a, y, z, Xk + depth * z)
+            sel = np.flatnonzero(ok)
+            add(T[sel], np.full(len(sel), params.pinch_opening), 1, pr[sel], ids_all[sel])
+        if 3 in params.types:
+            side = np.cross(n, a)                       # in the plane, perpendicular to the edge
+            s = np.sign(np.sum((Xo - Xk) * side, axis=1))
+            s[s == 0] = 1.0
+            z = side * s[:, None]
+            y = n
+            x = np.cross(y, z)
+            T = _frames(x, y, z, Xk + depth * z)
+            sel = np.flatnonzero(ok)
+            add(T[sel], np.full(len(sel), params.pinch_opening), 3, pr[sel], ids_all[sel])
+
+    d = Xj - Xi
+    u = d - np.sum(d * n, axis=1, keepdims=True) * n     # edge-to-edge line inside the plane
+    dist = np.linalg.norm(u, axis=1)
+    u, ok = _unit(u)
+    ok &= dist >= params.min_edge_distance
+    z = -n
+    x = np.cross(u, z)
+    T = _frames(x, u, z, 0.5 * (Xi + Xj) + depth * z)
+    if 4 in params.types:
+        sel = np.flatnonzero(ok & (dist + 2 * params.wide_clearance <= pg70.MAX_OPENING))
+        add(T[sel], np.minimum(dist[sel] + 2 * params.wide_clearance, pg70.MAX_OPENING), 4,
+            pairs[sel], ids_all[sel])
+    if 2 in params.types:
+        need = 2 * pg70.FINGER_SIZE[1] + 2 * params.inverted_clearance
+        sel = np.flatnonzero(ok & (dist >= need))
+        add(T[sel], np.zeros(len(sel)), 2, pairs[sel], ids_all[sel])
+    if not out:
+        return Egas.empty()
+    return Egas(np.concatenate([e.X_WG for e in out]), np.concatenate([e.opening for e in out]),
+                np.concatenate([e.ega_type for e in out]), np.concatenate([e.pair for e in out]),
+                np.concatenate([e.pair_id for e in out]), np.concatenate([e.score for e in out]))
+
+
+# --------------------------------------------------------------------------------------------
+# reduction stages (§3.2, §3.3, Table 1)
+# --------------------------------------------------------------------------------------------
+def _group_labels(groups, n_prims: int) -> np.ndarray:
+    g = np.asarray(groups, int).reshape(-1)
+    if len(g) != n_prims:
+        raise InputError(f"collinear groups: expected one label per primitive ({n_prims}), "
+                         f"got {len(g)}")
+    g = g.copy()
+    lone = g < 0                                     # ungrouped primitives: a group of their own
+    g[lone] = g.max(initial=-1) + 1 + np.arange(int(lone.sum()))
+    return g
+
+
+def cluster_by_collinear_groups(egas: Egas, groups) -> np.ndarray:
+    """Keep one EGA per set of redundant ones (paper E §3.2): EGAs of the same type whose
+    primitives lie on the same collinear groups (contours).
+
+    For EGA1/EGA3 the key is (type, group of the pinched primitive, group of the partner — it
+    fixes the plane); for EGA2/EGA4 (type, unordered pair of groups). The representative of a
+    cluster is the member closest to the cluster's mean position (the middle of the contour).
+
+    Args:
+        groups: (N,) collinear-group label of every primitive (-1: ungrouped).
+    Returns: sorted indices of the kept EGAs.
+    """
+    if len(egas) == 0:
+        return np.zeros(0, int)
+    n_prims = int(np.max(egas.pair)) + 1
+    g_all = np.asarray(groups, int).reshape(-1)
+    if len(g_all) < n_prims:
+        raise InputError(f"cluster_by_collinear_groups: groups has {len(g_all)} labels but EGAs "
+                         f"refer to primitive {n_prims - 1}")
+    g = _group_labels(g_all, len(g_all))
+    ga, gb = g[egas.pair[:, 0]], g[egas.pair[:, 1]]
+    two = np.isin(egas.ega_type, TWO_EDGE_TYPES)
+    lo, hi = np.where(two, np.minimum(ga, gb), ga), np.where(two, np.maximum(ga, gb), gb)
+    keys = np.stack([egas.ega_type, lo, hi], axis=1)
+    _, inv = np.unique(keys, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    nk = inv.max() + 1
+    pos = egas.position
+    mean = np.zeros((nk, 3))
+    np.add.at(mean, inv, pos)
+    mean /= np.bincount(inv, minlength=nk)[:, None]
+    dev = np.linalg.norm(pos - mean[inv], axis=1) - 1e-6 * egas.score
+    order = np.lexsort((dev, inv))
+    first = np.ones(len(order), bool)
+    first[1:] = inv[order][1:] != inv[order][:-1]
+    return np.sort(order[first])
+
+
+def filter_cocolor(egas: Egas, pair_cocolor) -> np.ndarray:
+    """Co-colority cue (paper E §2.2, §3.2): a two-edge grasp (EGA2, EGA4) is kept only when its
+    two edges are co-colour (the sides facing each other have the same colour, so they likely
+    bound one surface). Pinch grasps are unaffected.
+
+    Args:
+        pair_cocolor: (K,) bool per co-planar pair (indexed by ``egas.pair_id``).
+    """
+    cc = np.asarray(pair_cocolor, bool).reshape(-1)
+    if len(egas) and egas.pair_id.max() >= len(cc):
+        raise InputError(f"filter_cocolor: pair_cocolor has {len(cc)} entries but EGAs refer to "
+                         f"pair {egas.pair_id.max()}")
+    two = np.isin(egas.ega_type, TWO_EDGE_TYPES)
+    keep = ~two | cc[egas.pair_id]
+    return np.flatnonzero(keep)
+
+
+def filter_roi(egas: Egas, lo, hi) -> np.ndarray:
+    """Region of interest: the gripper centre must lie in the axis-aligned box [lo, hi] (W)."""
+    lo, hi = np.asarray(lo, float).reshape(3), np.asarray(hi, float).reshape(3)
+    if np.any(lo > hi):
+        raise InputError(f"filter_roi: lo {lo} must be <= hi {hi}")
+    p = egas.position
+    return np.flatnonzero(np.all((p >= lo) & (p <= hi), axis=1))
+
+
+def gripper_box_corners_W(X_WG: np.ndarray, opening: float, margin: float = 0.0) -> np.ndarray:
+    """(3 boxes × 8, 3) corners of the gripper's bounding boxes (Fig. 7) at pose X_WG."""
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    pts = np.concatenate([b.center_G + signs * b.half_extents
+                          for b in pg70.gripper_boxes_G(opening, margin)])
+    return pts @ X_WG[:3, :3].T + X_WG[:3, 3]
+
+
+def filter_table_collision(egas: Egas, table_z: float = 0.0, floor_z: float = -0.75,
+                           table_xy=((-0.6, 0.6), (-0.4, 0.4)), clearance: float = 0.003,
+                           pregrasp_distance: float = 0.10) -> np.ndarray:
+    """Collision with table and floor (paper E §3.3, Table 1 "collision free (floor)").
+
+    The gripper's three bounding boxes (housing, fingers; ``oac_drake.gripper``) at the EGA's
+    opening (for EGA2 the full opening it reaches inside) are placed at the grasp pose and at the
+    pre-grasp pose (``pregrasp_distance`` back along the approach); an EGA collides when a box
+    corner goes below the table top (+``clearance``) above the table's footprint, or below the
+    floor anywhere.
+    """
+    (x0, x1), (y0, y1) = table_xy
+    keep = np.ones(len(egas), bool)
+    for i in range(len(egas)):
+        w = pg70.MAX_OPENING if egas.ega_type[i] == 2 else egas.opening[i]
+        for back in (0.0, pregrasp_distance):
+            T = egas.X_WG[i].copy()
+            T[:3, 3] -= back * T[:3, 2]
+            c = gripper_box_corners_W(T, w)
+            over = (c[:, 0] >= x0) & (c[:, 0] <= x1) & (c[:, 1] >= y0) & (c[:, 1] <= y1)
+            if np.any(over & (c[:, 2] < table_z + clearance)) or np.any(c[:, 2] < floor_z):
+                keep[i] = False
+                break
+    return np.flatnonzero(keep)
+
+
+def filter_callable(egas: Egas, ok: Callable[[np.ndarray, float], bool], progress: str | None = None
+                    ) -> np.ndarray:
+    """Keep the EGAs for which ``ok(X_WG, opening)`` is true (reachability, self-collision)."""
+    it = range(len(egas))
+    if progress:
+        from tqdm import tqdm
+        it = tqdm(it, desc=progress, leave=False)
+    return np.array([i for i in it if ok(egas.X_WG[i], float(egas.opening[i]))], int)
+
+
+@dataclass
+class ReductionTable:
+    """Counts per reduction stage, as the paper's Table 1."""
+
+    rows: list = field(default_factory=list)   # (stage, initial, deleted, remaining)
+
+    def add(self, stage: str, before: int, after: int):
+        if after > before:
+            raise AssertionError(f"reduction stage {stage} increased the count {before}->{after}")
+        self.rows.append((stage, int(before), int(before - after), int(after)))
+
+    def as_dicts(self) -> list[dict]:
+        return [dict(stage=s, initial=a, deleted=d, remaining=r) for s, a, d, r in self.rows]
+
+    def format(self) -> str:
+        lines = [f"{'reduction':34s} {'initial':>8s} {'deleted':>8s} {'remaining':>9s}"]
+        lines += [f"{s:34s} {a:8d} {d:8d} {r:9d}" for s, a, d, r in self.rows]
+        return "\n".join(lines)
+
+
+def reduce_egas(egas: Egas, *, groups=None, pair_cocolor=None, roi=None,
+                table_kwargs: dict | None = None, reachable=None, self_collision_free=None,
+                progress: bool = False) -> tuple[Egas, ReductionTable]:
+    """Run the reduction chain of paper E §3.2–§3.3 and return the kept EGAs and Table 1.
+
+    Stages (each skipped when its input is None): collinear groups (``groups``), co-colority
+    (``pair_cocolor``), region of interest (``roi`` = (lo, hi)), table/floor collision
+    (``table_kwargs``; cheap, so run before IK), reachability (``reachable(X_WG, δ)``),
+    self-collision (``self_collision_free(X_WG, δ)``).
+    """
+    table = ReductionTable()
+    cur = egas
+
+    def stage(name, fn):
+        nonlocal cur
+        before = len(cur)
+        idx = fn(cur) if before else np.zeros(0, int)
+        cur = cur.subset(idx)
+        table.add(name, before, len(cur))
+
+    if groups is not None:
+        stage("collinear groups (one per group)", lambda e: cluster_by_collinear_groups(e, groups))
+    if pair_cocolor is not None:
+        stage("co-colority (two-edge EGAs)", lambda e: filter_cocolor(e, pair_cocolor))
+    if roi is not None:
+        stage("to region of interest", lambda e: filter_roi(e, *roi))
+    if table_kwargs is not None:
+        stage("collision free (table/floor)", lambda e: filter_table_collision(e, **table_kwargs))
+    if reachable is not None:
+        stage("to reachable configurations",
+              lambda e: filter_callable(e, reachable, "IK" if progress else None))
+    if self_collision_free is not None:
+        stage("collision free (self)", lambda e: filter_callable(e, self_collision_free))
+    return cur, table
+
+
+def rank_egas(egas: Egas, type_priority: Sequence[int] = (4, 1, 2, 3),
+              view_point_W=None) -> np.ndarray:
+    """Order in which to try EGAs: by type priority, then co-planarity score, then (if given)
+    distance from the view point (closer first). Returns an index permutation."""
+    pri = {t: i for i, t in enumerate(type_priority)}
+    p = np.array([pri.get(int(t), len(pri)) for t in egas.ega_type])
+    d = (np.zeros(len(egas)) if view_point_W is None
+         else np.linalg.norm(egas.position - np.asarray(view_point_W, float), axis=1))
+    return np.lexsort((d, -egas.score, p))
+
+
+# --------------------------------------------------------------------------------------------
+# success from the jaw width (§3.1)
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SuccessRules:
+    """Jaw-width thresholds of the success rules of paper E §3.1 (m)."""
+
+    closed_width: float = 0.003         # at or below: fully closed (nothing between the jaws)
+    open_tolerance: float = 0.003       # EGA2: within this of 70 mm is fully open
+    pinch_max_width: float = 0.040      # EGA1/EGA3 halting wider than this is not a pinch
+    settle_tolerance: float = 0.0015    # the jaws have halted when the last samples vary < this
+    settle_samples: int = 5
+
+
+@dataclass(frozen=True)
+class GraspOutcome:
+    """Result of one EGA attempt judged from the jaw width."""
+
+    success: bool
+    reason: str
+    final_width: float
+    ega_type: int
+    halted: bool
+
+
+def judge_grasp(ega_type: int, widths, rules: SuccessRules = SuccessRules()) -> GraspOutcome:
+    """Paper E §3.1: EGA1/3/4 fail when fully closed, EGA1/3 also when they halt too wide for a
+    pinch, EGA2 fails when fully open; otherwise success. ``widths`` is the jaw-width trace (m)
+    recorded while closing (opening for EGA2), oldest first."""
+    w = np.asarray(widths, float).reshape(-1)
+    t = int(ega_type)
+    if t not in (1, 2, 3, 4):
+        raise InputError(f"judge_grasp: ega_type must be 1..4, got {ega_type}")
+    if len(w) == 0 or not np.all(np.isfinite(w)):
+        raise InputError("judge_grasp: widths must be a non-empty finite trace")
+    tail = w[-rules.settle_samples:]
+    halted = bool(np.ptp(tail) < rules.settle_tolerance)
+    final = float(np.median(tail))
+    if t in (1, 3, 4) and final <= rules.closed_width:
+        return GraspOutcome(False, "fully closed: nothing between the jaws", final, t, halted)
+    if t in PINCH_TYPES and final > rules.pinch_max_width:
+        return GraspOutcome(False, f"halted too wide for a pinch ({final * 1000:.1f} mm)",
+                            final, t, halted)
+    if t == 2 and final >= pg70.MAX_OPENING - rules.open_tolerance:
+        return GraspOutcome(False, "fully open: no contact from inside", final, t, halted)
+    if not halted:
+        return GraspOutcome(False, "jaws still moving at the end of the grasp", final, t, halted)
+    return GraspOutcome(True, "holding", final, t, halted)
+
+
+def still_holding(ega_type: int, width_at_grasp: float, width_now: float,
+                  rules: SuccessRules = SuccessRules(), slip_tolerance: float = 0.004) -> bool:
+    """After the lift / during rotation: the object is still held when the width stayed within
+    ``slip_tolerance`` of the width at grasp time and did not reach fully closed (fully open for
+    EGA2)."""
+    if int(ega_type) == 2:
+        if width_now >= pg70.MAX_OPENING - rules.open_tolerance:
+            return False
+    elif width_now <= rules.closed_width:
+        return False
+    return abs(width_now - width_at_grasp) <= slip_tolerance

@@ -1,0 +1,194 @@
+"""EGA generation (paper E Eq. 3), reduction stages (Table 1) and jaw-width success rules."""
+
+import numpy as np
+import pytest
+
+from oac_drake.errors import InputError
+from oac_drake.grasping import ega as E
+from oac_drake.perception.types import Primitives3D
+
+
+def prims(X, d, color=None):
+    X = np.asarray(X, float)
+    n = len(X)
+    c = np.full((n, 3, 3), 0.5) if color is None else color
+    return Primitives3D(X, np.asarray(d, float), np.zeros(n), c, np.ones(n), np.full(n, 0.01))
+
+
+@pytest.fixture
+def pair():
+    # two parallel edges of a horizontal face 4 cm apart at height 5 cm; normal given pointing down
+    P = prims([[0, 0, 0.05], [0, 0.04, 0.05]], [[1, 0, 0], [-1, 0, 0]])
+    return P, np.array([[0, 1]]), np.array([[0, 0, -1.0]])
+
+
+def by_type(egas, t):
+    return egas.subset(np.flatnonzero(egas.ega_type == t))
+
+
+def test_six_egas_per_pair_with_hand_checked_parameters(pair):
+    P, pairs, normals = pair
+    egas = E.generate_egas(P, pairs, normals, params=E.EgaParams(view_point_W=None))
+    assert len(egas) == 6
+    assert egas.counts_by_type() == {1: 2, 2: 1, 3: 2, 4: 1}
+    # EGA4: centre between the edges, 12 mm below, approach down, closing across, δ = 40+2·10 mm
+    e4 = by_type(egas, 4)
+    np.testing.assert_allclose(e4.position[0], [0, 0.02, 0.038], atol=1e-12)
+    np.testing.assert_allclose(e4.X_WG[0, :3, :3], [[-1, 0, 0], [0, 1, 0], [0, 0, -1]], atol=1e-12)
+    np.testing.assert_allclose(e4.opening, [0.06])
+    # 7 parameters: rpy of diag(-1, 1, -1) is (π, 0, π)
+    prm = e4.params[0]
+    assert prm.shape == (7,)
+    np.testing.assert_allclose(np.abs(prm[3:6]), [np.pi, 0, np.pi], atol=1e-9)
+    np.testing.assert_allclose(E.rotation_from_rpy(prm[3:6]), e4.X_WG[0, :3, :3], atol=1e-12)
+    # EGA2: same pose, starts closed
+    e2 = by_type(egas, 2)
+    np.testing.assert_allclose(e2.X_WG[0], e4.X_WG[0])
+    np.testing.assert_allclose(e2.opening, [0.0])
+    # EGA1 on Π_0: at the primitive, approach -n, x along the edge, jaws across it (Rx(π))
+    e1 = by_type(egas, 1)
+    k0 = np.flatnonzero(e1.pair[:, 0] == 0)[0]
+    np.testing.assert_allclose(e1.position[k0], [0, 0, 0.038], atol=1e-12)
+    np.testing.assert_allclose(e1.X_WG[k0, :3, :3], np.diag([1.0, -1, -1]), atol=1e-12)
+    np.testing.assert_allclose(e1.params[k0, 3:6], [np.pi, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(e1.opening, [0.03, 0.03])
+    # EGA3: inside the plane towards the other edge, jaws closing along the normal
+    e3 = by_type(egas, 3)
+    a = np.flatnonzero(e3.pair[:, 0] == 0)[0]
+    b = np.flatnonzero(e3.pair[:, 0] == 1)[0]
+    np.testing.assert_allclose(e3.position[a], [0, 0.012, 0.05], atol=1e-12)
+    np.testing.assert_allclose(e3.approach[a], [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(e3.X_WG[a, :3, 1], [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(e3.position[b], [0, 0.028, 0.05], atol=1e-12)
+    np.testing.assert_allclose(e3.approach[b], [0, -1, 0], atol=1e-12)
+    # every frame is a proper rotation
+    R = egas.X_WG[:, :3, :3]
+    np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.broadcast_to(np.eye(3), R.shape),
+                               atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0)
+
+
+def test_degenerate_pairs():
+    # edges 9 cm apart: no EGA4 (exceeds 70 mm), EGA2 still (it opens inside)
+    P = prims([[0, 0, 0.05], [0, 0.09, 0.05]], [[1, 0, 0], [1, 0, 0]])
+    e = E.generate_egas(P, [[0, 1]], [[0, 0, 1]])
+    assert e.counts_by_type() == {1: 2, 2: 1, 3: 2, 4: 0}
+    # edges 2 cm apart: too narrow for the closed fingers of EGA2
+    P = prims([[0, 0, 0.05], [0, 0.02, 0.05]], [[1, 0, 0], [1, 0, 0]])
+    assert E.generate_egas(P, [[0, 1]], [[0, 0, 1]]).counts_by_type()[2] == 0
+    # no pairs → empty, bad shapes → InputError
+    assert len(E.generate_egas(P, np.zeros((0, 2), int), np.zeros((0, 3)))) == 0
+    with pytest.raises(InputError):
+        E.generate_egas(P, [[0, 5]], [[0, 0, 1]])
+    with pytest.raises(InputError):
+        E.generate_egas(P, [[0, 1]], [[0, 0, 1], [0, 0, 1]])
+
+
+def test_rpy_round_trip():
+    rng = np.random.default_rng(0)
+    rpy = rng.uniform([-3, -1.5, -3], [3, 1.5, 3], size=(50, 3))
+    np.testing.assert_allclose(E.rpy_from_rotation(E.rotation_from_rpy(rpy)), rpy, atol=1e-9)
+
+
+def two_contours(n=4):
+    xs = np.linspace(-0.03, 0.03, n)
+    X = np.concatenate([np.stack([xs, np.zeros(n), np.full(n, .05)], 1),
+                        np.stack([xs, np.full(n, .04), np.full(n, .05)], 1)])
+    P = prims(X, np.tile([1.0, 0, 0], (2 * n, 1)))
+    pairs = np.array([(i, n + j) for i in range(n) for j in range(n)])
+    groups = np.array([0] * n + [1] * n)
+    return P, pairs, groups
+
+
+def test_collinear_groups_keep_one_per_group_and_never_increase():
+    P, pairs, groups = two_contours()
+    egas = E.generate_egas(P, pairs, np.tile([0, 0, 1.0], (len(pairs), 1)))
+    # diagonal pairs farther than 50 mm apart give no EGA4 (40 mm + 2·10 mm clearance > 70 mm)
+    assert egas.counts_by_type() == {1: 32, 2: 16, 3: 32, 4: 10}
+    keep = E.cluster_by_collinear_groups(egas, groups)
+    kept = egas.subset(keep)
+    # EGA1/EGA3: one on contour 0 (partner contour 1) and one on contour 1; EGA2/EGA4: one each
+    assert kept.counts_by_type() == {1: 2, 2: 1, 3: 2, 4: 1}
+    # the representative of the wide grasps is the central one
+    assert abs(kept.subset(np.flatnonzero(kept.ega_type == 4)).position[0, 0]) < 0.011
+    # ungrouped primitives (-1) are their own group: nothing merges
+    assert len(E.cluster_by_collinear_groups(egas, -np.ones(len(P), int))) == len(egas)
+
+
+def test_reduction_stages_drop_table_collisions_and_count_table():
+    P, pairs, groups = two_contours()
+    egas = E.generate_egas(P, pairs, np.tile([0, 0, 1.0], (len(pairs), 1)))
+    low = E.generate_egas(prims([[0.2, 0, 0.01], [0.2, 0.04, 0.01]], [[1, 0, 0]] * 2), [[0, 1]],
+                          [[0, 0, 1]])
+    both = E.Egas(np.concatenate([egas.X_WG, low.X_WG]), np.r_[egas.opening, low.opening],
+                  np.r_[egas.ega_type, low.ega_type], np.r_[egas.pair, low.pair],
+                  np.r_[egas.pair_id, low.pair_id], np.r_[egas.score, low.score])
+    keep = E.filter_table_collision(both)
+    kept = both.subset(keep)
+    # the grasps of the 1 cm high edges (finger tips below the table) are gone
+    assert not np.any(np.isclose(kept.position[:, 0], 0.2))
+    # EGA3 approaching horizontally at 5 cm: the 10 cm housing hits the table
+    assert kept.counts_by_type()[3] == 0
+    # EGA4 at 5 cm high edges: tips at 38-15 = 23 mm, fine
+    assert kept.counts_by_type()[4] == 10
+    roi = (np.array([-0.02, -0.1, 0.0]), np.array([0.1, 0.1, 0.2]))
+    reach = lambda X, d: X[0, 3] > -0.015  # a stand-in "IK" callable
+    out, table = E.reduce_egas(both, groups=np.r_[groups, -1, -1], pair_cocolor=np.ones(17, bool),
+                               roi=roi, table_kwargs={}, reachable=reach,
+                               self_collision_free=lambda X, d: True)
+    rows = table.as_dicts()
+    assert [r["stage"] for r in rows][0].startswith("collinear")
+    for a, b in zip(rows, rows[1:]):
+        assert b["initial"] == a["remaining"]
+    assert all(r["remaining"] <= r["initial"] for r in rows)
+    assert rows[-1]["remaining"] == len(out)
+    assert "remaining" in table.format()
+
+
+def test_cocolor_filters_only_two_edge_grasps():
+    P, pairs, _ = two_contours(2)
+    egas = E.generate_egas(P, pairs, np.tile([0, 0, 1.0], (len(pairs), 1)))
+    cc = np.array([True, False, False, False])
+    kept = egas.subset(E.filter_cocolor(egas, cc))
+    assert kept.counts_by_type() == {1: 8, 2: 1, 3: 8, 4: 1}
+    with pytest.raises(InputError):
+        E.filter_cocolor(egas, [True])
+
+
+def test_rank_prefers_type_then_score():
+    P, pairs, _ = two_contours(2)
+    egas = E.generate_egas(P, pairs, np.tile([0, 0, 1.0], (len(pairs), 1)), scores=[1, 2, 3, 4])
+    order = E.rank_egas(egas)
+    first = egas.subset(order[:1])
+    assert first.ega_type[0] == 4 and first.score[0] == 4
+
+
+@pytest.mark.parametrize("t,trace,ok,word", [
+    (4, np.linspace(0.06, 0.0, 30).tolist() + [0.0] * 6, False, "fully closed"),
+    (4, np.linspace(0.06, 0.05, 30).tolist() + [0.05] * 6, True, "holding"),
+    (1, np.linspace(0.03, 0.008, 30).tolist() + [0.008] * 6, True, "holding"),
+    (1, [0.03] * 10, True, "holding"),
+    (3, np.linspace(0.07, 0.05, 30).tolist() + [0.05] * 6, False, "too wide"),
+    (3, [0.0005] * 10, False, "fully closed"),
+    (2, np.linspace(0.0, 0.07, 30).tolist() + [0.07] * 6, False, "fully open"),
+    (2, np.linspace(0.0, 0.045, 30).tolist() + [0.045] * 6, True, "holding"),
+    (4, np.linspace(0.06, 0.02, 30).tolist(), False, "still moving"),
+])
+def test_success_rules_on_width_traces(t, trace, ok, word):
+    out = E.judge_grasp(t, trace)
+    assert out.success is ok
+    assert word in out.reason
+    assert out.ega_type == t
+
+
+def test_success_rules_errors_and_slip():
+    with pytest.raises(InputError):
+        E.judge_grasp(5, [0.01])
+    with pytest.raises(InputError):
+        E.judge_grasp(1, [])
+    with pytest.raises(InputError):
+        E.judge_grasp(1, [np.nan])
+    assert E.still_holding(4, 0.05, 0.049)
+    assert not E.still_holding(4, 0.05, 0.0)
+    assert not E.still_holding(4, 0.05, 0.04)
+    assert not E.still_holding(2, 0.04, 0.07)
