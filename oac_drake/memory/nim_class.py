@@ -1,0 +1,476 @@
+"""NIM-CLASS and NIM-CLASS^TD: saccade-based classification (paper B §2, §5).
+
+Paper B (Lacroix, Postma, van den Herik, Murre) adapts the Natural Input Memory model (NIM) to
+classification. An image is looked at through a sequence of fixations along its contours; each
+fixated patch becomes a feature vector (steerable pyramid → PCA, :mod:`nim_features`).
+
+**Storage (§2.1, §5.1).** From one study image per class, ``s`` fixations are chosen at random
+among its contour locations; their feature vectors are stored with the class label and (for
+NIM-CLASS^TD) the fixation coordinates. NIM-CLASS^TD also stores a labelled global
+representation per study image (the *gist*: 8 × 8 image, the same oriented filters, PCA to 50
+dimensions — at most ``n_study - 1`` here, since PCA is fitted on the study gists).
+
+**NIM-CLASS classification (§2.2).** ``t`` fixations at random along the contours of the test
+image; for each, the bin of the label of the nearest stored vector (Euclidean) is incremented in
+an n-bin histogram of class beliefs; the decision is the largest bin. The Bayesian variant the
+paper mentions (``rule="bayes"``) instead accumulates log p(x | c) = −d_c² / (2σ²) per fixation,
+d_c the distance to the nearest stored vector of class c and σ the median within-class
+nearest-neighbour distance of the stored vectors (a Gaussian kernel class-conditional density,
+naive-Bayes over fixations), and decides by the largest posterior.
+
+**NIM-CLASS^TD classification (§5.2).** First the gist of the test image is compared with the
+stored gists and the bins of the two nearest are incremented. Then, for each saccade:
+
+(i)   P, Q = the two classes with the largest belief;
+(ii)  for every pair of stored vectors p ∈ P, q ∈ Q, the ratio d(p, q) / d((x, y)_p, (x, y)_q);
+(iii) the pair with the highest ratio (a zero spatial distance counts as an infinite ratio,
+      such pairs ordered by d(p, q));
+(iv)  the target location = the contour location (of the stored study images of P and Q)
+      closest to the midpoint of (x, y)_p and (x, y)_q;
+(v)   the next fixation = the contour location of the test image closest to the target; if it
+      was fixated before, go back to (iii) with the next highest ratio; if every ratio leads to a
+      visited location, a random unvisited contour location.
+
+The fixated vector then votes as in NIM-CLASS. Ties between equal bins (in the decision and in
+(i)) are broken by a per-image random class priority (seeded), so no class is favoured.
+
+Public API: :func:`store` → :class:`NimMemory`; :class:`NimSession` (one test image, one
+fixation per :meth:`NimSession.step`); :func:`classify`; :func:`evaluate` (the s × t sweep with
+features computed once per image).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from oac_drake.errors import InputError
+from oac_drake.memory.nim_features import ImageFeatures
+
+RULES = ("histogram", "bayes")
+
+
+@dataclass(frozen=True)
+class NimParams:
+    """Memory parameters: local PCA dimension (default 50), gist PCA dimension (§5.1: 50)."""
+
+    pca_dim: int = 50
+    gist_pca_dim: int = 50
+    rule: str = "histogram"     # "histogram" (§2.2) or "bayes" (the Bayes-update variant)
+
+    def __post_init__(self):
+        if self.rule not in RULES:
+            raise InputError(f"NimParams.rule: expected one of {RULES}, got {self.rule!r}")
+        if self.pca_dim < 1 or self.gist_pca_dim < 1:
+            raise InputError("NimParams: pca_dim and gist_pca_dim must be >= 1")
+
+
+def _fit_pca(x: np.ndarray, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    mean = x.mean(axis=0)
+    xc = x - mean
+    _, sv, vt = np.linalg.svd(xc, full_matrices=False)
+    rank = int(np.sum(sv > 1e-10 * max(sv[0], 1e-300))) if sv.size else 0
+    k = max(1, min(dim, rank, x.shape[0] - 1 if x.shape[0] > 1 else 1))
+    return mean, vt[:k].copy()
+
+
+@dataclass(frozen=True)
+class NimMemory:
+    """The stored labelled samples of NIM-CLASS / NIM-CLASS^TD (sorted by label).
+
+    Attributes:
+        vectors: (M, d) PCA feature vectors of the stored fixations.
+        labels: (M,) class of each stored vector (non-decreasing).
+        xy: (M, 2) fixation coordinates (u, v) of each stored vector.
+        pca_mean, pca_components: local PCA, (D,) and (d, D).
+        gists: (S, g) PCA global representations of the study images; gist_labels (S,).
+        gist_mean, gist_components: gist PCA.
+        contours: per class, (N_c, 2) contour locations of its study image(s) (step (iv)).
+        n_classes: number of classes; sigma: Bayes kernel width; rule: decision rule.
+    """
+
+    vectors: np.ndarray
+    labels: np.ndarray
+    xy: np.ndarray
+    pca_mean: np.ndarray
+    pca_components: np.ndarray
+    gists: np.ndarray
+    gist_labels: np.ndarray
+    gist_mean: np.ndarray
+    gist_components: np.ndarray
+    contours: tuple
+    n_classes: int
+    sigma: float
+    rule: str = "histogram"
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def s_per_class(self) -> np.ndarray:
+        return np.bincount(self.labels, minlength=self.n_classes)
+
+    def project(self, raw: np.ndarray) -> np.ndarray:
+        """PCA feature vectors of raw local features (N, D) → (N, d)."""
+        raw = np.asarray(raw, dtype=np.float64)
+        if raw.ndim == 1:
+            raw = raw[None]
+        if raw.shape[1] != self.pca_mean.shape[0]:
+            raise InputError(f"raw features: expected {self.pca_mean.shape[0]} columns (the "
+                             f"memory's feature length), got {raw.shape[1]}")
+        return (raw - self.pca_mean) @ self.pca_components.T
+
+    def project_gist(self, gist: np.ndarray) -> np.ndarray:
+        gist = np.asarray(gist, dtype=np.float64)
+        if gist.shape != self.gist_mean.shape:
+            raise InputError(f"gist: expected shape {self.gist_mean.shape}, got {gist.shape}")
+        return (gist - self.gist_mean) @ self.gist_components.T
+
+    # -- nearest neighbours ------------------------------------------------------------------
+    def _sq_dist(self, x: np.ndarray) -> np.ndarray:
+        if "vsq" not in self._cache:
+            self._cache["vsq"] = np.einsum("ij,ij->i", self.vectors, self.vectors)
+            self._cache["starts"] = np.searchsorted(self.labels, np.arange(self.n_classes))
+        d2 = self._cache["vsq"] - 2.0 * (self.vectors @ x) + float(x @ x)
+        return np.maximum(d2, 0.0)
+
+    def nearest_label(self, x: np.ndarray) -> int:
+        """Label of the stored vector nearest to the feature vector ``x`` (d,)."""
+        return int(self.labels[int(np.argmin(self._sq_dist(x)))])
+
+    def class_log_likelihood(self, x: np.ndarray) -> np.ndarray:
+        """(n,) log p(x | c) = −d_c² / (2σ²), d_c = distance to class c's nearest stored vector."""
+        d2 = self._sq_dist(x)
+        dmin = np.minimum.reduceat(d2, self._cache["starts"])
+        return -dmin / (2.0 * self.sigma ** 2)
+
+    def gist_nearest_two(self, gist_raw: np.ndarray) -> np.ndarray:
+        """Labels of the two stored gists nearest to the test image's raw gist (§5.2)."""
+        g = self.project_gist(gist_raw)
+        d = np.linalg.norm(self.gists - g, axis=1)
+        order = np.argsort(d, kind="stable")[:2]
+        return self.gist_labels[order]
+
+    # -- step (ii)-(iv): the ratio-ordered pairs of two classes ---------------------------------
+    def pair_plan(self, p_class: int, q_class: int) -> "PairPlan":
+        """Pairs (p ∈ P, q ∈ Q) in decreasing ratio d(p,q)/d(xy_p,xy_q) with their targets."""
+        a, b = sorted((int(p_class), int(q_class)))
+        key = ("pair", a, b)
+        plan = self._cache.get(key)
+        if plan is None:
+            ia = np.nonzero(self.labels == a)[0]
+            ib = np.nonzero(self.labels == b)[0]
+            df = np.linalg.norm(self.vectors[ia][:, None, :] - self.vectors[ib][None, :, :],
+                                axis=2)
+            dxy = np.linalg.norm(self.xy[ia][:, None, :] - self.xy[ib][None, :, :], axis=2)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio = df / dxy
+            # zero spatial distance: infinite ratio; among those, larger d(p, q) first
+            zero = dxy <= 1e-12
+            ratio = ratio.ravel()
+            key_main = np.where(zero.ravel(), np.inf, ratio)
+            order = np.lexsort((-df.ravel(), -key_main))
+            ra, rb = np.unravel_index(order, df.shape)
+            ip, iq = ia[ra], ib[rb]
+            mid = 0.5 * (self.xy[ip] + self.xy[iq])
+            # step (iv): nearest contour location of the stored P / Q study images
+            cand = []
+            for c in (a, b):
+                cont = self.contours[c]
+                tree = self._cache.get(("ctree", c))
+                if tree is None:
+                    tree = cKDTree(cont)
+                    self._cache[("ctree", c)] = tree
+                dist, idx = tree.query(mid)
+                cand.append((dist, cont[idx]))
+            target = np.where((cand[0][0] <= cand[1][0])[:, None], cand[0][1], cand[1][1])
+            plan = PairPlan(ip=ip, iq=iq, ratio=key_main[order], target=target)
+            self._cache[key] = plan
+        return plan
+
+
+@dataclass(frozen=True)
+class PairPlan:
+    """Steps (ii)–(iv) for one class pair: stored-vector indices, ratios, target locations."""
+
+    ip: np.ndarray
+    iq: np.ndarray
+    ratio: np.ndarray
+    target: np.ndarray
+
+
+def _check_labels(labels, n: int, name: str) -> np.ndarray:
+    lab = np.asarray(labels)
+    if lab.shape != (n,) or lab.dtype.kind not in "iu":
+        raise InputError(f"{name}: expected {n} integer class labels, got {lab.shape} "
+                         f"{lab.dtype}")
+    if n and lab.min() < 0:
+        raise InputError(f"{name}: class labels must be >= 0, got {lab.min()}")
+    return lab.astype(np.int64)
+
+
+def store(study: Sequence[ImageFeatures], labels: Sequence[int], s: int,
+          rng: np.random.Generator | int | None = 0, picks: Sequence[np.ndarray] | None = None,
+          params: NimParams = NimParams()) -> NimMemory:
+    """The storage process: ``s`` random contour fixations per study image, PCA, labels, gists.
+
+    Args:
+        study: one :class:`ImageFeatures` per study image.
+        labels: class of each study image (0..n-1; at least 2 distinct classes).
+        s: number of stored fixations per study image.
+        rng: seed or generator for the fixation choice (ignored when ``picks`` is given).
+        picks: optional candidate-index order per study image; the first ``s`` are stored
+            (lets a sweep nest s = 10 ⊂ 20 ⊂ ...).
+    Raises InputError when ``s`` exceeds the contour locations of a study image (the message
+    names it), when fewer than 2 classes are given, or on mismatched inputs.
+    """
+    n_img = len(study)
+    lab = _check_labels(labels, n_img, "labels")
+    if n_img == 0:
+        raise InputError("study: no study images given")
+    classes = np.unique(lab)
+    if classes.size < 2:
+        raise InputError(f"labels: only class {classes.tolist()} given; classification needs at "
+                         "least 2 classes")
+    n_classes = int(lab.max()) + 1
+    missing = sorted(set(range(n_classes)) - set(classes.tolist()))
+    if missing:
+        raise InputError(f"labels: classes {missing} have no study image (labels must cover "
+                         f"0..{n_classes - 1})")
+    if not isinstance(s, (int, np.integer)) or s < 1:
+        raise InputError(f"s: expected a positive number of storage fixations, got {s!r}")
+    if isinstance(rng, (int, np.integer)) or rng is None:
+        rng = np.random.default_rng(rng)
+    if picks is not None and len(picks) != n_img:
+        raise InputError(f"picks: expected one index array per study image ({n_img}), "
+                         f"got {len(picks)}")
+    raws, xys, labs = [], [], []
+    for i, f in enumerate(study):
+        if len(f) < s:
+            raise InputError(f"s={s}: study image {i} (class {lab[i]}) has only {len(f)} contour "
+                             f"locations; choose s <= {len(f)}")
+        sel = (np.asarray(picks[i])[:s] if picks is not None
+               else rng.choice(len(f), size=s, replace=False))
+        if sel.shape != (s,) or sel.min() < 0 or sel.max() >= len(f):
+            raise InputError(f"picks[{i}]: expected >= {s} candidate indices in 0..{len(f) - 1}")
+        raws.append(f.raw[sel])
+        xys.append(f.xy[sel])
+        labs.append(np.full(s, lab[i]))
+    raw = np.concatenate(raws).astype(np.float64)
+    xy = np.concatenate(xys)
+    labels_all = np.concatenate(labs)
+    order = np.argsort(labels_all, kind="stable")
+    raw, xy, labels_all = raw[order], xy[order], labels_all[order]
+    mean, comps = _fit_pca(raw, params.pca_dim)
+    vectors = (raw - mean) @ comps.T
+    # Bayes kernel width: median within-class nearest-neighbour distance of the stored vectors
+    nn = []
+    for c in range(n_classes):
+        v = vectors[labels_all == c]
+        if v.shape[0] > 1:
+            d, _ = cKDTree(v).query(v, k=2)
+            nn.append(d[:, 1])
+    nn_all = np.concatenate(nn) if nn else np.zeros(0)
+    pos = nn_all[nn_all > 0]
+    sigma = float(np.median(pos)) if pos.size else 1.0
+    gist_raw = np.stack([np.asarray(f.gist, dtype=np.float64) for f in study])
+    gmean, gcomps = _fit_pca(gist_raw, params.gist_pca_dim)
+    contours = []
+    for c in range(n_classes):
+        pts = np.concatenate([study[i].xy for i in range(n_img) if lab[i] == c])
+        contours.append(pts)
+    return NimMemory(vectors=vectors, labels=labels_all, xy=xy, pca_mean=mean,
+                     pca_components=comps, gists=(gist_raw - gmean) @ gcomps.T,
+                     gist_labels=lab.copy(), gist_mean=gmean, gist_components=gcomps,
+                     contours=tuple(contours), n_classes=n_classes, sigma=sigma,
+                     rule=params.rule)
+
+
+class NimSession:
+    """Classification of one test image, one fixation per :meth:`step` (§2.2 / §5.2).
+
+    ``beliefs`` are the histogram bins (``rule="histogram"``) or log-posteriors (``"bayes"``).
+    ``priority`` (a random permutation score per class, from ``rng``) breaks ties.
+    """
+
+    def __init__(self, memory: NimMemory, test: ImageFeatures, top_down: bool,
+                 rng: np.random.Generator | int | None = 0, bu_order: np.ndarray | None = None):
+        if len(test) == 0:
+            raise InputError("test image: no contour locations (Canny found no edges); cannot "
+                             "fixate along contours")
+        if test.raw.shape[1] != memory.pca_mean.shape[0]:
+            raise InputError(f"test features: {test.raw.shape[1]} columns, the memory expects "
+                             f"{memory.pca_mean.shape[0]} (same FeatureParams needed)")
+        if isinstance(rng, (int, np.integer)) or rng is None:
+            rng = np.random.default_rng(rng)
+        self.memory = memory
+        self.test = test
+        self.top_down = bool(top_down)
+        self.rng = rng
+        n = memory.n_classes
+        self.priority = rng.permutation(n).astype(np.float64)
+        self.visited = np.zeros(len(test), bool)
+        self.fixations: list[int] = []
+        self.pairs: list[tuple[int, int] | None] = []   # stored (p, q) behind each TD fixation
+        self._bu_order = (np.asarray(bu_order) if bu_order is not None
+                          else rng.permutation(len(test)))
+        self._cursor: dict = {}
+        self._mapped: dict = {}
+        self._tree = None
+        self.beliefs = np.zeros(n)
+        self.gist_classes = None
+        if self.top_down:
+            two = memory.gist_nearest_two(test.gist)
+            self.gist_classes = two
+            if memory.rule == "bayes":
+                counts = np.bincount(two, minlength=n).astype(np.float64)
+                self.beliefs = np.log((1.0 + counts) / (n + counts.sum()))
+            else:
+                np.add.at(self.beliefs, two, 1.0)
+
+    # -- helpers -----------------------------------------------------------------------------
+    def _ranked(self) -> np.ndarray:
+        return np.lexsort((-self.priority, -self.beliefs))
+
+    @property
+    def decision(self) -> int:
+        """The class with the largest bin / posterior (ties by the random class priority)."""
+        return int(self._ranked()[0])
+
+    @property
+    def probabilities(self) -> np.ndarray:
+        """Beliefs normalised to a distribution over the classes."""
+        if self.memory.rule == "bayes":
+            z = self.beliefs - self.beliefs.max()
+            p = np.exp(z)
+            return p / p.sum()
+        tot = self.beliefs.sum()
+        n = self.memory.n_classes
+        return self.beliefs / tot if tot > 0 else np.full(n, 1.0 / n)
+
+    def _random_unvisited(self) -> int:
+        free = np.nonzero(~self.visited)[0]
+        return int(free[self.rng.integers(free.size)])
+
+    def next_top_down(self) -> int:
+        """Steps (i)–(v) of §5.2: the next fixation (index into the test contour locations)."""
+        if self._tree is None:
+            self._tree = cKDTree(self.test.xy)
+        ranked = self._ranked()
+        p_cls, q_cls = int(ranked[0]), int(ranked[1])                   # (i)
+        plan = self.memory.pair_plan(p_cls, q_cls)                       # (ii), (iii), (iv)
+        key = (min(p_cls, q_cls), max(p_cls, q_cls))
+        pos = self._cursor.get(key, 0)
+        mapped = self._mapped.get(key, np.zeros(0, np.intp))
+        n_pairs = plan.ip.size
+        while pos < n_pairs:
+            if pos >= mapped.size:                                       # (v): map lazily
+                end = min(n_pairs, max(64, 2 * mapped.size))
+                _, idx = self._tree.query(plan.target[mapped.size:end])
+                mapped = np.concatenate([mapped, np.asarray(idx, np.intp)])
+                self._mapped[key] = mapped
+            chunk = mapped[pos:]
+            free = np.nonzero(~self.visited[chunk])[0]
+            if free.size:
+                pos += int(free[0])
+                self._cursor[key] = pos      # every earlier entry leads to a visited location
+                self.pairs.append((int(plan.ip[pos]), int(plan.iq[pos])))
+                return int(mapped[pos])
+            pos = mapped.size
+        self._cursor[key] = pos
+        self.pairs.append(None)
+        return self._random_unvisited()                                 # random fallback
+
+    def next_bottom_up(self) -> int:
+        """NIM-CLASS: the next random (unvisited) contour location."""
+        k = len(self.fixations)
+        if k < self._bu_order.size and not self.visited[self._bu_order[k]]:
+            return int(self._bu_order[k])
+        return self._random_unvisited()
+
+    def step(self) -> int:
+        """Fixate once: choose the location, vote with its nearest stored vector; its index."""
+        if self.visited.all():
+            raise InputError(f"t: all {len(self.test)} contour locations of the test image were "
+                             "fixated; no location is left")
+        idx = self.next_top_down() if self.top_down else self.next_bottom_up()
+        self.visited[idx] = True
+        self.fixations.append(idx)
+        x = self.memory.project(self.test.raw[idx])[0]
+        if self.memory.rule == "bayes":
+            self.beliefs = self.beliefs + self.memory.class_log_likelihood(x)
+        else:
+            self.beliefs[self.memory.nearest_label(x)] += 1.0
+        return idx
+
+    def run(self, t: int) -> np.ndarray:
+        """Make ``t`` fixations; returns the (t,) decisions after each fixation."""
+        check_t(t, len(self.test))
+        out = np.empty(t, np.int64)
+        for k in range(t):
+            self.step()
+            out[k] = self.decision
+        return out
+
+    @property
+    def fixation_xy(self) -> np.ndarray:
+        return self.test.xy[np.asarray(self.fixations, np.intp)]
+
+
+def check_t(t: int, n_locations: int) -> None:
+    if not isinstance(t, (int, np.integer)) or t < 1:
+        raise InputError(f"t: expected a positive number of test fixations, got {t!r}")
+    if t > n_locations:
+        raise InputError(f"t={t}: the test image has only {n_locations} contour locations; "
+                         f"choose t <= {n_locations}")
+
+
+@dataclass(frozen=True)
+class Classification:
+    label: int
+    beliefs: np.ndarray          # final bins / log-posteriors
+    fixations_xy: np.ndarray     # (t, 2)
+    decisions: np.ndarray        # (t,) decision after each fixation
+
+
+def classify(memory: NimMemory, test: ImageFeatures, t: int, top_down: bool = False,
+             rng: np.random.Generator | int | None = 0) -> Classification:
+    """Classify one test image from ``t`` fixations (NIM-CLASS, or NIM-CLASS^TD if top_down)."""
+    sess = NimSession(memory, test, top_down, rng)
+    dec = sess.run(t)
+    return Classification(label=int(dec[-1]), beliefs=sess.beliefs.copy(),
+                          fixations_xy=sess.fixation_xy, decisions=dec)
+
+
+def evaluate(study: Sequence[ImageFeatures], study_labels: Sequence[int],
+             test: Sequence[ImageFeatures], test_labels: Sequence[int],
+             s_values: Sequence[int], t_max: int, top_down: bool, seed: int = 0,
+             repeat: int = 0, params: NimParams = NimParams(), progress=None) -> np.ndarray:
+    """The s × t experiment of §3.3: (len(s_values), n_test, t_max) bool, correct or not.
+
+    Features are computed by the caller once per image; the stored fixations are nested over s
+    (the first s of one random order per study image) and NIM-CLASS's test fixations are the
+    first t of one random order per test image, so one pass per s gives every t. NIM-CLASS^TD
+    makes t_max saccades per (s, test image) and reads the decision after each.
+    """
+    tl = _check_labels(test_labels, len(test), "test_labels")
+    s_values = [int(s) for s in s_values]
+    ss = np.random.SeedSequence([int(seed), int(repeat)])
+    seeds = ss.generate_state(len(study) + len(test) * (len(s_values) + 1))
+    picks = [np.random.default_rng(int(seeds[i])).permutation(len(f))
+             for i, f in enumerate(study)]
+    out = np.zeros((len(s_values), len(test), t_max), bool)
+    for j, f in enumerate(test):
+        check_t(t_max, len(f))
+    for si, s in enumerate(s_values):
+        mem = store(study, study_labels, s, picks=picks, params=params)
+        for j, f in enumerate(test):
+            bu_rng = np.random.default_rng(int(seeds[len(study) + j]))
+            bu_order = bu_rng.permutation(len(f))
+            rng = np.random.default_rng(int(seeds[len(study) + len(test) * (si + 1) + j]))
+            sess = NimSession(mem, f, top_down, rng, bu_order=bu_order)
+            out[si, j] = sess.run(t_max) == tl[j]
+            if progress is not None:
+                progress.update(1)
+    return out
