@@ -1,0 +1,326 @@
+"""2D multi-modal primitives π = (x, θ, ω, c, f, ρ) of one colour image (paper E §2.1, Eq. 1).
+
+The *early cognitive vision* front end of paper E (Krüger et al.) describes an image by sparse,
+local, multi-modal contour descriptors ("primitives"). This module extracts them:
+
+1. **Quadrature filter (monogenic signal).** The intensity image is band-pass filtered with a
+   radial log-Gabor filter ``G(q) = exp(-log²(q/q0) / (2 log² σ))``, ``q0 = 1/λ``; the even
+   response ``e`` is the band-passed image and the two odd responses ``(r1, r2)`` are its Riesz
+   transform (frequency response ``-i q_u/|q|``, ``-i q_v/|q|``), all via one FFT. Local energy
+   ``A = sqrt(e² + r1² + r2²)``, normalised so that a unit intensity step gives ``A = 1``.
+2. **Orientation θ** of the edge tangent from the orientation tensor of the odd responses
+   (Gaussian-averaged ``r rᵀ``; stable on lines where ``r`` vanishes at the centre), and the
+   **phase** ``ω = atan2(r·n, e)`` with n = (-sin θ, cos θ): ω ≈ 0 bright line, |ω| ≈ π dark
+   line, ω ≈ +π/2 step brighter on the *right* (x + d·n) side, ω ≈ -π/2 brighter on the left.
+3. **Localisation.** Non-maximum suppression of ``A`` across the edge (along n), a contrast
+   threshold, then a **winner-take-all** in decreasing energy that keeps a candidate only if no
+   kept primitive lies within ``patch_size`` pixels — the generative patches do not overlap
+   (paper E §2.1: "the sparseness is assured using a classical winner-take-all operation").
+   The kept positions are refined to sub-pixel precision by a parabola through ``A`` at
+   ``x - n, x, x + n``.
+4. **Colour** sampled (bilinear) on the left ``x - d·n`` and right ``x + d·n`` of the edge
+   (slightly smoothed image) and in the middle ``x`` (raw image, so thin lines keep theirs); **optic flow** f by pyramidal Lucas–Kanade from the
+   previous frame (``cv2.calcOpticalFlowPyrLK``), tracked backwards from the current positions;
+   **patch size** ρ.
+
+Pure numpy/scipy/OpenCV; no pydrake.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+import scipy.fft as sfft
+
+from oac_drake.errors import InputError
+from oac_drake.perception.types import Primitives2D
+
+__all__ = ["Primitive2DParams", "MonogenicResponse", "monogenic", "extract_primitives_2d",
+           "as_rgb_float", "bilinear"]
+
+
+@dataclass(frozen=True)
+class Primitive2DParams:
+    """Parameters of :func:`extract_primitives_2d` (pixels unless stated).
+
+    Attributes:
+        wavelength: centre wavelength λ of the log-Gabor band-pass (one scale).
+        bandwidth_sigma: σ of the log-Gabor (0.55 ≈ two octaves).
+        patch_size: ρ, diameter of a primitive's patch; kept primitives are ≥ ρ apart.
+        min_contrast: energy threshold as an intensity step in [0, 1] (unit step → energy 1).
+        color_offset: distance d of the left/right colour samples from the edge (None: 0.6 ρ).
+        border: primitives closer than this to the image border are dropped (None: ρ).
+        tensor_sigma: σ of the Gaussian averaging the orientation tensor (None: λ/3).
+        max_primitives: keep at most this many (strongest first); None for no limit.
+        flow_window: Lucas–Kanade window (pixels, odd), flow_levels: pyramid levels.
+    """
+
+    wavelength: float = 6.0
+    bandwidth_sigma: float = 0.55
+    patch_size: float = 7.0
+    min_contrast: float = 0.04
+    color_offset: float | None = None
+    border: float | None = None
+    tensor_sigma: float | None = None
+    max_primitives: int | None = None
+    flow_window: int = 21
+    flow_levels: int = 3
+
+    def validate(self) -> None:
+        checks = {
+            "wavelength": self.wavelength >= 2.0,
+            "bandwidth_sigma": 0.0 < self.bandwidth_sigma < 1.0,
+            "patch_size": self.patch_size >= 1.0,
+            "min_contrast": self.min_contrast > 0.0,
+            "flow_window": self.flow_window >= 3,
+            "flow_levels": self.flow_levels >= 0,
+        }
+        for name, ok in checks.items():
+            if not ok or not np.all(np.isfinite(float(getattr(self, name)))):
+                raise InputError(f"Primitive2DParams.{name}: invalid value {getattr(self, name)!r}")
+
+    @property
+    def d_color(self) -> float:
+        return 0.6 * self.patch_size if self.color_offset is None else float(self.color_offset)
+
+    @property
+    def border_px(self) -> float:
+        return self.patch_size if self.border is None else float(self.border)
+
+
+@dataclass(frozen=True)
+class MonogenicResponse:
+    """Dense quadrature-filter output of one image (float32 arrays of the image size)."""
+
+    energy: np.ndarray      # A, normalised: unit step -> 1
+    even: np.ndarray        # e
+    odd_u: np.ndarray       # r1 (along +u)
+    odd_v: np.ndarray       # r2 (along +v)
+    normal_angle: np.ndarray  # angle of the edge normal from +u, from the orientation tensor
+
+
+def as_rgb_float(image, name: str = "image") -> np.ndarray:
+    """Validate an (H, W, 3|4) uint8 (or float in [0, 1]) image and return float32 RGB in [0, 1]."""
+    a = np.asarray(image)
+    if a.ndim != 3 or a.shape[2] not in (3, 4):
+        raise InputError(f"{name}: expected an (H, W, 3) RGB image, got shape {a.shape}")
+    if a.shape[0] < 16 or a.shape[1] < 16:
+        raise InputError(f"{name}: image {a.shape[1]}x{a.shape[0]} is too small (need >= 16x16)")
+    a = a[:, :, :3]
+    if a.dtype == np.uint8:
+        return a.astype(np.float32) * np.float32(1.0 / 255.0)
+    if np.issubdtype(a.dtype, np.floating):
+        if not np.all(np.isfinite(a)):
+            raise InputError(f"{name}: float image contains NaN/inf")
+        if a.min() < -1e-6 or a.max() > 1.0 + 1e-6:
+            raise InputError(f"{name}: float image must be in [0, 1], got [{a.min()}, {a.max()}]")
+        return a.astype(np.float32)
+    raise InputError(f"{name}: expected dtype uint8 (or float in [0, 1]), got {a.dtype}")
+
+
+def _gray(rgb: np.ndarray) -> np.ndarray:
+    return (rgb @ np.array([0.299, 0.587, 0.114], np.float32)).astype(np.float32)
+
+
+@lru_cache(maxsize=16)
+def _filters(shape: tuple[int, int], wavelength: float, sigma: float):
+    """Frequency responses (rfft2 layout) of the even log-Gabor and the two Riesz-odd filters."""
+    h, w = shape
+    fu = sfft.rfftfreq(w)[None, :]
+    fv = sfft.fftfreq(h)[:, None]
+    q = np.sqrt(fu * fu + fv * fv)
+    q[0, 0] = 1.0
+    lg = np.exp(-(np.log(q * wavelength) ** 2) / (2.0 * np.log(sigma) ** 2))
+    lg[0, 0] = 0.0
+    ru = -1j * fu / q
+    rv = -1j * fv / q
+    return lg.astype(np.float32), (lg * ru).astype(np.complex64), (lg * rv).astype(np.complex64)
+
+
+@lru_cache(maxsize=16)
+def _step_gain(wavelength: float, sigma: float) -> float:
+    """Energy of the filter at a unit step (used to normalise the energy to contrast units)."""
+    n = 256
+    img = np.zeros((64, n), np.float32)
+    img[:, n // 2:] = 1.0
+    e, r1, r2 = _raw_monogenic(img, wavelength, sigma, pad=int(4 * wavelength))
+    a = np.sqrt(e * e + r1 * r1 + r2 * r2)
+    return float(a[32, n // 2 - 8: n // 2 + 8].max())
+
+
+def _raw_monogenic(gray: np.ndarray, wavelength: float, sigma: float, pad: int):
+    h, w = gray.shape
+    padded = cv2.copyMakeBorder(gray, pad, pad, pad, pad, cv2.BORDER_REFLECT_101)
+    ph, pw = sfft.next_fast_len(padded.shape[0], real=True), sfft.next_fast_len(padded.shape[1],
+                                                                                real=True)
+    padded = cv2.copyMakeBorder(padded, 0, ph - padded.shape[0], 0, pw - padded.shape[1],
+                                cv2.BORDER_REFLECT_101)
+    lg, lru, lrv = _filters((ph, pw), float(wavelength), float(sigma))
+    F = sfft.rfft2(padded, workers=2)
+    e = sfft.irfft2(F * lg, s=(ph, pw), workers=2)
+    r1 = sfft.irfft2(F * lru, s=(ph, pw), workers=2)
+    r2 = sfft.irfft2(F * lrv, s=(ph, pw), workers=2)
+    sl = (slice(pad, pad + h), slice(pad, pad + w))
+    return (e[sl].astype(np.float32), r1[sl].astype(np.float32), r2[sl].astype(np.float32))
+
+
+def monogenic(gray: np.ndarray, params: Primitive2DParams | None = None) -> MonogenicResponse:
+    """Monogenic signal (log-Gabor + Riesz) of a float intensity image in [0, 1]."""
+    p = params or Primitive2DParams()
+    g = np.ascontiguousarray(gray, np.float32)
+    pad = int(np.ceil(2 * p.wavelength))
+    e, r1, r2 = _raw_monogenic(g, p.wavelength, p.bandwidth_sigma, pad)
+    gain = _step_gain(p.wavelength, p.bandwidth_sigma)
+    e, r1, r2 = e / gain, r1 / gain, r2 / gain
+    energy = np.sqrt(e * e + r1 * r1 + r2 * r2)
+    s = p.tensor_sigma if p.tensor_sigma is not None else p.wavelength / 3.0
+    txx = cv2.GaussianBlur(r1 * r1, (0, 0), s)
+    txy = cv2.GaussianBlur(r1 * r2, (0, 0), s)
+    tyy = cv2.GaussianBlur(r2 * r2, (0, 0), s)
+    normal = 0.5 * np.arctan2(2.0 * txy, txx - tyy)
+    return MonogenicResponse(energy, e, r1, r2, normal.astype(np.float32))
+
+
+def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bilinear samples of a (H, W) or (H, W, C) array at float pixel coords (clamped to the image)."""
+    h, w = img.shape[:2]
+    u = np.clip(u, 0.0, w - 1.000001)
+    v = np.clip(v, 0.0, h - 1.000001)
+    u0 = np.floor(u).astype(np.intp)
+    v0 = np.floor(v).astype(np.intp)
+    du = (u - u0).astype(np.float32)
+    dv = (v - v0).astype(np.float32)
+    if img.ndim == 3:
+        du = du[:, None]
+        dv = dv[:, None]
+    a = img[v0, u0]
+    b = img[v0, u0 + 1]
+    c = img[v0 + 1, u0]
+    d = img[v0 + 1, u0 + 1]
+    return (a * (1 - du) + b * du) * (1 - dv) + (c * (1 - du) + d * du) * dv
+
+
+def _winner_take_all(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int],
+                     radius: float) -> np.ndarray:
+    """Greedy non-overlap selection over candidates sorted by decreasing energy.
+
+    Returns the indices of the kept candidates. A kept candidate blocks a disc of the given
+    radius in an occupancy bitmap; later (weaker) candidates inside a blocked disc are dropped.
+    The check is a bytearray look-up per candidate, the marking one numpy slice per kept one.
+    """
+    h, w = shape
+    r = int(np.ceil(radius)) - 1
+    r = max(r, 0)
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    disc = ((yy * yy + xx * xx) < radius * radius).astype(np.uint8)
+    buf = bytearray(h * w)
+    occ = np.frombuffer(buf, dtype=np.uint8).reshape(h, w)
+    flat = (rows * w + cols).tolist()
+    rl = rows.tolist()
+    cl = cols.tolist()
+    keep = []
+    for k, f in enumerate(flat):
+        if buf[f]:
+            continue
+        keep.append(k)
+        y, x = rl[k], cl[k]
+        y0, y1 = max(y - r, 0), min(y + r + 1, h)
+        x0, x1 = max(x - r, 0), min(x + r + 1, w)
+        occ[y0:y1, x0:x1] |= disc[y0 - y + r:y1 - y + r, x0 - x + r:x1 - x + r]
+    return np.asarray(keep, dtype=np.intp)
+
+
+def _flow(prev_rgb: np.ndarray, rgb: np.ndarray, x: np.ndarray, p: Primitive2DParams) -> np.ndarray:
+    """Optic flow (pixels/frame, previous → current) at positions x of the current image."""
+    if len(x) == 0:
+        return np.zeros((0, 2))
+    g1 = np.clip(_gray(rgb) * 255.0, 0, 255).astype(np.uint8)
+    g0 = np.clip(_gray(prev_rgb) * 255.0, 0, 255).astype(np.uint8)
+    pts = x.astype(np.float32).reshape(-1, 1, 2)
+    win = int(p.flow_window) | 1
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+    back, status, _ = cv2.calcOpticalFlowPyrLK(g1, g0, pts, None, winSize=(win, win),
+                                               maxLevel=int(p.flow_levels), criteria=crit,
+                                               minEigThreshold=1e-4)
+    flow = (pts - back).reshape(-1, 2).astype(float)
+    ok = (status.reshape(-1) == 1) & np.all(np.isfinite(flow), axis=1)
+    flow[~ok] = 0.0
+    return flow
+
+
+def extract_primitives_2d(image_rgb, previous_rgb=None,
+                          params: Primitive2DParams | None = None) -> Primitives2D:
+    """Extract sparse 2D multi-modal primitives π = (x, θ, ω, c, f, ρ) (paper E §2.1, Eq. 1).
+
+    Args:
+        image_rgb: (H, W, 3) uint8 colour image (RGBA accepted, alpha ignored).
+        previous_rgb: optional previous frame of the same size; gives the optic flow f.
+        params: :class:`Primitive2DParams`.
+
+    Returns:
+        :class:`Primitives2D`, strongest first. A uniform image gives an empty set.
+    """
+    p = params or Primitive2DParams()
+    p.validate()
+    rgb = as_rgb_float(image_rgb, "image_rgb")
+    prev = None
+    if previous_rgb is not None:
+        prev = as_rgb_float(previous_rgb, "previous_rgb")
+        if prev.shape != rgb.shape:
+            raise InputError(f"previous_rgb: shape {prev.shape} differs from image_rgb {rgb.shape}")
+    h, w = rgb.shape[:2]
+    gray = _gray(rgb)
+    m = monogenic(gray, p)
+    A = m.energy
+    b = int(np.ceil(p.border_px))
+    cand = A >= p.min_contrast
+    cand[:b, :] = False
+    cand[h - b:, :] = False
+    cand[:, :b] = False
+    cand[:, w - b:] = False
+    rows, cols = np.nonzero(cand)
+    if rows.size == 0:
+        return Primitives2D.empty()
+    phi = m.normal_angle[rows, cols].astype(float)
+    nu, nv = np.cos(phi), np.sin(phi)
+    a0 = A[rows, cols]
+    am = bilinear(A, cols - nu, rows - nv)
+    ap = bilinear(A, cols + nu, rows + nv)
+    ridge = (a0 >= am) & (a0 > ap)
+    rows, cols, phi, nu, nv, a0, am, ap = (t[ridge] for t in (rows, cols, phi, nu, nv, a0, am, ap))
+    if rows.size == 0:
+        return Primitives2D.empty()
+    order = np.argsort(-a0, kind="stable")
+    rows, cols, phi, nu, nv, a0, am, ap = (t[order] for t in (rows, cols, phi, nu, nv, a0, am, ap))
+    keep = _winner_take_all(rows, cols, (h, w), p.patch_size)
+    if p.max_primitives is not None:
+        keep = keep[: int(p.max_primitives)]
+    rows, cols, phi, nu, nv, a0, am, ap = (t[keep] for t in (rows, cols, phi, nu, nv, a0, am, ap))
+    # sub-pixel refinement across the edge: vertex of the parabola through (am, a0, ap)
+    denom = am - 2.0 * a0 + ap
+    with np.errstate(divide="ignore", invalid="ignore"):
+        off = np.where(denom < -1e-12, 0.5 * (am - ap) / denom, 0.0)
+    off = np.clip(off, -0.5, 0.5)
+    u = cols + off * nu
+    v = rows + off * nv
+    # tangent angle in [0, pi) and the normal n = (-sin θ, cos θ) the conventions use
+    theta = np.mod(phi + 0.5 * np.pi, np.pi)
+    n_u, n_v = -np.sin(theta), np.cos(theta)
+    e = bilinear(m.even, u, v).astype(float)
+    o = (bilinear(m.odd_u, u, v) * n_u + bilinear(m.odd_v, u, v) * n_v).astype(float)
+    # Riesz response of a step brighter on +n is negative along n with this sign convention
+    phase = np.arctan2(-o, e)
+    energy = bilinear(A, u, v).astype(float)
+    smooth = cv2.GaussianBlur(rgb, (0, 0), 1.0)
+    d = p.d_color
+    color = np.stack([bilinear(smooth, u - d * n_u, v - d * n_v),
+                      bilinear(rgb, u, v),
+                      bilinear(smooth, u + d * n_u, v + d * n_v)], axis=1).astype(float)
+    color = np.clip(color, 0.0, 1.0)
+    x = np.stack([u, v], axis=1)
+    flow = _flow(prev, rgb, x, p) if prev is not None else np.zeros_like(x)
+    size = np.full(len(x), float(p.patch_size))
+    return Primitives2D(x, theta, phase, color, flow, size, energy)

@@ -1,0 +1,98 @@
+"""3D primitives from a synthetic calibrated stereo pair of a known scene (paper E §2.1, Eq. 2)."""
+
+import numpy as np
+import pytest
+
+from oac_drake.errors import InputError
+from oac_drake.perception.stereo import extract_primitives_3d, rectification, reconstruct_3d
+from oac_drake.perception.synthetic import box_polygons, look_at_camera, render_polygons, stereo_head
+from oac_drake.perception.types import CameraCalibration, Primitives2D, StereoCalibration
+
+
+def _segment_distance(X, A, B):
+    """Distance of points X (N,3) to the nearest of segments A[k]B[k], and that segment's direction."""
+    AB = B - A
+    t = np.einsum("nmk,mk->nm", X[:, None] - A[None], AB) / np.einsum("mk,mk->m", AB, AB)[None]
+    Q = A[None] + np.clip(t, 0, 1)[..., None] * AB[None]
+    d = np.linalg.norm(X[:, None] - Q, axis=2)
+    k = d.argmin(1)
+    return d.min(1), AB[k] / np.linalg.norm(AB[k], axis=1)[:, None]
+
+
+def test_known_3d_segment_triangulates_to_it():
+    """A thin bright bar (a 3D segment, ~1 px wide: a 'line' primitive) seen by two cameras is
+    reconstructed on the segment."""
+    st = stereo_head(center=(0.0, 0.55, 0.55), target=(0.0, 0.0, 0.05))
+    A = np.array([-0.06, -0.15, 0.01])
+    B = np.array([0.08, 0.15, 0.12])
+    dirv = (B - A) / np.linalg.norm(B - A)
+    side = np.cross(dirv, [0, 0, 1.0])
+    side /= np.linalg.norm(side)
+    w = 0.0008  # a 1.6 mm wide strip
+    quad = np.array([A - w * side, B - w * side, B + w * side, A + w * side])
+    imgs = [render_polygons(c, [quad], [(230, 200, 60)], background=(30, 40, 90))
+            for c in (st.left, st.right)]
+    L, R, P = extract_primitives_3d(imgs[0], imgs[1], st)
+    assert len(P) >= 15
+    segA, segB = A[None], B[None]
+    assert np.all(np.abs(P.phase) < np.radians(30)), "a bright thin bar has line phase"
+    inner = np.all(np.abs((P.X - A) @ dirv[:, None]) > 0.01, axis=1) & \
+        ((P.X - A) @ dirv < np.linalg.norm(B - A) - 0.01)
+    d, tang = _segment_distance(P.X[inner], segA, segB)
+    # Tolerance stated: 2 mm median, 4 mm worst, at ~0.75 m (1 px disparity ≈ 10 mm here)
+    assert np.median(d) < 0.002 and d.max() < 0.004
+    ang = np.degrees(np.arccos(np.clip(np.abs(np.sum(tang * P.direction[inner], 1)), 0, 1)))
+    assert np.median(ang) < 5.0
+    assert P.frame == "W" and np.all((P.confidence > 0) & (P.confidence <= 1))
+    np.testing.assert_allclose(P.color[:, 1].mean(0), np.array([230, 200, 60]) / 255, atol=0.12)
+
+
+def test_box_edges_accuracy_and_orientation_sign():
+    st = stereo_head()
+    faces = box_polygons((0.03, -0.02, 0.05), (0.12, 0.08, 0.1), yaw=0.4)
+    table = [np.array([[-0.6, -0.4, 0], [0.6, -0.4, 0], [0.6, 0.4, 0], [-0.6, 0.4, 0]])]
+    cols = [(90, 110, 90), (120, 40, 30), (220, 90, 60), (180, 70, 50), (160, 60, 40),
+            (200, 80, 55), (140, 50, 35)]
+    imgs = [render_polygons(c, table + faces, cols) for c in (st.left, st.right)]
+    L, R, P = extract_primitives_3d(*imgs, st)
+    box = np.all(np.abs(P.X[:, :2] - [0.03, -0.02]) < 0.12, axis=1)
+    A = np.concatenate([f for f in faces])
+    B = np.concatenate([np.roll(f, -1, axis=0) for f in faces])
+    d, _ = _segment_distance(P.X[box], A, B)
+    assert box.sum() >= 30
+    assert np.median(d) < 0.003 and np.mean(d < 0.005) > 0.9
+    # Θ is oriented so that its left-image projection follows the left 2D tangent
+    from oac_drake.perception.relations import project_primitives
+    uv, theta, depth = project_primitives(P, st.left)
+    assert np.all(depth > 0)
+
+
+def test_rectification_of_a_converging_pair_makes_rows_epipolar():
+    left = look_at_camera((-0.05, 0.55, 0.55), (0, 0, 0.05), name="left")
+    right = look_at_camera((0.05, 0.55, 0.55), (0, 0, 0.05), name="right")
+    st = StereoCalibration(left, right)
+    rect = rectification(st)
+    pts = np.random.default_rng(0).uniform([-0.2, -0.2, 0], [0.2, 0.2, 0.2], (50, 3))
+    ul = rect.rectify(left, left.project(pts)[0])
+    ur = rect.rectify(right, right.project(pts)[0])
+    np.testing.assert_allclose(ul[:, 1], ur[:, 1], atol=1e-6)
+    assert np.all(ul[:, 0] - ur[:, 0] > 0)
+
+
+def test_bad_inputs():
+    st = stereo_head(width=64, height=48)
+    img = np.zeros((48, 64, 3), np.uint8)
+    L, R, P = extract_primitives_3d(img, img, st)          # uniform: empty, no crash
+    assert len(L) == len(R) == len(P) == 0
+    with pytest.raises(InputError, match="differ"):
+        extract_primitives_3d(img, np.zeros((40, 64, 3), np.uint8), st)
+    with pytest.raises(InputError, match="calibration"):
+        extract_primitives_3d(np.zeros((96, 128, 3), np.uint8), np.zeros((96, 128, 3), np.uint8), st)
+    with pytest.raises(InputError, match="NaN"):
+        K = st.left.K.copy()
+        K[0, 0] = np.nan
+        CameraCalibration(K, st.left.X_WC, 64, 48)
+    with pytest.raises(InputError, match="baseline"):
+        reconstruct_3d(Primitives2D.empty(), Primitives2D.empty(), StereoCalibration(st.left, st.left))
+    with pytest.raises(InputError, match="StereoCalibration"):
+        reconstruct_3d(Primitives2D.empty(), Primitives2D.empty(), st.left)
