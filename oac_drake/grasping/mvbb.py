@@ -1,0 +1,500 @@
+"""Minimum-volume bounding box (MVBB) of a 3D point set.
+
+Paper C (Huebner, Sommerfeld, Ruthotto, Kragic, "Minimum Volume Bounding Box Decomposition for
+Robot Grasping"), §IV, bases its decomposition on the approximate MVBB of Barequet and
+Har-Peled [15] ("Efficiently approximating the minimum-volume bounding box of a point set in three
+dimensions", J. Algorithms 2001). :func:`mvbb` follows that algorithm:
+
+1. Reduce the input: large inputs to the grid core set of [15] (per grid cell of the three
+   coordinate planes of the diameter box, the two extreme points), then to its convex-hull
+   vertices (qhull).
+2. *Approximate diameter direction*: a few farthest-point sweeps give a direction d1 close to the
+   diameter; the same in the plane orthogonal to d1 gives d2; d3 = d1 x d2. The box aligned with
+   (d1, d2, d3) is a constant-factor approximation of the MVBB.
+3. *Point sampling*: ``samples`` hull vertices are drawn (seeded) plus the extreme vertices along
+   the three approximate axes (paper: 200 samples; 300 for stereo data).
+4. *Grid search over directions*: every direction ``R_d @ (i, j, k)``, ``i, j, k`` in
+   ``{-grid..grid}`` (paper: grid = 3: 7^3 - 1 grid vectors, 145 distinct directions up to sign),
+   is tried as one box axis; the two other axes come from the minimum-area rectangle of the sample
+   projected onto the orthogonal plane (rotating calipers). The direction of least sampled volume
+   wins. The axis-aligned and PCA frames and the normals of the largest hull faces are added as
+   candidates, so the result is never worse than those boxes.
+5. *Local optimisation* (as in Barequet & Har-Peled's "improve by optimising one axis at a
+   time", also used by ApproxMVBB): keep one box axis, re-solve the exact minimum-area rectangle
+   of all hull vertices in the orthogonal plane, accept if the volume drops; repeat over the three
+   axes until no axis improves.
+
+The final extents are always computed from *all* input points in float64, so every point lies in
+its box up to rounding. :func:`mvbb_reference` is the near-exact reference used by tests and the
+benchmark: every distinct hull-face normal is tried as an axis with the exact 2D minimum-area
+rectangle (O'Rourke's observation that an optimal box has a face flush with the hull in the common
+case; this is also what ``trimesh.bounds.oriented_bounds`` does), followed by the same local
+optimisation.
+
+Degenerate inputs give a defined result: one point (or only duplicates) -> a box of extent 0;
+collinear points -> extent 0 across the line; coplanar points -> the exact 2D minimum-area
+rectangle with extent 0 along the plane normal. Empty or non-finite input raises
+:class:`~oac_drake.errors.InputError`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from math import gcd
+
+import cv2
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from oac_drake.errors import InputError
+
+#: Paper C §V: "The grid parameter ... we keep it small at 3. We decide to sample sets of 200 points".
+DEFAULT_GRID = 3
+DEFAULT_SAMPLES = 200
+
+
+@dataclass(frozen=True)
+class OrientedBox:
+    """An oriented box: ``center`` (3,), ``rotation`` (3, 3) whose columns are the box axes in the
+    input frame (a proper rotation), ``extent`` (3,) full side lengths, and the number of points
+    it was fitted to."""
+
+    center: np.ndarray
+    rotation: np.ndarray
+    extent: np.ndarray
+    num_points: int = 0
+
+    @property
+    def volume(self) -> float:
+        return float(np.prod(self.extent))
+
+    @property
+    def half_extent(self) -> np.ndarray:
+        return 0.5 * self.extent
+
+    def to_local(self, points: np.ndarray) -> np.ndarray:
+        """Coordinates of ``points`` (N, 3) in the box frame (origin at the centre)."""
+        return (np.asarray(points, dtype=np.float64) - self.center) @ self.rotation
+
+    def contains(self, points: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+        """Boolean mask: which points lie in the box, ``tol`` relative to the box's size."""
+        scale = max(float(np.max(self.extent)), float(np.max(np.abs(self.center))), 1e-300)
+        loc = np.abs(self.to_local(points))
+        return np.all(loc <= self.half_extent + tol * scale, axis=1)
+
+    def corners(self) -> np.ndarray:
+        """The eight corners (8, 3) in the input frame."""
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+        return self.center + (signs * self.half_extent) @ self.rotation.T
+
+    def as_dict(self) -> dict:
+        return {"center": [float(v) for v in self.center],
+                "rotation": [[float(v) for v in row] for row in self.rotation],
+                "extent": [float(v) for v in self.extent],
+                "num_points": int(self.num_points)}
+
+    def transformed(self, X_AB: np.ndarray) -> "OrientedBox":
+        """This box (given in frame B) expressed in frame A, ``X_AB`` a 4x4 rigid transform."""
+        X = np.asarray(X_AB, dtype=np.float64)
+        return OrientedBox(X[:3, :3] @ self.center + X[:3, 3], X[:3, :3] @ self.rotation,
+                           self.extent.copy(), self.num_points)
+
+
+@dataclass
+class MvbbStats:
+    """What :func:`mvbb` did (for benchmarks and debugging)."""
+
+    num_points: int = 0
+    num_hull_vertices: int = 0
+    num_directions: int = 0
+    volume_diameter_box: float = float("nan")
+    volume_after_grid: float = float("nan")
+    volume_final: float = float("nan")
+    optimisation_sweeps: int = 0
+    degenerate: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------------------------
+# helpers
+
+
+def _as_points(points, name: str = "points") -> np.ndarray:
+    try:
+        pts = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise InputError(f"{name}: expected an (N, 3) array of numbers ({e})") from e
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise InputError(f"{name}: expected shape (N, 3), got {pts.shape}")
+    if pts.shape[0] == 0:
+        raise InputError(f"{name}: expected at least one point, got 0")
+    if not np.isfinite(pts).all():
+        bad = int((~np.isfinite(pts).all(axis=1)).sum())
+        raise InputError(f"{name}: {bad} of {len(pts)} points are NaN or infinite")
+    return pts
+
+
+def _proper(R: np.ndarray) -> np.ndarray:
+    """Orthonormalise (QR) and make right-handed."""
+    Q, r = np.linalg.qr(R)
+    Q = Q * np.sign(np.where(np.diag(r) == 0, 1.0, np.diag(r)))
+    if np.linalg.det(Q) < 0:
+        Q[:, 2] = -Q[:, 2]
+    return Q
+
+
+def box_from_frame(points: np.ndarray, R: np.ndarray) -> OrientedBox:
+    """The smallest box with axes ``R`` (columns) that contains ``points`` (float64, exact)."""
+    loc = points @ R
+    lo, hi = loc.min(axis=0), loc.max(axis=0)
+    return OrientedBox(R @ (0.5 * (lo + hi)), R.copy(), hi - lo, int(len(points)))
+
+
+def _frame_volume(points: np.ndarray, R: np.ndarray) -> float:
+    loc = points @ R
+    return float(np.prod(loc.max(axis=0) - loc.min(axis=0)))
+
+
+def _orthonormal_basis(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors completing unit ``v`` to a right-handed frame (e1, e2, v)."""
+    e1, e2 = _bases(np.asarray(v, dtype=np.float64)[None, :])
+    return e1[0], e2[0]
+
+
+def min_area_rectangle(p2: np.ndarray) -> tuple[float, float]:
+    """Exact minimum-area enclosing rectangle of 2D points by rotating calipers.
+
+    Returns ``(angle, area)``: the rectangle's first side has direction (cos a, sin a).
+    """
+    p2 = np.asarray(p2, dtype=np.float64)
+    if len(p2) < 3:
+        d = p2[-1] - p2[0]
+        return float(np.arctan2(d[1], d[0])) if np.any(d) else 0.0, 0.0
+    c = p2.mean(axis=0)
+    q = p2 - c
+    try:
+        hull = ConvexHull(q)
+        h = q[hull.vertices]
+    except QhullError:  # collinear in 2D
+        _, _, vt = np.linalg.svd(q, full_matrices=False)
+        return float(np.arctan2(vt[0, 1], vt[0, 0])), 0.0
+    e = np.roll(h, -1, axis=0) - h
+    ang = np.arctan2(e[:, 1], e[:, 0]) % (np.pi / 2)
+    ang = np.unique(np.round(ang, 12))
+    ca, sa = np.cos(ang), np.sin(ang)
+    u = h[:, 0][None, :] * ca[:, None] + h[:, 1][None, :] * sa[:, None]
+    v = -h[:, 0][None, :] * sa[:, None] + h[:, 1][None, :] * ca[:, None]
+    area = (u.max(1) - u.min(1)) * (v.max(1) - v.min(1))
+    k = int(np.argmin(area))
+    return float(ang[k]), float(area[k])
+
+
+def _min_area_rectangle_fast(p2: np.ndarray) -> float:
+    """Angle of the minimum-area rectangle via OpenCV (float32; used in the search only)."""
+    c = p2.mean(axis=0)
+    s = float(np.abs(p2 - c).max()) or 1.0
+    (_, _), (_, _), a = cv2.minAreaRect(((p2 - c) / s).astype(np.float32))
+    return float(np.deg2rad(a))
+
+
+def _bases(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised :func:`_orthonormal_basis` for unit rows ``v`` (D, 3)."""
+    a = np.zeros_like(v)
+    use_x = np.abs(v[:, 0]) < 0.9
+    a[use_x, 0] = 1.0
+    a[~use_x, 1] = 1.0
+    e1 = _cross(v, a)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    return e1, _cross(v, e1)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def _frames_with_axes(pts: np.ndarray, dirs: np.ndarray) -> np.ndarray:
+    """(D, 3, 3) frames, third axis ``dirs[d]``, in-plane axes from OpenCV's min-area rectangle
+    of the projected points (the search step; exact extents are recomputed afterwards)."""
+    e1, e2 = _bases(dirs)
+    c = pts.mean(axis=0)
+    q = pts - c
+    p1, p2 = q @ e1.T, q @ e2.T  # (S, D)
+    s = np.maximum(np.maximum(np.abs(p1).max(0), np.abs(p2).max(0)), 1e-300)
+    p2d = (np.stack([p1, p2], axis=-1) / s[None, :, None]).astype(np.float32)  # (S, D, 2)
+    ang = np.empty(len(dirs))
+    for d in range(len(dirs)):
+        ang[d] = cv2.minAreaRect(np.ascontiguousarray(p2d[:, d]))[2]
+    ang = np.deg2rad(ang)[:, None]
+    u1 = np.cos(ang) * e1 + np.sin(ang) * e2
+    return np.stack([u1, _cross(dirs, u1), dirs], axis=-1)
+
+
+def _frame_volumes(pts: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    loc = np.einsum("nk,dkj->dnj", pts, frames)
+    return np.prod(loc.max(axis=1) - loc.min(axis=1), axis=1)
+
+
+def _frame_with_axis(pts: np.ndarray, v: np.ndarray, exact: bool) -> np.ndarray:
+    """Frame whose third axis is ``v`` and whose two others are the min-area rectangle's sides
+    of ``pts`` projected onto the plane orthogonal to ``v``."""
+    e1, e2 = _orthonormal_basis(v)
+    p2 = np.stack([pts @ e1, pts @ e2], axis=1)
+    a = min_area_rectangle(p2)[0] if exact else _min_area_rectangle_fast(p2)
+    u1 = np.cos(a) * e1 + np.sin(a) * e2
+    return np.stack([u1, _cross(v, u1), v], axis=1)
+
+
+def grid_directions(grid: int) -> np.ndarray:
+    """Distinct unit directions (up to sign) of the integer vectors in ``{-grid..grid}^3``."""
+    if grid < 1:
+        raise InputError(f"grid: expected an integer >= 1, got {grid}")
+    r = np.arange(-grid, grid + 1)
+    ijk = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+    out = set()
+    for i, j, k in ijk:
+        if i == j == k == 0:
+            continue
+        g = gcd(gcd(abs(int(i)), abs(int(j))), abs(int(k)))
+        t = (int(i) // g, int(j) // g, int(k) // g)
+        first = next(x for x in t if x != 0)
+        if first < 0:
+            t = (-t[0], -t[1], -t[2])
+        out.add(t)
+    d = np.array(sorted(out), dtype=np.float64)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def _farthest(pts: np.ndarray, p: np.ndarray) -> np.ndarray:
+    return pts[int(np.argmax(((pts - p) ** 2).sum(axis=1)))]
+
+
+def approx_diameter_direction(pts: np.ndarray, sweeps: int = 3) -> np.ndarray:
+    """Unit direction of an approximate diameter (farthest-point sweeps; a 1/sqrt(3) approx.)."""
+    q = _farthest(pts, pts.mean(axis=0))
+    best, best_d = None, -1.0
+    for _ in range(sweeps):
+        p = _farthest(pts, q)
+        d = float(((p - q) ** 2).sum())
+        if d <= best_d:
+            break
+        best, best_d = (p - q), d
+        q = p
+    if best is None or best_d == 0.0:
+        return np.array([1.0, 0.0, 0.0])
+    return best / np.sqrt(best_d)
+
+
+def diameter_frame(pts: np.ndarray) -> np.ndarray:
+    """Barequet & Har-Peled's first box: axes along the approximate 3D diameter, then the 2D
+    diameter of the projection onto the orthogonal plane."""
+    d1 = approx_diameter_direction(pts)
+    e1, e2 = _orthonormal_basis(d1)
+    p2 = np.stack([pts @ e1, pts @ e2, np.zeros(len(pts))], axis=1)
+    d2_2 = approx_diameter_direction(p2)
+    d2 = d2_2[0] * e1 + d2_2[1] * e2
+    n = np.linalg.norm(d2)
+    d2 = e1 if n < 1e-12 else d2 / n
+    return _proper(np.stack([d1, d2, np.cross(d1, d2)], axis=1))
+
+
+def pca_frame(pts: np.ndarray) -> np.ndarray:
+    q = pts - pts.mean(axis=0)
+    w, V = np.linalg.eigh(q.T @ q)
+    return _proper(V[:, ::-1])
+
+
+def _degeneracy(q: np.ndarray) -> tuple[int, np.ndarray]:
+    """Affine rank (0..3) of centred points and their principal axes (columns)."""
+    scale = float(np.abs(q).max())
+    if scale == 0.0:
+        return 0, np.eye(3)
+    R = pca_frame(q)
+    ext = np.ptp(q @ R, axis=0)
+    tol = 1e-10 * scale
+    return int((ext > tol).sum()), R
+
+
+def _local_optimise(hull_pts: np.ndarray, R: np.ndarray, vol: float, max_sweeps: int = 20
+                    ) -> tuple[np.ndarray, float, int]:
+    """Coordinate descent: per axis, exact min-area rectangle in the orthogonal plane."""
+    sweeps = 0
+    for sweeps in range(1, max_sweeps + 1):
+        improved = False
+        for k in range(3):
+            Rk = _frame_with_axis(hull_pts, R[:, k], exact=True)
+            vk = _frame_volume(hull_pts, Rk)
+            if vk < vol * (1.0 - 1e-9):
+                R, vol, improved = _proper(Rk), vk, True
+        if not improved:
+            break
+    return R, vol, sweeps
+
+
+def _degenerate_box(pts: np.ndarray, q: np.ndarray, rank: int, R_pca: np.ndarray,
+                    stats: MvbbStats) -> OrientedBox:
+    stats.degenerate = {0: "single point", 1: "collinear", 2: "coplanar"}[rank]
+    if rank <= 1:
+        R = R_pca if rank == 1 else np.eye(3)
+    else:
+        n = R_pca[:, 2]
+        R = _proper(_frame_with_axis(q, n, exact=True))
+    box = box_from_frame(pts, R)
+    stats.volume_final = box.volume
+    return box
+
+
+def _hull_vertices(q: np.ndarray) -> tuple[np.ndarray, ConvexHull | None]:
+    try:
+        hull = ConvexHull(q)
+    except QhullError:
+        hull = ConvexHull(q, qhull_options="QJ")
+    return q[hull.vertices], hull
+
+
+def grid_coreset(q: np.ndarray, R: np.ndarray, cells: int) -> np.ndarray:
+    """Barequet & Har-Peled's grid reduction: in the frame ``R``, bucket the points into a
+    ``cells x cells`` grid on each of the three coordinate planes and keep, per occupied cell, the
+    two extreme points along the third axis. The hull of this core set approximates the hull of
+    all points (an eps-kernel with eps ~ 1/cells); indices into ``q`` are returned."""
+    loc = q @ R
+    lo = loc.min(axis=0)
+    span = np.maximum(loc.max(axis=0) - lo, 1e-300)
+    cell = np.minimum((cells * (loc - lo) / span).astype(np.int64), cells - 1)
+    keep = []
+    for a, b, c in ((0, 1, 2), (1, 2, 0), (0, 2, 1)):
+        # one float sort: integer cell key + the third coordinate scaled into [0, 0.5]
+        key = (cell[:, a] * cells + cell[:, b]).astype(np.float64)
+        order = np.argsort(key + 0.5 * (loc[:, c] - lo[c]) / span[c])
+        ks = key[order]
+        first = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+        last = np.r_[first[1:] - 1, len(ks) - 1]
+        keep.append(order[first])
+        keep.append(order[last])
+    return np.unique(np.concatenate(keep))
+
+
+def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
+    if k <= 0 or hull is None:
+        return np.zeros((0, 3))
+    eq = hull.equations[:, :3]
+    tri = hull.points[hull.simplices]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    # merge coplanar triangles: group normals by rounding
+    key = np.round(eq, 6)
+    uniq, inv = np.unique(key, axis=0, return_inverse=True)
+    tot = np.bincount(inv.ravel(), weights=area)
+    order = np.argsort(-tot)[:k]
+    n = uniq[order]
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# public API
+
+
+def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optimise: bool = True,
+         face_candidates: int = 16, coreset_cells: int = 32, starts: int = 3, seed: int = 0,
+         stats: MvbbStats | None = None) -> OrientedBox:
+    """Approximate minimum-volume bounding box of ``points`` (N, 3) after Barequet & Har-Peled.
+
+    ``grid`` and ``samples`` are the two approximation parameters of [15] (paper C §V: 3 and 200).
+    ``face_candidates`` largest hull-face normals are tried too; ``optimise`` runs the local
+    axis-by-axis optimisation from the ``starts`` best candidate frames. Inputs larger than ``6 * coreset_cells**2`` points are first
+    reduced to the grid core set (:func:`grid_coreset`). Deterministic for a given ``seed``.
+    """
+    pts = _as_points(points)
+    if not isinstance(grid, (int, np.integer)) or grid < 1:
+        raise InputError(f"grid: expected an integer >= 1, got {grid!r}")
+    if not isinstance(samples, (int, np.integer)) or samples < 4:
+        raise InputError(f"samples: expected an integer >= 4, got {samples!r}")
+    st = stats if stats is not None else MvbbStats()
+    st.num_points = len(pts)
+    c0 = pts.mean(axis=0)
+    q = pts - c0
+    rank, R_pca = _degeneracy(q)
+    if rank < 3:
+        box = _degenerate_box(pts, q, rank, R_pca, st)
+        return box
+    R_d = diameter_frame(q)
+    if coreset_cells and len(q) > 6 * coreset_cells * coreset_cells:
+        core = q[grid_coreset(q, R_d, coreset_cells)]
+    else:
+        core = q
+    h, hull = _hull_vertices(core)
+    st.num_hull_vertices = len(h)
+    st.extra["coreset_size"] = len(core)
+    st.volume_diameter_box = _frame_volume(h, R_d)
+    rng = np.random.default_rng(seed)
+    if len(h) > samples:
+        idx = rng.choice(len(h), size=samples, replace=False)
+        loc = h @ R_d
+        extremes = np.concatenate([np.argmin(loc, 0), np.argmax(loc, 0)])
+        s = h[np.unique(np.concatenate([idx, extremes]))]
+    else:
+        s = h
+    dirs = grid_directions(grid) @ R_d.T
+    st.num_directions = len(dirs)
+    frames = _frames_with_axes(s, dirs)
+    vols = _frame_volumes(s, frames)
+    k = int(np.argmin(vols))
+    best_R = frames[k] if vols[k] < _frame_volume(s, R_d) else R_d
+    # candidates evaluated on all hull vertices
+    cands = [best_R, R_d, np.eye(3), R_pca]
+    normals = _largest_face_normals(hull, face_candidates)
+    if len(normals):
+        cands.extend(list(_frames_with_axes(h, normals)))
+    vols = np.array([_frame_volume(h, R) for R in cands])
+    order = np.argsort(vols)
+    R, vol = _proper(cands[order[0]]), float(vols[order[0]])
+    st.volume_after_grid = vol
+    if optimise:  # local optimisation from the best few starts
+        for k in order[:starts]:
+            Rk, vk, sw = _local_optimise(h, _proper(cands[k]), float(vols[k]))
+            st.optimisation_sweeps += sw
+            if vk < vol:
+                R, vol = Rk, vk
+    box = box_from_frame(pts, R)
+    st.volume_final = box.volume
+    return box
+
+
+def mvbb_reference(points, stats: MvbbStats | None = None) -> OrientedBox:
+    """Near-exact MVBB: every distinct hull-face normal as one axis with the exact 2D minimum-area
+    rectangle in the orthogonal plane (rotating calipers), then the local optimisation.
+    O(F * H) — slow on big hulls; meant for tests and benchmarks."""
+    pts = _as_points(points)
+    st = stats if stats is not None else MvbbStats()
+    st.num_points = len(pts)
+    c0 = pts.mean(axis=0)
+    q = pts - c0
+    rank, R_pca = _degeneracy(q)
+    if rank < 3:
+        return _degenerate_box(pts, q, rank, R_pca, st)
+    h, hull = _hull_vertices(q)
+    st.num_hull_vertices = len(h)
+    normals = np.unique(np.round(hull.equations[:, :3], 9), axis=0)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    st.num_directions = len(normals)
+    best_R, best_v = np.eye(3), _frame_volume(h, np.eye(3))
+    for n in normals:
+        Rn = _frame_with_axis(h, n, exact=True)
+        vol = _frame_volume(h, Rn)
+        if vol < best_v:
+            best_R, best_v = Rn, vol
+    R, vol, st.optimisation_sweeps = _local_optimise(h, _proper(best_R), best_v)
+    box = box_from_frame(pts, R)
+    st.volume_final = box.volume
+    return box
+
+
+def aabb(points) -> OrientedBox:
+    """Axis-aligned bounding box (for comparison)."""
+    return box_from_frame(_as_points(points), np.eye(3))
+
+
+def pca_box(points) -> OrientedBox:
+    """Bounding box along the principal axes (for comparison)."""
+    pts = _as_points(points)
+    return box_from_frame(pts, pca_frame(pts))
