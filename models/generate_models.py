@@ -20,7 +20,7 @@ def main():
     # Mug: open cylinder shell (outer r 40 mm, wall 4 mm, height 90 mm, 6 mm bottom).
     ro, ri, h, b = 0.040, 0.036, 0.090, 0.006
     mug = revolve([[0, 0], [ro, 0], [ro, h], [ri, h], [ri, b], [0, b]])
-    mug.export(OUT / "mug_body.obj")
+    mug.export(OUT / "mug_body.obj", include_normals=True)
     handle = trimesh.creation.torus(major_radius=0.022, minor_radius=0.006,
                                     major_sections=48, minor_sections=16)
     handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
@@ -29,21 +29,23 @@ def main():
     keep = handle.triangles_center[:, 0] > ro - 0.003
     handle.update_faces(keep)
     handle.remove_unreferenced_vertices()
-    handle.export(OUT / "mug_handle.obj")
+    handle.export(OUT / "mug_handle.obj", include_normals=True)
     # Bottle shoulder: from the 30 mm body radius at z=0.14 to the 13 mm neck at z=0.165.
     shoulder = revolve([[0, 0.14], [0.03, 0.14], [0.013, 0.165], [0, 0.165]])
-    shoulder.export(OUT / "bottle_shoulder.obj")
+    shoulder.export(OUT / "bottle_shoulder.obj", include_normals=True)
     # Bowl: a shell of a spherical cap, rim radius 70 mm, height 50 mm, wall 4 mm, flat foot.
     t = np.linspace(0, 1, 24)
     R, H, w = 0.070, 0.050, 0.004
     outer = np.c_[0.03 + (R - 0.03) * np.sin(t * np.pi / 2), H * (1 - np.cos(t * np.pi / 2))]
     inner = np.c_[(0.03 + (R - 0.03) * np.sin(t * np.pi / 2)) - w, w + (H - w) * (1 - np.cos(t * np.pi / 2))]
     prof = np.vstack([[0, 0], outer, inner[::-1], [0, w]])
-    revolve(prof).export(OUT / "bowl.obj")
+    revolve(prof).export(OUT / "bowl.obj", include_normals=True)
     # Cone: base radius 45 mm, height 110 mm.
-    revolve([[0, 0], [0.045, 0], [0.0, 0.11]]).export(OUT / "cone.obj")
-    from oac_drake.gripper import write_sdf
-    write_sdf()
+    revolve([[0, 0], [0.045, 0], [0.0, 0.11]]).export(OUT / "cone.obj", include_normals=True)
+    from oac_drake import arm, gripper, station_models
+    gripper.write_sdf()
+    arm.write_sdf()
+    station_models.write_sdfs()
     print("wrote", sorted(p.name for p in OUT.glob("*.obj")))
 
 

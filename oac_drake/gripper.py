@@ -121,10 +121,11 @@ def pg70_sdf_string() -> str:
       <collision name="pad_collision">
         <pose>0 {cy:.4f} {pad_z:.4f} 0 0 0</pose>
         <geometry><box><size>{fx} {fy} {PAD_DEPTH}</size></box></geometry>
-        <surface><friction><ode><mu>1.0</mu><mu2>1.0</mu2></ode></friction></surface>
         <drake:proximity_properties>
           <drake:mu_dynamic>1.0</drake:mu_dynamic>
           <drake:mu_static>1.0</drake:mu_static>
+          <drake:point_contact_stiffness>2e5</drake:point_contact_stiffness>
+          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
         </drake:proximity_properties>
       </collision>
     </link>

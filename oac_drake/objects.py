@@ -76,12 +76,12 @@ def _builtin() -> dict[str, ObjectSpec]:
     objs = [
         ObjectSpec("box", (
             Part("box", (0.05, 0.12, 0.14), (0, 0, 0.07), color=red),
-            Part("box", (0.052, 0.122, 0.03), (0, 0, 0.125), color=white, collision=False),
+            Part("box", (0.052, 0.122, 0.03), (0, 0, 0.12), color=white, collision=False),
         ), 0.30, "cracker-box-like carton, red with a white band"),
         ObjectSpec("can", (
             Part("cylinder", (0.033, 0.10), (0, 0, 0.05), color=blue),
-            Part("cylinder", (0.034, 0.006), (0, 0, 0.097), color=silver, collision=False),
-            Part("cylinder", (0.034, 0.006), (0, 0, 0.003), color=silver, collision=False),
+            Part("cylinder", (0.034, 0.006), (0, 0, 0.095), color=silver, collision=False),
+            Part("cylinder", (0.034, 0.006), (0, 0, 0.005), color=silver, collision=False),
         ), 0.35, "soup can, blue with silver rims"),
         ObjectSpec("mug", (
             Part("mesh", (1.0,), mesh=str(O / "mug_body.obj"), color=orange, collision=False),
@@ -109,7 +109,8 @@ def _builtin() -> dict[str, ObjectSpec]:
             Part("mesh", (1.0,), mesh=str(O / "bowl.obj"), color=cyan),
         ), 0.20, "bowl, cyan"),
         ObjectSpec("duck", (
-            Part("ellipsoid", (0.05, 0.035, 0.03), (0, 0, 0.03), color=white),
+            Part("ellipsoid", (0.05, 0.035, 0.03), (0, 0, 0.03), color=white, collision=False),
+            Part("box", (0.08, 0.05, 0.05), (0, 0, 0.025), visual=False),
             Part("sphere", (0.022,), (0.035, 0, 0.07), color=white),
             Part("box", (0.02, 0.014, 0.008), (0.062, 0, 0.068), color=orange),
         ), 0.10, "rubber-duck-like figure, white with an orange beak"),
@@ -199,12 +200,30 @@ def object_sdf(spec: ObjectSpec, model_name: str | None = None, scale: float = 1
         <material><diffuse>{col[0]:.3f} {col[1]:.3f} {col[2]:.3f} 1</diffuse></material>
       </visual>""")
         if part.collision:
+            cgeo = geo
+            if part.kind == "cylinder":
+                # end faces kept clear of the support spheres (see _support_points)
+                short = replace(part, size=(part.size[0], part.size[1] - 4 * SUPPORT_RADIUS))
+                cgeo = _geometry_sdf(short, s)
             items.append(f"""      <collision name="collision_{i}">
         <pose>{pose}</pose>
-        <geometry>{geo}</geometry>
+        <geometry>{cgeo}</geometry>
         <drake:proximity_properties>
           <drake:mu_dynamic>0.8</drake:mu_dynamic>
           <drake:mu_static>0.8</drake:mu_static>
+          <drake:point_contact_stiffness>2e5</drake:point_contact_stiffness>
+          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
+        </drake:proximity_properties>
+      </collision>""")
+    for j, sp in enumerate(_support_points(spec) * s):
+        items.append(f"""      <collision name="support_{j}">
+        <pose>{sp[0]:.6f} {sp[1]:.6f} {sp[2]:.6f} 0 0 0</pose>
+        <geometry><sphere><radius>{SUPPORT_RADIUS * s:.6f}</radius></sphere></geometry>
+        <drake:proximity_properties>
+          <drake:mu_dynamic>0.8</drake:mu_dynamic>
+          <drake:mu_static>0.8</drake:mu_static>
+          <drake:point_contact_stiffness>2e5</drake:point_contact_stiffness>
+          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
         </drake:proximity_properties>
       </collision>""")
     body = "\n".join(items)
@@ -223,6 +242,58 @@ def object_sdf(spec: ObjectSpec, model_name: str | None = None, scale: float = 1
   </model>
 </sdf>
 """
+
+
+SUPPORT_RADIUS = 0.001
+
+
+def _support_points(spec: ObjectSpec) -> np.ndarray:
+    """Centres of small collision spheres at the corners/rims of the flat collision parts.
+
+    Point contact between two boxes (or a box and a cylinder) yields a single contact point, so a
+    box resting on the table rocks and sinks. Spheres of radius :data:`SUPPORT_RADIUS` at the
+    corners (boxes), on both rims (cylinders) and around the foot (meshes) give a stable support
+    polygon on any face, the standard remedy with Drake's point contact.
+    """
+    pts = []
+    for part in spec.parts:
+        if not part.collision:
+            continue
+        R = _rpy_matrix(part.rpy)
+        c = np.asarray(part.xyz, float)
+        if part.kind == "box":
+            h = np.asarray(part.size, float) / 2 - SUPPORT_RADIUS
+            corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1)
+                                for sz in (-1, 1)]) * h
+        elif part.kind == "cylinder":
+            r, L = part.size[0] - SUPPORT_RADIUS, part.size[1] - 2 * SUPPORT_RADIUS
+            a = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+            ring = np.c_[r * np.cos(a), r * np.sin(a)]
+            corners = np.vstack([np.c_[ring, np.full(8, -L / 2)], np.c_[ring, np.full(8, L / 2)]])
+        elif part.kind == "mesh":
+            m = part_mesh(part)
+            v = np.asarray(m.vertices)
+            foot = v[v[:, 2] < v[:, 2].min() + 1e-3]
+            if len(foot) < 3:
+                continue
+            ang = np.arctan2(foot[:, 1], foot[:, 0])
+            rad = np.hypot(foot[:, 0], foot[:, 1])
+            chosen = []
+            for k in range(8):
+                sector = np.abs(((ang - k * np.pi / 4) + np.pi) % (2 * np.pi) - np.pi) < np.pi / 8
+                if np.any(sector):
+                    f = foot[sector][np.argmax(rad[sector])].copy()
+                    rr = np.hypot(f[0], f[1])
+                    if rr > SUPPORT_RADIUS:
+                        f[:2] *= (rr - SUPPORT_RADIUS) / rr
+                    f[2] += SUPPORT_RADIUS
+                    chosen.append(f)
+            pts.extend(np.asarray(chosen) @ R.T + c)
+            continue
+        else:
+            continue
+        pts.extend(corners @ R.T + c)
+    return np.asarray(pts, float).reshape(-1, 3)
 
 
 def _rpy_matrix(rpy) -> np.ndarray:

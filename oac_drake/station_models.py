@@ -1,0 +1,79 @@
+"""SDF of the table (with the arm's pedestal) and the stereo-head housing (no pydrake)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from oac_drake.scenario import TABLE_SIZE
+
+STATION_DIR = Path(__file__).resolve().parents[1] / "models" / "station"
+TABLE_SDF_PATH = STATION_DIR / "table.sdf"
+TABLE_THICKNESS = 0.04
+TABLE_HEIGHT = 0.75          # floor at z = -TABLE_HEIGHT
+ARM_BASE_XY = (0.0, -0.45)   # the arm's pedestal top is flush with the table top
+
+
+def table_sdf_string() -> str:
+    lx, ly = TABLE_SIZE
+    t, H = TABLE_THICKNESS, TABLE_HEIGHT
+    legs = []
+    for i, (sx, sy) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)]):
+        x, y = sx * (lx / 2 - 0.05), sy * (ly / 2 - 0.05)
+        legs.append(f"""      <visual name="leg{i}"><pose>{x} {y} {-(H + t) / 2 - 0.0:.4f} 0 0 0</pose>
+        <geometry><box><size>0.05 0.05 {H - t:.3f}</size></box></geometry>
+        <material><diffuse>0.45 0.32 0.2 1</diffuse></material></visual>""")
+    px, py = ARM_BASE_XY
+    return f"""<?xml version="1.0"?>
+<!-- Table (top at z = 0), floor and the arm's pedestal; written by oac_drake/station_models.py -->
+<sdf version="1.9" xmlns:drake="http://drake.mit.edu">
+  <model name="table">
+    <static>true</static>
+    <link name="table_top">
+      <visual name="top"><pose>0 0 {-t / 2} 0 0 0</pose>
+        <geometry><box><size>{lx} {ly} {t}</size></box></geometry>
+        <material><diffuse>0.72 0.66 0.56 1</diffuse></material></visual>
+      <collision name="top"><pose>0 0 {-t / 2} 0 0 0</pose>
+        <geometry><box><size>{lx} {ly} {t}</size></box></geometry>
+        <drake:proximity_properties>
+          <drake:mu_dynamic>0.6</drake:mu_dynamic><drake:mu_static>0.6</drake:mu_static>
+          <drake:point_contact_stiffness>2e5</drake:point_contact_stiffness>
+          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
+        </drake:proximity_properties></collision>
+{chr(10).join(legs)}
+      <visual name="pedestal"><pose>{px} {py} {-H / 2} 0 0 0</pose>
+        <geometry><box><size>0.3 0.3 {H}</size></box></geometry>
+        <material><diffuse>0.3 0.3 0.32 1</diffuse></material></visual>
+      <collision name="pedestal"><pose>{px} {py} {-H / 2} 0 0 0</pose>
+        <geometry><box><size>0.3 0.3 {H}</size></box></geometry></collision>
+      <visual name="floor"><pose>0 0 {-H - 0.01} 0 0 0</pose>
+        <geometry><box><size>4 4 0.02</size></box></geometry>
+        <material><diffuse>0.5 0.5 0.52 1</diffuse></material></visual>
+      <collision name="floor"><pose>0 0 {-H - 0.01} 0 0 0</pose>
+        <geometry><box><size>4 4 0.02</size></box></geometry></collision>
+    </link>
+  </model>
+</sdf>
+"""
+
+
+def stereo_head_sdf_string(baseline: float) -> str:
+    """Visual-only housing of the stereo head in the head frame H (cameras at x = ±baseline/2,
+    looking along +z of H; the housing sits behind the lenses so it never occludes them)."""
+    b = float(baseline)
+    return f"""<?xml version="1.0"?>
+<sdf version="1.9">
+  <model name="stereo_head">
+    <link name="head">
+      <visual name="bar"><pose>0 0 -0.03 0 0 0</pose>
+        <geometry><box><size>{b + 0.08:.3f} 0.04 0.04</size></box></geometry>
+        <material><diffuse>0.15 0.15 0.17 1</diffuse></material></visual>
+    </link>
+  </model>
+</sdf>
+"""
+
+
+def write_sdfs() -> list[Path]:
+    STATION_DIR.mkdir(parents=True, exist_ok=True)
+    TABLE_SDF_PATH.write_text(table_sdf_string())
+    return [TABLE_SDF_PATH]
