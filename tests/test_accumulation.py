@@ -161,7 +161,8 @@ def run_synthetic(frames=20, seed=0):
             th = np.concatenate([p[1] for p in parts])
             cc = np.concatenate([p[2] for p in parts])
             n = len(uv)
-            obs2.append(Primitives2D(uv, th, np.zeros(n), cc, np.zeros((n, 2)), np.full(n, 7.0),
+            # synthetic observations sample the same 3D points as the predictions: patch size 3 px
+            obs2.append(Primitives2D(uv, th, np.zeros(n), cc, np.zeros((n, 2)), np.full(n, 3.0),
                                      np.ones(n)))
         # 3D: 70% of the true edges with 1 mm noise, wrong stereo matches (displaced along the
         # left camera's ray), gripper contours, background

@@ -103,8 +103,9 @@ def two_contours(n=4):
 def test_collinear_groups_keep_one_per_group_and_never_increase():
     P, pairs, groups = two_contours()
     egas = E.generate_egas(P, pairs, np.tile([0, 0, 1.0], (len(pairs), 1)))
-    # diagonal pairs farther than 50 mm apart give no EGA4 (40 mm + 2·10 mm clearance > 70 mm)
-    assert egas.counts_by_type() == {1: 32, 2: 16, 3: 32, 4: 10}
+    # parallel edges: the wide grasp closes perpendicular to them (40 mm) even for diagonal pairs
+    assert egas.counts_by_type() == {1: 32, 2: 16, 3: 32, 4: 16}
+    np.testing.assert_allclose(egas.opening[egas.ega_type == 4], 0.06)
     keep = E.cluster_by_collinear_groups(egas, groups)
     kept = egas.subset(keep)
     # EGA1/EGA3: one on contour 0 (partner contour 1) and one on contour 1; EGA2/EGA4: one each
@@ -130,7 +131,7 @@ def test_reduction_stages_drop_table_collisions_and_count_table():
     # EGA3 approaching horizontally at 5 cm: the 10 cm housing hits the table
     assert kept.counts_by_type()[3] == 0
     # EGA4 at 5 cm high edges: tips at 38-15 = 23 mm, fine
-    assert kept.counts_by_type()[4] == 10
+    assert kept.counts_by_type()[4] == 16
     roi = (np.array([-0.02, -0.1, 0.0]), np.array([0.1, 0.1, 0.2]))
     reach = lambda X, d: X[0, 3] > -0.015  # a stand-in "IK" callable
     out, table = E.reduce_egas(both, groups=np.r_[groups, -1, -1], pair_cocolor=np.ones(17, bool),
@@ -153,6 +154,25 @@ def test_cocolor_filters_only_two_edge_grasps():
     assert kept.counts_by_type() == {1: 8, 2: 1, 3: 8, 4: 1}
     with pytest.raises(InputError):
         E.filter_cocolor(egas, [True])
+
+
+def test_two_edge_grasps_need_parallel_edges():
+    P = prims([[0, 0, 0.05], [0.03, 0.03, 0.05]], [[1, 0, 0], [0, 1, 0]])
+    assert E.generate_egas(P, [[0, 1]], [[0, 0, 1]]).counts_by_type() == {1: 2, 2: 0, 3: 2, 4: 0}
+    loose = E.EgaParams(max_edge_angle_deg=None)
+    assert E.generate_egas(P, [[0, 1]], [[0, 0, 1]], params=loose).counts_by_type()[4] == 1
+
+
+def test_plane_support_counts_primitives_in_the_plane():
+    P, pairs, _ = two_contours(4)
+    extra = prims([[0, 0.02, 0.09], [0, 0.02, 0.05]], [[1, 0, 0], [0, 0, 1]])  # above; across
+    both = Primitives3D.concatenate([P, extra])
+    egas = E.generate_egas(both, pairs[:1], [[0, 0, 1.0]])
+    sup = E.plane_support(egas, both)
+    # the pair sits at x = -3 cm: 6 of the 8 contour primitives are within 5 cm (the two at
+    # x = +3 cm are 6.3 cm away); the primitive above and the one across the plane do not count
+    e4 = np.flatnonzero(egas.ega_type == 4)[0]
+    assert sup[e4] == 6
 
 
 def test_rank_prefers_type_then_score():

@@ -8,7 +8,8 @@ grasp, O ≡ G: once held, the object moves with the hand, so X_WO(t) = X_WG(t))
    Π^t = RBM(Π^(t-1)) — here directly X_W = X_WO(t)·X_O, which composes the frame-to-frame
    motions — and projected into both cameras (phase and colour taken as constant, §2.2).
 2. **Verification → μ_t.** A prediction is confirmed (μ_t = 1) when a 2D primitive newly
-   extracted in the image lies within ``match_radius_px`` of the projection, with a similar
+   extracted in the image lies within ``match_radius_px`` of the projection across the edge
+   (and within the patch size ρ along it: primitives sample a contour every ρ), with a similar
    orientation and a matching colour on at least one side (the other side may be background
    that changes as the object turns), in the left *and* the right image.
 3. **Confidence.** For primitives younger than n = ``n_fix`` predictions, n and m are updated
@@ -52,7 +53,8 @@ class AccumulationParams:
     gamma: float = PAPER_GAMMA
     n_fix: int = 5
     keep_confidence: float = 0.5
-    match_radius_px: float = 3.0
+    match_radius_px: float = 2.5         # max distance across the edge (to the observed line)
+    match_along_px: float | None = None  # max distance along the edge (None: the patch size ρ)
     match_angle: float = np.deg2rad(20.0)
     match_color: float | None = 0.25     # max mean |ΔRGB| of the best side; None: no colour test
     merge_distance: float = 0.005
@@ -166,10 +168,20 @@ def match_predictions(uv: np.ndarray, theta: np.ndarray, color: np.ndarray, obs:
         return np.zeros(M, bool)
     tree = cKDTree(obs.x)
     k = min(k, len(obs))
-    dist, idx = tree.query(uv, k=k, distance_upper_bound=params.match_radius_px)
+    along = (float(np.median(obs.size)) if params.match_along_px is None
+             else float(params.match_along_px))
+    reach = float(np.hypot(max(along, params.match_radius_px), params.match_radius_px))
+    dist, idx = tree.query(uv, k=k, distance_upper_bound=reach)
     dist, idx = dist.reshape(M, k), idx.reshape(M, k)
     valid = np.isfinite(dist)
     j = np.where(valid, idx, 0)
+    # primitives sample a contour every ρ pixels: compare with the observed primitive's *line*
+    # (offset across the edge) and allow up to ρ along it
+    off = uv[:, None, :] - obs.x[j]
+    t = np.stack([np.cos(obs.theta[j]), np.sin(obs.theta[j])], axis=-1)
+    a = np.abs(np.sum(off * t, axis=-1))
+    c = np.abs(off[..., 0] * t[..., 1] - off[..., 1] * t[..., 0])
+    valid &= (c <= params.match_radius_px) & (a <= max(along, params.match_radius_px))
     dth = np.abs(theta[:, None] - obs.theta[j])
     dth = np.minimum(dth, np.pi - dth)
     ok = valid & (dth <= params.match_angle)

@@ -155,6 +155,11 @@ class EgaParams:
     wide_clearance: EGA4 opens to the edge distance plus this on each side (capped at 70 mm).
     inverted_clearance: EGA2 needs the closed fingers (2 × finger thickness) plus this on each
         side to fit between the edges.
+    min_edge_distance / min_wide_distance: two-edge grasps need the edges this far apart
+        (EGA2 / EGA4).
+    max_edge_angle_deg: two-edge grasps (EGA2, EGA4) make contact on two *separate edges*; the
+        edges must be parallel within this angle and the jaws close perpendicular to them
+        (inside the plane). None: close along the line joining the two primitives.
     up: the plane normal is flipped to point to this side (approach from above)…
     view_point_W: …unless the plane is near vertical (|n·up| < 0.3), then it is oriented towards
         this point (the stereo head), i.e. the visible side of the surface.
@@ -165,6 +170,8 @@ class EgaParams:
     wide_clearance: float = 0.010
     inverted_clearance: float = 0.004
     min_edge_distance: float = 0.010
+    min_wide_distance: float = 0.020
+    max_edge_angle_deg: float | None = 25.0
     up: tuple = (0.0, 0.0, 1.0)
     view_point_W: tuple | None = (0.0, 0.55, 0.55)
     types: tuple = (1, 2, 3, 4)
@@ -257,15 +264,30 @@ def generate_egas(P: Primitives3D, pairs, normals, scores=None,
             add(T[sel], np.full(len(sel), params.pinch_opening), 3, pr[sel], ids_all[sel])
 
     d = Xj - Xi
-    u = d - np.sum(d * n, axis=1, keepdims=True) * n     # edge-to-edge line inside the plane
-    dist = np.linalg.norm(u, axis=1)
-    u, ok = _unit(u)
+    if params.max_edge_angle_deg is None:
+        u = d - np.sum(d * n, axis=1, keepdims=True) * n  # edge-to-edge line inside the plane
+        dist = np.linalg.norm(u, axis=1)
+        u, ok = _unit(u)
+    else:
+        # two separate (parallel) edges: close perpendicular to them, inside the plane
+        ti, tj = P.direction[pairs[:, 0]], P.direction[pairs[:, 1]]
+        tj = tj * np.where(np.sum(ti * tj, axis=1) < 0, -1.0, 1.0)[:, None]
+        parallel = np.sum(ti * tj, axis=1) >= np.cos(np.deg2rad(params.max_edge_angle_deg))
+        tm = ti + tj
+        tm = tm - np.sum(tm * n, axis=1, keepdims=True) * n
+        u, ok = _unit(np.cross(n, tm))
+        sgn = np.sign(np.sum(u * d, axis=1))
+        sgn[sgn == 0] = 1.0
+        u = u * sgn[:, None]
+        dist = np.abs(np.sum(u * d, axis=1))
+        ok &= parallel
     ok &= dist >= params.min_edge_distance
     z = -n
     x = np.cross(u, z)
     T = _frames(x, u, z, 0.5 * (Xi + Xj) + depth * z)
     if 4 in params.types:
-        sel = np.flatnonzero(ok & (dist + 2 * params.wide_clearance <= pg70.MAX_OPENING))
+        sel = np.flatnonzero(ok & (dist + 2 * params.wide_clearance <= pg70.MAX_OPENING)
+                             & (dist >= params.min_wide_distance))
         add(T[sel], np.minimum(dist[sel] + 2 * params.wide_clearance, pg70.MAX_OPENING), 4,
             pairs[sel], ids_all[sel])
     if 2 in params.types:
@@ -457,15 +479,45 @@ def reduce_egas(egas: Egas, *, groups=None, pair_cocolor=None, roi=None,
     return cur, table
 
 
+def plane_normals(egas: Egas) -> np.ndarray:
+    """(M, 3) normal of the plane each EGA was made from (-z_G for EGA1/2/4, y_G for EGA3)."""
+    return np.where((egas.ega_type == 3)[:, None], egas.X_WG[:, :3, 1], -egas.X_WG[:, :3, 2])
+
+
+def plane_support(egas: Egas, P: Primitives3D, radius: float = 0.05, tol: float = 0.004,
+                  max_out_of_plane_deg: float = 15.0) -> np.ndarray:
+    """(M,) how many primitives of ``P`` lie in the EGA's plane near its pair (within
+    ``radius`` of the pair's midpoint, ``tol`` of the plane, tangent inside the plane).
+
+    Not in the paper: a ranking cue. A plane spanned by many primitives is a real surface; one
+    spanned by a single pair is often a wrong stereo match."""
+    if len(egas) == 0 or len(P) == 0:
+        return np.zeros(len(egas), int)
+    n = plane_normals(egas)
+    c = 0.5 * (P.X[egas.pair[:, 0]] + P.X[egas.pair[:, 1]])
+    out = np.zeros(len(egas), int)
+    s = np.sin(np.deg2rad(max_out_of_plane_deg))
+    for a in range(0, len(egas), 256):                 # blocks keep memory small
+        b = slice(a, a + 256)
+        d = P.X[None, :, :] - c[b, None, :]
+        near = np.linalg.norm(d, axis=2) <= radius
+        inplane = np.abs(np.einsum("mnk,mk->mn", d, n[b])) <= tol
+        tang = np.abs(P.direction @ n[b].T).T <= s
+        out[b] = np.sum(near & inplane & tang, axis=1)
+    return out
+
+
 def rank_egas(egas: Egas, type_priority: Sequence[int] = (4, 1, 2, 3),
-              view_point_W=None) -> np.ndarray:
-    """Order in which to try EGAs: by type priority, then co-planarity score, then (if given)
-    distance from the view point (closer first). Returns an index permutation."""
+              support: np.ndarray | None = None, view_point_W=None) -> np.ndarray:
+    """Order in which to try EGAs: by type priority, then plane support (if given, see
+    :func:`plane_support`), then co-planarity score, then (if given) distance from the view point
+    (closer first). Returns an index permutation."""
     pri = {t: i for i, t in enumerate(type_priority)}
     p = np.array([pri.get(int(t), len(pri)) for t in egas.ega_type])
     d = (np.zeros(len(egas)) if view_point_W is None
          else np.linalg.norm(egas.position - np.asarray(view_point_W, float), axis=1))
-    return np.lexsort((d, -egas.score, p))
+    sup = np.zeros(len(egas)) if support is None else -np.asarray(support, float)
+    return np.lexsort((d, -egas.score, sup, p))
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,0 +1,407 @@
+"""The supervisor of paper E: the grasp-reflex OAC (B1) followed by the accumulation OAC (B2).
+
+Sequence (paper E §3.3 and §4): **observe** (stereo → 2D/3D primitives → co-planar pairs,
+collinear groups, co-colority) → **propose** EGAs (:mod:`oac_drake.grasping.ega`) → **reduce**
+(collinear groups, co-colority, region of interest, table/floor, reachability by the station's
+IK, self-collision; Table 1) → **execute** EGAs in rank order (pre-grasp, approach, force-limited
+close, lift) judging each from the jaw width (§3.1). A failure moves on to the next EGA; if the
+failed attempt changed the scene (the left image differs from the observed one) the robot
+observes again, as in the paper. After a success, **accumulate** (§4.1): the object is turned in
+front of the stereo head, 5° per frame about the vertical axis and then about a horizontal one,
+and every frame runs :func:`oac_drake.accumulation.accumulator.accumulate_frame`. The jaw width is
+watched all along; a slip stops the accumulation and says so. The outcome is an
+:class:`~oac_drake.oac.records.ObjectBorn` record.
+
+The supervisor drives a :class:`oac_drake.station.Station` through its motion helpers; it never
+reads ground truth to decide anything. Ground truth is used only afterwards, by
+:func:`evaluate_birth`, to measure the model and α, β, γ.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from oac_drake import gripper as pg70
+from oac_drake.accumulation.accumulator import (AccumulationParams, AccumulationState,
+                                                accumulate_frame)
+from oac_drake.errors import IkError, OacError
+from oac_drake.grasping import ega as E
+from oac_drake.oac.records import AttemptRecord, ObjectBorn, OacRecord
+from oac_drake.perception.types import Primitives2D, Primitives3D
+
+
+@dataclass(frozen=True)
+class BirthConfig:
+    """Parameters of one birth episode (distances m, angles deg)."""
+
+    max_attempts: int = 6                 # EGAs tried in total
+    max_observations: int = 3
+    roi_lo: tuple = (-0.40, -0.30, -0.005)
+    roi_hi: tuple = (0.40, 0.35, 0.30)
+    max_ik_checks: int = 60               # EGAs (best ranked first) sent to the IK stage
+    type_priority: tuple = (4, 2, 1, 3)
+    pregrasp_distance: float = 0.08
+    approach_speed: float = 0.10
+    lift_height: float = 0.12
+    close_timeout: float = 1.5
+    frames: int = 24                      # accumulation frames (incl. the first)
+    step_deg: float = 5.0
+    yaw_fraction: float = 0.6             # part of the frames turning about the vertical axis
+    present_position: tuple = (0.0, 0.02, 0.26)
+    scene_change_fraction: float = 0.002  # of pixels changed by > 25 grey levels → re-observe
+    coplanar_max_distance: float = 0.08
+    max_pairs: int = 4000
+    ega: E.EgaParams = E.EgaParams()
+    rules: E.SuccessRules = E.SuccessRules()
+    accumulation: AccumulationParams = AccumulationParams()
+
+
+@dataclass
+class Observation:
+    index: int
+    left_rgb: np.ndarray
+    right_rgb: np.ndarray
+    p2_left: Primitives2D
+    p2_right: Primitives2D
+    p3_W: Primitives3D
+    pairs: np.ndarray
+    egas: E.Egas
+    reduced: E.Egas
+    table: E.ReductionTable
+    order: np.ndarray
+    seconds: float
+
+
+@dataclass
+class BirthResult:
+    born: bool
+    outcome: str
+    observations: list = field(default_factory=list)
+    attempts: list = field(default_factory=list)
+    oac_records: list = field(default_factory=list)
+    object_born: ObjectBorn | None = None
+    state: AccumulationState | None = None
+    reports: list = field(default_factory=list)
+    frames: list = field(default_factory=list)   # per accumulation frame: X_WG, width, sizes
+    grasped_object: str | None = None            # ground truth, filled by evaluate_birth
+    wall_seconds: float = 0.0
+    timings: dict = field(default_factory=dict)
+    accumulation_images: list = field(default_factory=list)   # a few (frame, left_rgb, uv, mu)
+
+    @property
+    def successful_ega_type(self) -> int | None:
+        return None if self.object_born is None else self.object_born.ega_type
+
+
+def _progress(progress, msg):
+    if progress:
+        progress(msg)
+
+
+# ------------------------------------------------------------------------------ observe
+def observe(st, cfg: BirthConfig, index: int = 0, progress=None) -> Observation:
+    """Stereo → primitives → relations → EGAs → reduction (paper E §2, §3.1–§3.3)."""
+    from oac_drake.perception import relations as rel
+    from oac_drake.perception.stereo import extract_primitives_3d
+
+    t0 = time.perf_counter()
+    L, R = st.render_stereo()
+    stereo = st.stereo_calibration
+    p2l, p2r, P = extract_primitives_3d(L, R, stereo)
+    pairs, normals, scores = rel.coplanar_pairs(P, max_distance=cfg.coplanar_max_distance,
+                                                max_pairs=cfg.max_pairs)
+    egas = E.generate_egas(P, pairs, normals, scores, cfg.ega)
+    groups = rel.collinear_groups(P, [stereo.left, stereo.right]) if len(P) else np.zeros(0, int)
+    cocolor = rel.cocolority(P, pairs, stereo.left) if len(pairs) else np.zeros(0, bool)
+    _progress(progress, f"observation {index}: {len(p2l)}/{len(p2r)} 2D, {len(P)} 3D primitives, "
+                        f"{len(pairs)} co-planar pairs, {len(egas)} EGAs")
+    ik_cache: dict = {}
+    budget = {"n": 0}
+
+    def reachable(X, d):
+        # the best-ranked max_ik_checks EGAs get the IK test; the rest count as not checked
+        if budget["n"] >= cfg.max_ik_checks:
+            return False
+        budget["n"] += 1
+        try:
+            pre = X.copy()
+            pre[:3, 3] -= cfg.pregrasp_distance * X[:3, 2]
+            q_pre = st.solve_ik(pre, st.q_home, jaw_opening=max(d, 0.0), check_collision=False)
+            q = st.solve_ik(X, q_pre, jaw_opening=max(d, 0.0), check_collision=False)
+        except IkError:
+            return False
+        ik_cache[X.tobytes()] = (q_pre, q)
+        return True
+
+    def self_free(X, d):
+        q_pre, q = ik_cache[X.tobytes()]
+        return not st._ik.collisions(q, d) and not st._ik.collisions(q_pre, d)
+
+    cur, table = E.reduce_egas(egas, groups=groups, pair_cocolor=cocolor,
+                               roi=(cfg.roi_lo, cfg.roi_hi), table_kwargs={})
+    # IK is the expensive stage: rank first so the budget goes to the most promising EGAs
+    cur = cur.subset(E.rank_egas(cur, cfg.type_priority, E.plane_support(cur, P)))
+    cur, t2 = E.reduce_egas(cur, reachable=reachable, self_collision_free=self_free)
+    table.rows += t2.rows
+    order = E.rank_egas(cur, cfg.type_priority, E.plane_support(cur, P))
+    return Observation(index, L, R, p2l, p2r, P, pairs, egas, cur, table, order,
+                       time.perf_counter() - t0)
+
+
+# ------------------------------------------------------------------------------ B1
+def _record_gripper(st, target: float, timeout: float, rules: E.SuccessRules) -> list[float]:
+    st.set_gripper(target)
+    trace = [st.gripper_width()]
+    t_end = st.time + timeout
+    while st.time < t_end:
+        st.advance(0.04)
+        trace.append(st.gripper_width())
+        tail = trace[-rules.settle_samples:]
+        if len(trace) > 6 and np.ptp(tail) < 0.3 * rules.settle_tolerance:
+            break
+    return trace
+
+
+def _object_positions(st) -> dict:
+    return {n: st.X_WO(n)[:3, 3].copy() for n in st.object_names}
+
+
+def execute_ega(st, egas: E.Egas, i: int, cfg: BirthConfig, index: int, obs_index: int
+                ) -> AttemptRecord:
+    """Pre-grasp, approach, force-limited close (open for EGA2), judge, lift, judge again."""
+    t0 = time.perf_counter()
+    t = int(egas.ega_type[i])
+    X = egas.X_WG[i]
+    delta = float(egas.opening[i])
+    before = _object_positions(st)
+    pre = X.copy()
+    pre[:3, 3] -= cfg.pregrasp_distance * X[:3, 2]
+    trace: list[float] = []
+    try:
+        st.open_gripper(delta if t != 2 else 0.0, duration=0.4)
+        st.move_to(pre)
+        st.move_linear(X, speed=cfg.approach_speed)
+        trace = _record_gripper(st, pg70.MAX_OPENING if t == 2 else 0.0, cfg.close_timeout,
+                                cfg.rules)
+        out = E.judge_grasp(t, trace, cfg.rules)
+        success, reason, width = out.success, out.reason, out.final_width
+        if success:
+            st.lift(cfg.lift_height)
+            w = st.gripper_width()
+            if not E.still_holding(t, width, w, cfg.rules):
+                success, reason = False, f"lost during the lift (width {w * 1000:.1f} mm)"
+    except IkError as e:
+        success, reason, width = False, f"motion failed: {e}", st.gripper_width()
+    after = _object_positions(st)
+    touched = [n for n in before if np.linalg.norm(after[n] - before[n]) > 0.005]
+    return AttemptRecord(index, obs_index, t, egas.params[i].round(5).tolist(), bool(success),
+                         reason, float(width), trace, touched, time.perf_counter() - t0)
+
+
+def _retreat(st, t: int, cfg: BirthConfig):
+    try:
+        st.open_gripper(0.0 if t == 2 else pg70.MAX_OPENING, duration=0.4)
+        X = st.X_WG()
+        X[:3, 3] -= cfg.pregrasp_distance * X[:3, 2]
+        X[2, 3] = max(X[2, 3], 0.15)
+        st.move_to(X)
+    except IkError:
+        pass
+    st.move_joints(st.q_home)
+
+
+def scene_changed(a: np.ndarray, b: np.ndarray, fraction: float) -> bool:
+    ga = a.astype(np.int16).mean(axis=2)
+    gb = b.astype(np.int16).mean(axis=2)
+    return float(np.mean(np.abs(ga - gb) > 25)) > fraction
+
+
+# ------------------------------------------------------------------------------ B2
+def _rot(axis, deg):
+    a = np.asarray(axis, float)
+    a /= np.linalg.norm(a)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    th = np.deg2rad(deg)
+    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
+
+
+def rotation_schedule(cfg: BirthConfig, R0: np.ndarray) -> list[np.ndarray]:
+    """Orientations of G for the accumulation frames: 5° steps about the vertical axis, then
+    about the horizontal x axis (several axes so more of the object is seen)."""
+    n_yaw = int(round(cfg.frames * cfg.yaw_fraction))
+    out, yaw, tilt = [], 0.0, 0.0
+    for k in range(cfg.frames):
+        if k > 0:
+            if k < n_yaw:
+                yaw += cfg.step_deg
+            else:
+                tilt += cfg.step_deg
+        out.append(_rot([1, 0, 0], tilt) @ _rot([0, 0, 1], yaw) @ R0)
+    return out
+
+
+def accumulate_object(st, attempt: AttemptRecord, X_WG_grasp: np.ndarray, cfg: BirthConfig,
+                      result: BirthResult, progress=None, keep_images: int = 4) -> ObjectBorn:
+    """The accumulation OAC (paper E §4.1) on the object held by the gripper."""
+    from oac_drake.perception.stereo import extract_primitives_3d
+
+    stereo = st.stereo_calibration
+    R0 = st.X_WG()[:3, :3]
+    state = AccumulationState.empty()
+    width0 = st.gripper_width()
+    stop = "completed"
+    used = 0
+    schedule = rotation_schedule(cfg, R0)
+    keep_at = set(np.linspace(0, cfg.frames - 1, keep_images).round().astype(int).tolist())
+    t_sim = t_perc = 0.0
+    it = range(cfg.frames)
+    try:
+        from tqdm import tqdm
+        it = tqdm(it, desc="accumulation", leave=False, disable=progress is None)
+    except ImportError:  # pragma: no cover
+        pass
+    for k in it:
+        T = np.eye(4)
+        T[:3, :3] = schedule[k]
+        T[:3, 3] = cfg.present_position
+        ts = time.perf_counter()
+        try:
+            st.move_to(T)
+        except IkError as e:
+            stop = f"rotation stopped at frame {k}: pose unreachable ({str(e)[:80]})"
+            break
+        t_sim += time.perf_counter() - ts
+        w = st.gripper_width()
+        if not E.still_holding(attempt.ega_type, width0, w, cfg.rules):
+            stop = (f"object slipped at frame {k}: jaw width {width0 * 1000:.1f} → "
+                    f"{w * 1000:.1f} mm; accumulation stopped")
+            break
+        tp = time.perf_counter()
+        L, R = st.render_stereo()
+        p2l, p2r, P = extract_primitives_3d(L, R, stereo)
+        X_WG = st.X_WG()
+        state, rep = accumulate_frame(state, X_WG, P, p2l, p2r, stereo, X_WG, w, cfg.accumulation)
+        t_perc += time.perf_counter() - tp
+        result.reports.append(rep)
+        result.frames.append(dict(frame=k, X_WG=X_WG, width=w, num_3d=len(P),
+                                  num_accumulated=rep.num_accumulated, num_model=rep.num_model,
+                                  eliminated_gripper=rep.eliminated_gripper))
+        if k in keep_at:
+            result.accumulation_images.append((k, L, rep.predicted_uv_left, rep.predicted_mu_left))
+        used += 1
+    result.state = state
+    result.timings["accumulation_motion_s"] = t_sim
+    result.timings["accumulation_perception_s"] = t_perc
+    model = state.model(cfg.accumulation.keep_confidence)
+    _progress(progress, f"accumulation: {used} frames, {len(state)} accumulated, "
+                        f"{len(model)} in the model ({stop})")
+    return ObjectBorn(attempt.ega_type, attempt.index, model, used, width0, stop, X_WG_grasp)
+
+
+# ------------------------------------------------------------------------------ episode
+def run_birth_episode(st, cfg: BirthConfig = BirthConfig(), progress=None,
+                      accumulate: bool = True) -> BirthResult:
+    """One whole episode: observe, propose, reduce, try EGAs, accumulate. Never raises for the
+    expected bad situations (no pairs, nothing reachable, every EGA fails, slip): they end in a
+    :class:`BirthResult` with ``born = False`` and an ``outcome`` saying why."""
+    t0 = time.perf_counter()
+    res = BirthResult(False, "")
+    n_try = 0
+    obs = None
+    while len(res.observations) < cfg.max_observations and n_try < cfg.max_attempts:
+        obs = observe(st, cfg, len(res.observations), progress)
+        res.observations.append(obs)
+        _progress(progress, obs.table.format())
+        if len(obs.pairs) == 0:
+            res.outcome = "no co-planar pairs of primitives: nothing to propose"
+            break
+        if len(obs.reduced) == 0:
+            res.outcome = "no EGA survived the reductions (none reachable / collision free)"
+            break
+        rescan = False
+        for i in obs.order:
+            if n_try >= cfg.max_attempts:
+                break
+            att = execute_ega(st, obs.reduced, int(i), cfg, n_try, obs.index)
+            n_try += 1
+            res.attempts.append(att)
+            _progress(progress, f"attempt {att.index}: EGA{att.ega_type} → "
+                                f"{'success' if att.success else 'failure'} ({att.reason})")
+            res.oac_records.append(OacRecord(
+                "grasp_reflex", f"co-planar pair → EGA{att.ega_type}",
+                f"EGA{att.ega_type} {np.round(att.params, 3).tolist()}",
+                "jaw width between closed and open limits", att.reason, att.success))
+            if att.success:
+                if not accumulate:
+                    res.born, res.outcome = False, "grasped (accumulation not run)"
+                    res.wall_seconds = time.perf_counter() - t0
+                    return res
+                born = accumulate_object(st, att, obs.reduced.X_WG[int(i)], cfg, res, progress)
+                res.object_born = born
+                res.born = born.frames_used >= max(2, cfg.accumulation.n_fix + 1) and len(born.model) > 0
+                res.outcome = ("object born: " if res.born else "grasped but no object: ") + born.stop_reason
+                res.oac_records.append(OacRecord(
+                    "accumulation", "grasp reflex succeeded",
+                    f"rotate {cfg.step_deg}°/frame, {born.frames_used} frames",
+                    "features moving with the hand are confirmed", born.stop_reason, res.born))
+                res.wall_seconds = time.perf_counter() - t0
+                return res
+            _retreat(st, att.ega_type, cfg)
+            L, _ = st.render_stereo()
+            if scene_changed(L, obs.left_rgb, cfg.scene_change_fraction):
+                _progress(progress, "the scene changed: observing again")
+                rescan = True
+                break
+        if not rescan:
+            if not res.outcome:
+                res.outcome = f"every EGA failed ({n_try} attempts)"
+            break
+    if not res.outcome:
+        res.outcome = f"every EGA failed ({n_try} attempts, {len(res.observations)} observations)"
+    res.wall_seconds = time.perf_counter() - t0
+    return res
+
+
+# ------------------------------------------------------------------------------ evaluation
+def evaluate_birth(st, res: BirthResult, correct_distance: float = 0.005) -> dict:
+    """Ground-truth figures of a born object (never used by the supervisor itself).
+
+    The grasped object is the one that moved with the hand; its true surface is expressed in O
+    (G at the first accumulation frame). Returns the within-5 mm fraction, the foreign fraction
+    (> 1 cm: gripper/background left), coverage and α, β, γ (:mod:`..accumulation.evaluation`).
+    """
+    from oac_drake.accumulation.evaluation import (SurfaceDistance, estimate_rates,
+                                                   surface_coverage, within_fraction)
+
+    out = dict(model_within_5mm_fraction=None, foreign_fraction=None, coverage=None,
+               alpha=None, beta=None, gamma=None)
+    if res.object_born is None or not res.frames:
+        return out
+    X_WG = st.X_WG()
+    d = {n: np.linalg.norm(st.X_WO(n)[:3, 3] - X_WG[:3, 3]) for n in st.object_names}
+    name = min(d, key=d.get)
+    if d[name] > 0.25:
+        return out
+    res.grasped_object = name
+    # object pose in O now (it moved with the hand; no assumption that it did not slip)
+    X_GW = np.linalg.inv(X_WG)
+    mesh_O = st.object_mesh_W(name).copy()
+    mesh_O.apply_transform(X_GW)
+    dist = SurfaceDistance(mesh_O)
+    model = res.object_born.model
+    out["model_within_5mm_fraction"] = within_fraction(model.X, dist, 0.005)
+    out["model_within_2mm_fraction"] = within_fraction(model.X, dist, 0.002)
+    out["foreign_fraction"] = (float(np.mean(dist(model.X) > 0.01)) if len(model) else None)
+    out["coverage"] = surface_coverage(mesh_O, model.X, 0.01, opening=res.object_born.grasp_width)
+    try:
+        r = estimate_rates(res.reports, dist, correct_distance)
+        out.update(alpha=r.alpha, beta=r.beta, gamma=r.gamma, rate_counts=dict(
+            entered=r.num_entered, tests_correct=r.num_tests_correct,
+            tests_erroneous=r.num_tests_erroneous))
+    except OacError:
+        pass
+    out["grasped_object"] = name
+    return out
