@@ -40,6 +40,7 @@ rectangle with extent 0 along the plane normal. Empty or non-finite input raises
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from math import gcd
 
 import cv2
@@ -246,7 +247,19 @@ def _frame_with_axis(pts: np.ndarray, v: np.ndarray, exact: bool) -> np.ndarray:
     return np.stack([u1, _cross(v, u1), v], axis=1)
 
 
+@lru_cache(maxsize=16)
+def _grid_directions_cached(grid: int) -> np.ndarray:
+    return _grid_directions(grid)
+
+
 def grid_directions(grid: int) -> np.ndarray:
+    """Distinct unit directions (up to sign) of the integer vectors in ``{-grid..grid}^3``."""
+    if grid < 1:
+        raise InputError(f"grid: expected an integer >= 1, got {grid}")
+    return _grid_directions_cached(int(grid)).copy()
+
+
+def _grid_directions(grid: int) -> np.ndarray:
     """Distinct unit directions (up to sign) of the integer vectors in ``{-grid..grid}^3``."""
     if grid < 1:
         raise InputError(f"grid: expected an integer >= 1, got {grid}")
@@ -316,16 +329,17 @@ def _degeneracy(q: np.ndarray) -> tuple[int, np.ndarray]:
     return int((ext > tol).sum()), R
 
 
-def _local_optimise(hull_pts: np.ndarray, R: np.ndarray, vol: float, max_sweeps: int = 20
-                    ) -> tuple[np.ndarray, float, int]:
-    """Coordinate descent: per axis, exact min-area rectangle in the orthogonal plane."""
+def _local_optimise(hull_pts: np.ndarray, R: np.ndarray, vol: float, max_sweeps: int = 20,
+                    exact: bool = False) -> tuple[np.ndarray, float, int]:
+    """Coordinate descent: per axis, the min-area rectangle in the orthogonal plane (OpenCV's
+    rotating calipers in float32 on normalised coordinates, or our float64 one if ``exact``)."""
     sweeps = 0
     for sweeps in range(1, max_sweeps + 1):
         improved = False
         for k in range(3):
-            Rk = _frame_with_axis(hull_pts, R[:, k], exact=True)
+            Rk = _frame_with_axis(hull_pts, R[:, k], exact=exact)
             vk = _frame_volume(hull_pts, Rk)
-            if vk < vol * (1.0 - 1e-9):
+            if vk < vol * (1.0 - 1e-7):
                 R, vol, improved = _proper(Rk), vk, True
         if not improved:
             break
@@ -395,13 +409,13 @@ def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
 
 
 def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optimise: bool = True,
-         face_candidates: int = 16, coreset_cells: int = 32, starts: int = 3, seed: int = 0,
+         face_candidates: int = 16, coreset_cells: int = 16, starts: int = 3, seed: int = 0,
          stats: MvbbStats | None = None) -> OrientedBox:
     """Approximate minimum-volume bounding box of ``points`` (N, 3) after Barequet & Har-Peled.
 
     ``grid`` and ``samples`` are the two approximation parameters of [15] (paper C §V: 3 and 200).
     ``face_candidates`` largest hull-face normals are tried too; ``optimise`` runs the local
-    axis-by-axis optimisation from the ``starts`` best candidate frames. Inputs larger than ``6 * coreset_cells**2`` points are first
+    axis-by-axis optimisation from the ``starts`` best candidate frames. Inputs larger than ``3 * coreset_cells**2`` points are first
     reduced to the grid core set (:func:`grid_coreset`). Deterministic for a given ``seed``.
     """
     pts = _as_points(points)
@@ -418,7 +432,7 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
         box = _degenerate_box(pts, q, rank, R_pca, st)
         return box
     R_d = diameter_frame(q)
-    if coreset_cells and len(q) > 6 * coreset_cells * coreset_cells:
+    if coreset_cells and len(q) > max(3 * coreset_cells * coreset_cells, 4000):
         core = q[grid_coreset(q, R_d, coreset_cells)]
     else:
         core = q
@@ -455,6 +469,18 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
             st.optimisation_sweeps += sw
             if vk < vol:
                 R, vol = Rk, vk
+        if core is not q:  # refine: add the points the core set missed, re-optimise
+            for _ in range(3):
+                loc_h = h @ R
+                loc = q @ R
+                out = np.any((loc < loc_h.min(axis=0) - 1e-12) | (loc > loc_h.max(axis=0) + 1e-12),
+                             axis=1)
+                if not out.any():
+                    break
+                h, _ = _hull_vertices(np.vstack([h, q[out]]))
+                R, vol, sw = _local_optimise(h, R, _frame_volume(h, R))
+                st.optimisation_sweeps += sw
+            st.extra["refined_hull_vertices"] = len(h)
     box = box_from_frame(pts, R)
     st.volume_final = box.volume
     return box
@@ -483,7 +509,7 @@ def mvbb_reference(points, stats: MvbbStats | None = None) -> OrientedBox:
         vol = _frame_volume(h, Rn)
         if vol < best_v:
             best_R, best_v = Rn, vol
-    R, vol, st.optimisation_sweeps = _local_optimise(h, _proper(best_R), best_v)
+    R, vol, st.optimisation_sweeps = _local_optimise(h, _proper(best_R), best_v, exact=True)
     box = box_from_frame(pts, R)
     st.volume_final = box.volume
     return box
