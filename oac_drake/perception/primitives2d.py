@@ -53,19 +53,22 @@ class Primitive2DParams:
         min_contrast: energy threshold as an intensity step in [0, 1] (unit step → energy 1).
         color_offset: distance d of the left/right colour samples from the edge (None: 0.6 ρ).
         border: primitives closer than this to the image border are dropped (None: ρ).
-        tensor_sigma: σ of the Gaussian averaging the orientation tensor (None: λ/3).
+        tensor_sigma: σ of the Gaussian averaging the orientation tensor (None: λ/2).
         max_primitives: keep at most this many (strongest first); None for no limit.
+        ringing_ratio: a candidate needs at least this fraction of the largest energy within λ
+            (removes the filter's side lobes beside strong edges and lines; 0 disables).
         flow_window: Lucas–Kanade window (pixels, odd), flow_levels: pyramid levels.
     """
 
     wavelength: float = 6.0
     bandwidth_sigma: float = 0.55
-    patch_size: float = 7.0
+    patch_size: float = 5.0
     min_contrast: float = 0.04
     color_offset: float | None = None
     border: float | None = None
     tensor_sigma: float | None = None
     max_primitives: int | None = None
+    ringing_ratio: float = 0.5
     flow_window: int = 21
     flow_levels: int = 3
 
@@ -176,7 +179,7 @@ def monogenic(gray: np.ndarray, params: Primitive2DParams | None = None) -> Mono
     gain = _step_gain(p.wavelength, p.bandwidth_sigma)
     e, r1, r2 = e / gain, r1 / gain, r2 / gain
     energy = np.sqrt(e * e + r1 * r1 + r2 * r2)
-    s = p.tensor_sigma if p.tensor_sigma is not None else p.wavelength / 3.0
+    s = p.tensor_sigma if p.tensor_sigma is not None else p.wavelength / 2.0
     txx = cv2.GaussianBlur(r1 * r1, (0, 0), s)
     txy = cv2.GaussianBlur(r1 * r2, (0, 0), s)
     tyy = cv2.GaussianBlur(r2 * r2, (0, 0), s)
@@ -277,6 +280,11 @@ def extract_primitives_2d(image_rgb, previous_rgb=None,
     A = m.energy
     b = int(np.ceil(p.border_px))
     cand = A >= p.min_contrast
+    if p.ringing_ratio > 0:
+        # suppress the side lobes (ringing) of the band-pass next to a strong edge or line
+        r = max(1, int(round(p.wavelength)))
+        ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        cand &= A >= p.ringing_ratio * cv2.dilate(A, ker)
     cand[:b, :] = False
     cand[h - b:, :] = False
     cand[:, :b] = False

@@ -18,11 +18,14 @@ primitives. The steps implemented here:
 4. **Uniqueness / ratio test.** Candidates whose disparity is within ``same_disparity_tol`` of
    the best one lie on the same contour; the best candidate at a *different* disparity must score
    below ``ratio`` × best. The disparity is refined by averaging the same-contour candidates
-   (weights 1/(1 + |Δv|)).
+   (weights 1/(1 + |Δv|)). A left-right consistency check (the same matching run from the right
+   image) removes contours matched by default.
 5. **Triangulation** in the rectified frame (Z = f b / d), the 3D orientation Θ as the
    intersection of the two viewing planes (plane normal ``ray(x) × ray(x + t)`` in each camera,
    Θ = n_L × n_R), oriented so that its projection in the left image runs along the left 2D
-   tangent (so the colour "left"/"right" sides keep their meaning, see :mod:`.relations`).
+   tangent (so the colour "left"/"right" sides keep their meaning, see :mod:`.relations`);
+   then refined from the triangulated positions of good-continuation neighbours (PCA, kept in
+   the left viewing plane), which is far less sensitive to image aliasing.
 6. **Confidence** ``s_best · (1 - s_competitor / s_best)``.
 """
 
@@ -31,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from oac_drake.errors import InputError
 from oac_drake.perception.primitives2d import Primitive2DParams, as_rgb_float, extract_primitives_2d
@@ -58,6 +62,9 @@ class StereoParams:
         same_disparity_tol: candidates within this many pixels of the best disparity belong to
             the same contour (not competitors; averaged for the refined disparity).
         min_confidence: matches below are dropped.
+        left_right_check: keep a match only if the reverse (right → left) match agrees.
+        contour_refine_px: radius (left image) of the good-continuation neighbourhood used to
+            refine Θ from the triangulated contour (0 disables; see ``_refine_directions``).
     """
 
     min_depth: float = 0.2
@@ -74,6 +81,8 @@ class StereoParams:
     ratio: float = 0.8
     same_disparity_tol: float = 1.5
     min_confidence: float = 0.05
+    left_right_check: bool = True
+    contour_refine_px: float = 16.0
 
     def validate(self) -> None:
         if not (0 < self.min_depth < self.max_depth and np.isfinite(self.max_depth)):
@@ -182,9 +191,76 @@ def _band_pairs(v_left: np.ndarray, v_right: np.ndarray, band: float):
     return i, order[j_sorted]
 
 
+def _one_way(xa, tha, A: Primitives2D, xb, thb, B: Primitives2D, sign: float, rect, p, rho):
+    """Best match in B for every primitive of A (rectified coords). ``sign`` = +1 when A is the
+    left image (d = u_A - u*_B), -1 when A is the right image (d = u*_B - u_A)."""
+    band = p.band if p.band is not None else rho
+    max_ext = p.max_extrapolation if p.max_extrapolation is not None else rho
+    sin_min = np.sin(np.radians(p.min_epipolar_angle_deg))
+    oka = np.isfinite(xa).all(1) & (np.abs(np.sin(tha)) >= sin_min)
+    okb = np.isfinite(xb).all(1) & (np.abs(np.sin(thb)) >= sin_min)
+    ia = np.nonzero(oka)[0]
+    jb = np.nonzero(okb)[0]
+    none = None
+    if ia.size == 0 or jb.size == 0:
+        return none
+    a, b = _band_pairs(xa[ia, 1], xb[jb, 1], band)
+    if a.size == 0:
+        return none
+    i, j = ia[a], jb[b]
+    dv = xa[i, 1] - xb[j, 1]
+    s_j = np.sin(thb[j])
+    ext = np.abs(dv / s_j)
+    u_star = xb[j, 0] + dv * np.cos(thb[j]) / s_j
+    disp = sign * (xa[i, 0] - u_star)
+    d_min = rect.f * rect.baseline / p.max_depth
+    d_max = rect.f * rect.baseline / p.min_depth
+    dth = _ang_diff_pi(tha[i], thb[j])
+    dph = _ang_diff_2pi(A.phase[i], B.phase[j])
+    cd = np.abs(A.color[i] - B.color[j]).mean(axis=2)   # (M, 3): left, middle, right
+    side_min = np.minimum(cd[:, 0], cd[:, 2])
+    side_max = np.maximum(cd[:, 0], cd[:, 2])
+    dc = (cd[:, 1] + side_min + 0.5 * side_max) / 2.5
+    gate = ((ext <= max_ext) & (disp >= d_min) & (disp <= d_max)
+            & (dth <= np.radians(p.max_angle_diff_deg))
+            & (dph <= np.radians(p.max_phase_diff_deg)) & (dc <= p.max_color_diff))
+    if not np.any(gate):
+        return none
+    i, j, disp, dth, dph, dc, ext = (t[gate] for t in (i, j, disp, dth, dph, dc, ext))
+    score = np.exp(-0.5 * ((dth / np.radians(p.sigma_angle_deg)) ** 2
+                           + (dph / np.radians(p.sigma_phase_deg)) ** 2
+                           + (dc / p.sigma_color) ** 2))
+    # best candidate per primitive of A (sort by index, then by descending score)
+    order = np.lexsort((-score, i))
+    i, j, disp, score, ext = (t[order] for t in (i, j, disp, score, ext))
+    first = np.ones(len(i), bool)
+    first[1:] = i[1:] != i[:-1]
+    group = np.cumsum(first) - 1
+    best_idx = np.nonzero(first)[0]
+    best_disp = disp[best_idx][group]
+    same = np.abs(disp - best_disp) <= p.same_disparity_tol
+    ng = len(best_idx)
+    comp = np.zeros(ng)
+    np.maximum.at(comp, group[~same], score[~same])
+    w = np.where(same, score / (1.0 + ext), 0.0)
+    wsum = np.bincount(group, weights=w, minlength=ng)
+    dref = np.bincount(group, weights=w * disp, minlength=ng) / np.maximum(wsum, 1e-12)
+    bscore = score[best_idx]
+    ratio = comp / bscore
+    conf = bscore * (1.0 - ratio)
+    accept = (ratio < p.ratio) & (conf >= p.min_confidence)
+    return dict(a=i[best_idx][accept], b=j[best_idx][accept], disparity=dref[accept],
+                score=bscore[accept], confidence=conf[accept])
+
+
 def match_primitives(left: Primitives2D, right: Primitives2D, rect: Rectification,
                      params: StereoParams | None = None):
     """Stereo correspondences of 2D primitives along epipolar lines.
+
+    Matching runs left → right and right → left; a left match survives the **left-right
+    consistency check** when its right primitive's own best match has the same disparity
+    (within ``same_disparity_tol``), so that a contour matched by default (the true partner
+    rejected, e.g. at an occlusion) is dropped.
 
     Returns a dict of arrays over the accepted left primitives: ``left`` (indices into
     ``left``), ``right`` (best right index), ``disparity`` (refined, rectified px),
@@ -201,74 +277,71 @@ def match_primitives(left: Primitives2D, right: Primitives2D, rect: Rectificatio
     xl, thl = rect.rectify_primitives(rect.left, left)
     xr, thr = rect.rectify_primitives(rect.right, right)
     rho = float(np.median(np.concatenate([left.size, right.size])))
-    band = p.band if p.band is not None else rho
-    max_ext = p.max_extrapolation if p.max_extrapolation is not None else rho
-    sin_min = np.sin(np.radians(p.min_epipolar_angle_deg))
-    okl = np.isfinite(xl).all(1) & (np.abs(np.sin(thl)) >= sin_min)
-    okr = np.isfinite(xr).all(1) & (np.abs(np.sin(thr)) >= sin_min)
-    il = np.nonzero(okl)[0]
-    jr = np.nonzero(okr)[0]
-    if il.size == 0 or jr.size == 0:
+    fw = _one_way(xl, thl, left, xr, thr, right, +1.0, rect, p, rho)
+    if fw is None or len(fw["a"]) == 0:
         return empty
-    a, b = _band_pairs(xl[il, 1], xr[jr, 1], band)
-    if a.size == 0:
-        return empty
-    i, j = il[a], jr[b]
-    dv = xl[i, 1] - xr[j, 1]
-    s_j = np.sin(thr[j])
-    ext = np.abs(dv / s_j)
-    u_star = xr[j, 0] + dv * np.cos(thr[j]) / s_j
-    disp = xl[i, 0] - u_star
-    d_min = rect.f * rect.baseline / p.max_depth
-    d_max = rect.f * rect.baseline / p.min_depth
-    dth = _ang_diff_pi(thl[i], thr[j])
-    dph = _ang_diff_2pi(left.phase[i], right.phase[j])
-    cd = np.abs(left.color[i] - right.color[j]).mean(axis=2)   # (M, 3): left, middle, right
-    side_min = np.minimum(cd[:, 0], cd[:, 2])
-    side_max = np.maximum(cd[:, 0], cd[:, 2])
-    dc = (cd[:, 1] + side_min + 0.5 * side_max) / 2.5
-    gate = ((ext <= max_ext) & (disp >= d_min) & (disp <= d_max)
-            & (dth <= np.radians(p.max_angle_diff_deg))
-            & (dph <= np.radians(p.max_phase_diff_deg)) & (dc <= p.max_color_diff))
-    if not np.any(gate):
-        return empty
-    i, j, disp, dth, dph, dc, ext, u_star = (t[gate] for t in (i, j, disp, dth, dph, dc, ext,
-                                                               u_star))
-    score = np.exp(-0.5 * ((dth / np.radians(p.sigma_angle_deg)) ** 2
-                           + (dph / np.radians(p.sigma_phase_deg)) ** 2
-                           + (dc / p.sigma_color) ** 2))
-    # best candidate per left primitive (sort by left index, then by descending score)
-    order = np.lexsort((-score, i))
-    i, j, disp, score, ext, u_star = (t[order] for t in (i, j, disp, score, ext, u_star))
-    first = np.ones(len(i), bool)
-    first[1:] = i[1:] != i[:-1]
-    group = np.cumsum(first) - 1
-    best_idx = np.nonzero(first)[0]
-    best_disp = disp[best_idx][group]
-    best_score = score[best_idx][group]
-    same = np.abs(disp - best_disp) <= p.same_disparity_tol
-    ng = len(best_idx)
-    comp = np.zeros(ng)
-    np.maximum.at(comp, group[~same], score[~same])
-    w = np.where(same, score / (1.0 + ext), 0.0)
-    wsum = np.bincount(group, weights=w, minlength=ng)
-    dref = np.bincount(group, weights=w * disp, minlength=ng) / np.maximum(wsum, 1e-12)
-    bscore = score[best_idx]
-    ratio = comp / bscore
-    conf = bscore * (1.0 - ratio)
-    accept = (ratio < p.ratio) & (conf >= p.min_confidence)
-    li = i[best_idx][accept]
-    rj = j[best_idx][accept]
-    dref = dref[accept]
+    if p.left_right_check:
+        bw = _one_way(xr, thr, right, xl, thl, left, -1.0, rect, p, rho)
+        if bw is None or len(bw["a"]) == 0:
+            return empty
+        d_back = np.full(len(right), np.nan)
+        d_back[bw["a"]] = bw["disparity"]
+        db = d_back[fw["b"]]
+        ok = np.isfinite(db) & (np.abs(db - fw["disparity"]) <= p.same_disparity_tol)
+        fw = {k: v[ok] for k, v in fw.items()}
+    li, rj, dref = fw["a"], fw["b"], fw["disparity"]
     xl_a = xl[li]
     xr_a = np.stack([xl_a[:, 0] - dref, xl_a[:, 1]], axis=1)
     return dict(left=li, right=rj, disparity=dref, xl=xl_a, thl=thl[li], xr=xr_a, thr=thr[rj],
-                score=bscore[accept], confidence=conf[accept])
+                score=fw["score"], confidence=fw["confidence"])
 
 
 def _rays(rect: Rectification, x: np.ndarray) -> np.ndarray:
     return np.stack([(x[:, 0] - rect.cx) / rect.f, (x[:, 1] - rect.cy) / rect.f,
                      np.ones(len(x))], axis=1)
+
+
+def _refine_directions(xl, thl, p_R, dirs, n_l, p: StereoParams) -> np.ndarray:
+    """Contour refinement of Θ: the principal direction of the 3D positions of the primitive and
+    its good-continuation neighbours in the left image (within ``contour_refine_px``, tangents
+    within 15° of the joining line, 3D distance below 3 cm), projected into the left viewing
+    plane (which the left 2D orientation fixes well). Primitives with fewer than two such
+    neighbours keep the two-plane estimate. This makes Θ's depth component depend on the
+    triangulated positions along the contour instead of on the small difference between the
+    two images' orientations (amplified by depth/baseline, and corrupted by aliasing)."""
+    n = len(xl)
+    if n < 3:
+        return dirs
+    pairs = cKDTree(xl).query_pairs(r=float(p.contour_refine_px), output_type="ndarray")
+    if len(pairs) == 0:
+        return dirs
+    i, j = pairs[:, 0], pairs[:, 1]
+    dxy = xl[j] - xl[i]
+    dn = np.linalg.norm(dxy, axis=1)
+    ti = np.abs(np.cos(thl[i]) * dxy[:, 0] + np.sin(thl[i]) * dxy[:, 1]) / np.maximum(dn, 1e-9)
+    tj = np.abs(np.cos(thl[j]) * dxy[:, 0] + np.sin(thl[j]) * dxy[:, 1]) / np.maximum(dn, 1e-9)
+    d3 = np.linalg.norm(p_R[j] - p_R[i], axis=1)
+    cmin = np.cos(np.radians(15.0))
+    ok = (ti >= cmin) & (tj >= cmin) & (d3 < 0.03)
+    i, j = i[ok], j[ok]
+    a = np.concatenate([i, j, np.arange(n)])
+    b = np.concatenate([j, i, np.arange(n)])
+    cnt = np.bincount(a, minlength=n)
+    mean = np.zeros((n, 3))
+    np.add.at(mean, a, p_R[b])
+    mean /= cnt[:, None]
+    dev = p_R[b] - mean[a]
+    C = np.zeros((n, 3, 3))
+    np.add.at(C, a, dev[:, :, None] * dev[:, None, :])
+    w, V = np.linalg.eigh(C)
+    pca = V[:, :, 2]
+    nl = n_l / np.linalg.norm(n_l, axis=1, keepdims=True)
+    pca = pca - np.sum(pca * nl, axis=1, keepdims=True) * nl
+    pn = np.linalg.norm(pca, axis=1)
+    use = (cnt >= 3) & (pn > 0.5) & (w[:, 2] > 4.0 * np.maximum(w[:, 1], 1e-18))
+    out = dirs.copy()
+    out[use] = pca[use] / pn[use, None]
+    return out
 
 
 def reconstruct_3d(left: Primitives2D, right: Primitives2D, stereo: StereoCalibration,
@@ -282,8 +355,9 @@ def reconstruct_3d(left: Primitives2D, right: Primitives2D, stereo: StereoCalibr
     """
     if not isinstance(left, Primitives2D) or not isinstance(right, Primitives2D):
         raise InputError("reconstruct_3d: left and right must be Primitives2D")
+    p = params or StereoParams()
     rect = rectification(stereo)
-    m = match_primitives(left, right, rect, params)
+    m = match_primitives(left, right, rect, p)
     n = len(m["left"])
     if n == 0:
         return Primitives3D.empty("W")
@@ -300,6 +374,8 @@ def reconstruct_3d(left: Primitives2D, right: Primitives2D, stereo: StereoCalibr
     good = norm > 1e-12 * np.linalg.norm(n_l, axis=1) * np.linalg.norm(n_r, axis=1)
     dirs[~good] = np.array([1.0, 0.0, 0.0])  # degenerate (edge in the epipolar plane): dropped
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    if p.contour_refine_px > 0:
+        dirs = _refine_directions(m["xl"], m["thl"], p_R, dirs, n_l, p)
     # orient Θ so that its left-image projection runs along the left tangent
     q = p_R + 1e-3 * dirs
     proj = np.stack([q[:, 0] / q[:, 2], q[:, 1] / q[:, 2]], axis=1) * rect.f + [rect.cx, rect.cy]
