@@ -1,0 +1,233 @@
+"""Colour co-occurrence histograms (CCH) — paper D, §II-B.
+
+A CCH counts pairs of *neighbouring* pixels by their (quantised) values. Following Chang et al.
+(Eq. 1) with only the absolute distance kept (Eq. 2), and paper D's choices:
+
+* pairs of pixels at distance d < 1.5, i.e. the 8-neighbourhood (d = 1 and d = √2); each
+  unordered pair is counted once and stored as (min, max), so the histogram does not depend on
+  the order of the pair — with Eq. 2 this makes it invariant to rotations in the image plane;
+* four channels, treated separately: the red and green channels I_r, I_g and their gradient
+  magnitudes |∇I_r|, |∇I_g| (the descriptors of Ekvall et al.);
+* each channel's co-occurrence space (value at p, value at q) is quantised to 80 clusters
+  learned by k-means on the training views (sklearn ``KMeans``, seeded), so a view is described
+  by 4 × 80 = 320 numbers: the fraction of its neighbouring pairs falling in each cluster.
+
+Views are objects on a black background; pairs whose *both* pixels are background
+(max(R, G, B) ≤ ``background_threshold``) are ignored, so the histogram describes the object
+(and its outline against black), not the amount of background in the crop.
+
+Scale. Each channel block sums to ``feature_scale`` (default :data:`DEFAULT_FEATURE_SCALE`), so a
+histogram is independent of the image size (CCHs are "robust towards scaling", §II-B) and squared
+distances between views — the errors the growing neural gas accumulates — are in units of
+``feature_scale²``. Multiplying the scale by k multiplies every GNG error by k², so ``e_max`` and
+the termination range ``r`` must be multiplied by k² too (see :mod:`oac_drake.memory.gng`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from oac_drake.errors import InputError
+
+#: Neighbour offsets (row, col) with distance < 1.5; each unordered pair appears once.
+OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))
+CHANNELS = ("red", "green", "grad_red", "grad_green")
+#: Sum of each channel block of a histogram. With it the paper's e_max = 25000 and r = 5000
+#: reproduce the paper's network size on the rendered 10-object × 72-view set
+#: (``oac-drake bench gng``); see docs/gng.md.
+DEFAULT_FEATURE_SCALE = 80.0
+
+
+def _check_images(images, name: str = "images") -> np.ndarray:
+    if isinstance(images, np.ndarray) and images.ndim == 3:
+        images = images[None]
+    if isinstance(images, (list, tuple)):
+        if not images:
+            raise InputError(f"{name}: expected at least one image, got an empty list")
+        shapes = {np.shape(im) for im in images}
+        if len(shapes) > 1:
+            raise InputError(f"{name}: images have different sizes {sorted(shapes)}; expected "
+                             f"one size (render the view set with a fixed --size)")
+        images = np.stack([np.asarray(im) for im in images])
+    a = np.asarray(images)
+    if a.ndim != 4 or a.shape[-1] not in (3, 4):
+        raise InputError(f"{name}: expected (N, H, W, 3) RGB images, got shape {a.shape}")
+    if a.shape[0] == 0:
+        raise InputError(f"{name}: expected at least one image, got none")
+    if a.shape[1] < 2 or a.shape[2] < 2:
+        raise InputError(f"{name}: images must be at least 2×2 pixels, got {a.shape[1:3]}")
+    if a.dtype != np.uint8:
+        if not np.issubdtype(a.dtype, np.number) or not np.isfinite(a).all():
+            raise InputError(f"{name}: expected uint8 RGB values, got dtype {a.dtype} "
+                             f"(or non-finite values)")
+        a = np.clip(np.rint(a), 0, 255).astype(np.uint8)
+    return a[..., :3]
+
+
+def channel_images(rgb: np.ndarray, background_threshold: int = 10):
+    """The four CCH channels of one RGB image as uint8 (H, W) arrays + the foreground mask.
+
+    Gradient magnitudes use 3×3 Sobel derivatives divided by 4 (so a step of height h gives a
+    magnitude ≈ h), clipped to 255.
+    """
+    r = rgb[..., 0]
+    g = rgb[..., 1]
+    out = [r, g]
+    for ch in (r, g):
+        # 3×3 Sobel in numpy (exact integer sums; OpenCV's SIMD path was not bit-reproducible).
+        p = np.pad(ch.astype(np.int32), 1, mode="reflect")
+        sx = p[:-2] + 2 * p[1:-1] + p[2:]
+        gx = sx[:, 2:] - sx[:, :-2]
+        sy = p[:, :-2] + 2 * p[:, 1:-1] + p[:, 2:]
+        gy = sy[2:] - sy[:-2]
+        mag = np.sqrt((gx * gx + gy * gy).astype(np.float64)) * 0.25
+        out.append(np.minimum(np.rint(mag), 255).astype(np.uint8))
+    fg = rgb.max(axis=-1) > background_threshold
+    return out, fg
+
+
+def _pairs(ch: np.ndarray, fg: np.ndarray):
+    """(lo, hi) uint8 value pairs of every neighbouring pixel pair with a foreground pixel."""
+    H, W = ch.shape
+    los, his = [], []
+    for dr, dc in OFFSETS:
+        r0, r1 = 0, H - dr
+        c0, c1 = max(0, -dc), W - max(0, dc)
+        a = ch[r0:r1, c0:c1]
+        b = ch[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
+        keep = fg[r0:r1, c0:c1] | fg[r0 + dr:r1 + dr, c0 + dc:c1 + dc]
+        a, b = a[keep], b[keep]
+        los.append(np.minimum(a, b))
+        his.append(np.maximum(a, b))
+    return np.concatenate(los), np.concatenate(his)
+
+
+def _weights(counts: np.ndarray, weighting: str) -> np.ndarray:
+    if weighting == "counts":
+        return counts.astype(float)
+    if weighting == "log":
+        return np.log1p(counts.astype(float))
+    if weighting == "occupied":
+        return np.ones(len(counts))
+    raise InputError(f"weighting: expected 'counts', 'log' or 'occupied', got {weighting!r}")
+
+
+@dataclass
+class CCHExtractor:
+    """Learns the 80-cluster quantisation per channel (``fit``) and maps views to 320-D CCHs.
+
+    Args:
+        n_clusters: clusters per channel (paper: 80).
+        background_threshold: max(R, G, B) at or below this is background (black).
+        feature_scale: sum of each channel block of a histogram (see module docstring).
+        seed: seeds the pair sampling and k-means.
+    """
+
+    n_clusters: int = 80
+    background_threshold: int = 10
+    feature_scale: float = DEFAULT_FEATURE_SCALE
+    seed: int = 0
+    weighting: str = "counts"
+
+    def __post_init__(self):
+        if int(self.n_clusters) < 1:
+            raise InputError(f"n_clusters: expected >= 1, got {self.n_clusters}")
+        if not self.feature_scale > 0:
+            raise InputError(f"feature_scale: expected > 0, got {self.feature_scale}")
+        self.centers_: np.ndarray | None = None  # (4, n_clusters, 2) in (lo, hi) value space
+        self._lut: np.ndarray | None = None  # (4, 256, 256) cluster of each (lo, hi)
+
+    @property
+    def n_features(self) -> int:
+        return len(CHANNELS) * int(self.n_clusters)
+
+    def fit(self, images) -> "CCHExtractor":
+        """k-means (seeded) of each channel's (lo, hi) neighbour pairs over the training views."""
+        from scipy.spatial import cKDTree
+        from sklearn.cluster import KMeans
+        from sklearn.exceptions import ConvergenceWarning
+
+        imgs = _check_images(images)
+        # All neighbouring pairs of all training views, as counts over the 256×256 (lo, hi)
+        # grid: weighted k-means on the occupied cells equals k-means on every pair.
+        counts = np.zeros((len(CHANNELS), 256 * 256), np.int64)
+        for im in imgs:
+            chans, fg = channel_images(im, self.background_threshold)
+            for c, ch in enumerate(chans):
+                lo, hi = _pairs(ch, fg)
+                counts[c] += np.bincount(lo.astype(np.int32) * 256 + hi, minlength=256 * 256)
+        k = int(self.n_clusters)
+        centers = np.zeros((len(CHANNELS), k, 2))
+        luts = np.zeros((len(CHANNELS), 256, 256), np.int16)
+        grid = np.stack(np.meshgrid(np.arange(256), np.arange(256), indexing="ij"), -1)
+        grid = grid.reshape(-1, 2).astype(float)
+        for c in range(len(CHANNELS)):
+            occupied = np.flatnonzero(counts[c])
+            if occupied.size == 0:
+                raise InputError("images: no foreground pixels in any training view (all "
+                                 f"pixels ≤ background_threshold={self.background_threshold})")
+            pts, w = grid[occupied], _weights(counts[c][occupied], self.weighting)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                km = KMeans(n_clusters=min(k, occupied.size), n_init=1,
+                            random_state=self.seed, max_iter=300)
+                km.fit(pts, sample_weight=w)
+            cc = km.cluster_centers_
+            if len(cc) < k:  # fewer distinct pairs than clusters: unused clusters stay empty
+                cc = np.concatenate([cc, np.full((k - len(cc), 2), 1e6)])
+            centers[c] = cc
+            luts[c] = cKDTree(cc).query(grid)[1].reshape(256, 256)
+        self.centers_ = centers
+        self._lut = luts
+        return self
+
+    def _require_fit(self):
+        if self._lut is None:
+            raise InputError("CCHExtractor: not fitted; call fit(training_images) first")
+
+    def transform_one(self, image: np.ndarray) -> np.ndarray:
+        """320-D CCH of one (H, W, 3) image (zeros if it has no foreground pixel)."""
+        self._require_fit()
+        im = _check_images(image, "image")[0]
+        chans, fg = channel_images(im, self.background_threshold)
+        k = int(self.n_clusters)
+        out = np.zeros(len(CHANNELS) * k)
+        for c, ch in enumerate(chans):
+            lo, hi = _pairs(ch, fg)
+            if lo.size == 0:
+                continue
+            h = np.bincount(self._lut[c][lo, hi], minlength=k).astype(float)
+            out[c * k:(c + 1) * k] = h * (self.feature_scale / lo.size)
+        return out
+
+    def transform(self, images) -> np.ndarray:
+        """(N, 320) CCHs of (N, H, W, 3) images (or a list of same-size images)."""
+        imgs = _check_images(images)
+        return np.stack([self.transform_one(im) for im in imgs])
+
+    def fit_transform(self, images) -> np.ndarray:
+        return self.fit(images).transform(images)
+
+    # -- persistence (plain arrays, no pickle) ---------------------------------------------------
+    def to_arrays(self, prefix: str = "cch_") -> dict:
+        self._require_fit()
+        return {prefix + "centers": self.centers_, prefix + "lut": self._lut,
+                prefix + "params": np.array([self.n_clusters, self.background_threshold,
+                                             self.feature_scale, self.seed],
+                                            float)}
+
+    @classmethod
+    def from_arrays(cls, arrays, prefix: str = "cch_") -> "CCHExtractor":
+        p = np.asarray(arrays[prefix + "params"], float)
+        ex = cls(int(p[0]), int(p[1]), float(p[2]), int(p[3]))
+        ex.centers_ = np.asarray(arrays[prefix + "centers"], float)
+        ex._lut = np.asarray(arrays[prefix + "lut"], np.int16)
+        if ex._lut.shape != (len(CHANNELS), 256, 256):
+            from oac_drake.errors import DataError
+
+            raise DataError(f"CCH lookup table has shape {ex._lut.shape}, expected "
+                            f"({len(CHANNELS)}, 256, 256)")
+        return ex

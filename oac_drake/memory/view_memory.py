@@ -1,0 +1,284 @@
+"""The view memory of paper D: CCH features → GNG keyframes → labels and activations.
+
+* Labelling (§II-D). With r nodes (keyframes) w_1..w_r and s objects with views f_{x,v}:
+  b_{i,x} = |{f_{x,v} : i = argmin_u ‖w_u − f_{x,v}‖²}|  (Eq. 3) — how many views of object x
+  have node i as nearest node; the label list L_i holds every x with b_{i,x} > 0 (Eq. 4) and the
+  activations are a_{i,x} = b_{i,x} / Σ_x b_{i,x} (Eq. 5), appended to A_i for b_{i,x} > 0
+  (Eq. 6), so Σ_x a_{i,x} = 1 (Eq. 7). Nodes that are nearest to no training view carry no
+  label; they are dropped from the stored memory (``prune_empty``), so every stored keyframe
+  has activations summing to 1.
+* Classification (§II-E). A perceived view f goes to its nearest keyframe i (Eq. 8); the
+  candidates are L_i with their activations A_i (one label: the object is identified uniquely).
+
+The memory is saved as ``.npz`` of plain arrays (loaded with ``allow_pickle=False``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from oac_drake.errors import DataError, InputError
+from oac_drake.memory.cch import CCHExtractor
+from oac_drake.memory.gng import GrowingNeuralGas
+
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Result of classifying one view: the nearest keyframe and its labels/activations."""
+
+    node: int
+    labels: np.ndarray        # (k,) object indices, by decreasing activation
+    objects: tuple            # (k,) object names
+    activations: np.ndarray   # (k,) a_{i,x}, summing to 1
+    sq_distance: float        # ‖w_i − f‖²
+
+    @property
+    def unique(self) -> bool:
+        return len(self.labels) == 1
+
+    @property
+    def best(self) -> str:
+        return self.objects[0]
+
+
+class ViewMemory:
+    """Appearance memory of keyframes shared between objects (paper D).
+
+    Args:
+        cch: the feature extractor (default: 80 clusters per channel, paper scale).
+        gng: the growing neural gas (default: the paper's parameters).
+        prune_empty: drop nodes that are nearest to no training view.
+    """
+
+    def __init__(self, cch: CCHExtractor | None = None, gng: GrowingNeuralGas | None = None,
+                 prune_empty: bool = True):
+        self.cch = cch if cch is not None else CCHExtractor()
+        self.gng = gng if gng is not None else GrowingNeuralGas()
+        self.prune_empty = prune_empty
+        self.nodes: np.ndarray | None = None     # (r, D) keyframes
+        self.edges: np.ndarray | None = None     # (m, 2)
+        self.counts: np.ndarray | None = None    # (r, s) b_{i,x}
+        self.object_names: list[str] = []
+
+    # -- training -----------------------------------------------------------------------------
+    @staticmethod
+    def _check_labels(labels, n: int, object_names) -> tuple[np.ndarray, list[str]]:
+        y = np.asarray(labels)
+        if y.shape != (n,):
+            raise InputError(f"labels: expected {n} labels (one per view), got shape {y.shape}")
+        if object_names is None:
+            if y.dtype.kind in "US" or y.dtype == object:
+                names = sorted({str(v) for v in y})
+                lookup = {nm: k for k, nm in enumerate(names)}
+                return np.array([lookup[str(v)] for v in y], int), names
+            if not np.issubdtype(y.dtype, np.integer):
+                raise InputError(f"labels: expected integer class indices or names, got "
+                                 f"dtype {y.dtype}")
+            names = [str(k) for k in range(int(y.max()) + 1)]
+            return y.astype(int), names
+        names = [str(v) for v in object_names]
+        if y.dtype.kind in "US" or y.dtype == object:
+            lookup = {nm: k for k, nm in enumerate(names)}
+            bad = sorted({str(v) for v in y} - set(lookup))
+            if bad:
+                raise InputError(f"labels: {bad} not in object_names {names}")
+            return np.array([lookup[str(v)] for v in y], int), names
+        y = y.astype(int)
+        if y.min() < 0 or y.max() >= len(names):
+            raise InputError(f"labels: class indices must lie in 0..{len(names) - 1}")
+        return y, names
+
+    def fit(self, images, labels, object_names=None) -> "ViewMemory":
+        """Learn the CCH quantisation, train the GNG on the CCHs and label its nodes."""
+        self.cch.fit(images)
+        F = self.cch.transform(images)
+        return self.fit_features(F, labels, object_names)
+
+    def fit_features(self, features, labels, object_names=None) -> "ViewMemory":
+        """Train the GNG on given feature vectors (rows) and label the nodes (Eqs. 3–7)."""
+        F = np.asarray(features, float)
+        if F.ndim != 2 or F.shape[0] == 0:
+            raise InputError(f"features: expected a non-empty (n_views, n_features) array, got "
+                             f"shape {F.shape}")
+        y, names = self._check_labels(labels, F.shape[0], object_names)
+        self.gng.fit(F)
+        self.nodes = self.gng.nodes_.copy()
+        self.edges = self.gng.edges_.copy()
+        self.object_names = names
+        self.label(F, y)
+        return self
+
+    def label(self, features, y) -> None:
+        """Eq. 3: b_{i,x} counts; prunes unlabelled nodes if ``prune_empty``."""
+        F = np.asarray(features, float)
+        y = np.asarray(y, int)
+        near = self._nearest(F)[0]
+        B = np.zeros((self.nodes.shape[0], len(self.object_names)), np.int64)
+        np.add.at(B, (near, y), 1)
+        if self.prune_empty:
+            keep = B.sum(1) > 0
+            remap = -np.ones(len(keep), int)
+            remap[keep] = np.arange(keep.sum())
+            e = remap[self.edges] if len(self.edges) else self.edges.reshape(0, 2)
+            self.edges = e[(e >= 0).all(1)] if len(e) else e
+            self.nodes = self.nodes[keep]
+            B = B[keep]
+        self.counts = B
+
+    # -- queries ------------------------------------------------------------------------------
+    def _require(self):
+        if self.nodes is None:
+            raise InputError("ViewMemory: empty; fit it or load one first")
+
+    def _nearest(self, F: np.ndarray):
+        F = np.atleast_2d(np.asarray(F, float))
+        if F.shape[1] != self.nodes.shape[1]:
+            raise InputError(f"features: expected {self.nodes.shape[1]} dimensions, got "
+                             f"{F.shape[1]}")
+        if not np.isfinite(F).all():
+            raise InputError("features: contain NaN or infinite values")
+        d2 = (np.einsum("ij,ij->i", F, F)[:, None] - 2 * F @ self.nodes.T
+              + np.einsum("ij,ij->i", self.nodes, self.nodes)[None, :]).clip(min=0)
+        i = np.argmin(d2, 1)
+        return i, d2[np.arange(len(i)), i]
+
+    @property
+    def n_nodes(self) -> int:
+        self._require()
+        return int(self.nodes.shape[0])
+
+    @property
+    def activations(self) -> np.ndarray:
+        """(r, s) a_{i,x} (Eq. 5); each row sums to 1 (Eq. 7) for a labelled node."""
+        self._require()
+        tot = self.counts.sum(1, keepdims=True)
+        return np.divide(self.counts, tot, out=np.zeros(self.counts.shape), where=tot > 0)
+
+    def label_list(self, i: int) -> list[str]:
+        """L_i: names of the objects with views at node ``i`` (Eq. 4), in class order."""
+        self._require()
+        return [self.object_names[x] for x in np.flatnonzero(self.counts[i])]
+
+    def activation_list(self, i: int) -> np.ndarray:
+        """A_i: activations of the labels of node ``i`` (Eq. 6), aligned with label_list(i)."""
+        a = self.activations[i]
+        return a[a > 0]
+
+    def _candidates(self, i: int, d2: float) -> Candidates:
+        a = self.activations[i]
+        lab = np.flatnonzero(a > 0)
+        lab = lab[np.argsort(-a[lab], kind="stable")]
+        return Candidates(int(i), lab, tuple(self.object_names[x] for x in lab), a[lab],
+                          float(d2))
+
+    def classify_features(self, f) -> Candidates:
+        """Eq. 8 for one feature vector."""
+        self._require()
+        i, d2 = self._nearest(f)
+        return self._candidates(int(i[0]), float(d2[0]))
+
+    def classify(self, image) -> Candidates:
+        """Candidates for one RGB view (CCH → nearest keyframe)."""
+        self._require()
+        return self.classify_features(self.cch.transform_one(np.asarray(image)))
+
+    def classify_many(self, features) -> list[Candidates]:
+        self._require()
+        i, d2 = self._nearest(features)
+        return [self._candidates(int(a), float(b)) for a, b in zip(i, d2)]
+
+    def statistics(self, features, labels) -> dict:
+        """The paper's measures over a set of views (usually the training views).
+
+        nodes, mean_labels_per_node (L̄), mean_nodes_per_object (Ī), mean_labels_per_view
+        (candidates per view), unique_fraction, candidates_histogram (fraction of views with
+        k = 1, 2, ... candidates: Fig. 6), fraction_2_3, and accuracy = fraction of views whose
+        true object is among the candidates.
+        """
+        self._require()
+        F = np.asarray(features, float)
+        y, _ = self._check_labels(labels, F.shape[0], self.object_names)
+        near, _ = self._nearest(F)
+        L = (self.counts > 0).sum(1)
+        per_view = L[near]
+        hist = np.bincount(per_view, minlength=len(self.object_names) + 1)[1:] / len(per_view)
+        present = self.counts > 0
+        objs = np.unique(y)
+        return {
+            "nodes": self.n_nodes,
+            "mean_labels_per_node": float(L.mean()),
+            "mean_nodes_per_object": float(present[:, objs].sum(0).mean()),
+            "mean_labels_per_view": float(per_view.mean()),
+            "unique_fraction": float((per_view == 1).mean()),
+            "fraction_2_3": float(((per_view == 2) | (per_view == 3)).mean()),
+            "candidates_histogram": [float(v) for v in hist],
+            "accuracy": float(present[near, y].mean()),
+        }
+
+    def keyframe_views(self, features, labels, threshold: float = 0.2) -> list[tuple]:
+        """Fig. 4: for each node i and object x in L_i with a_{i,x} > threshold, the index of
+        x's training view nearest to w_i. Returns [(node, object index, view index, a_{i,x})]."""
+        self._require()
+        F = np.asarray(features, float)
+        y, _ = self._check_labels(labels, F.shape[0], self.object_names)
+        A = self.activations
+        out = []
+        for i in range(self.n_nodes):
+            for x in np.flatnonzero(A[i] > threshold):
+                idx = np.flatnonzero(y == x)
+                if idx.size:
+                    d = ((F[idx] - self.nodes[i]) ** 2).sum(1)
+                    out.append((i, int(x), int(idx[np.argmin(d)]), float(A[i, x])))
+        return out
+
+    # -- persistence --------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write the memory (keyframes, edges, b_{i,x}, names, CCH quantiser) as ``.npz``."""
+        self._require()
+        p = Path(path)
+        if p.suffix != ".npz":
+            p = p.with_suffix(p.suffix + ".npz") if p.suffix else p.with_suffix(".npz")
+        meta = {"format": FORMAT_VERSION, "gng": self.gng.get_params(),
+                "prune_empty": self.prune_empty}
+        arrays = {"nodes": self.nodes, "edges": np.asarray(self.edges, np.int64).reshape(-1, 2),
+                  "counts": self.counts, "object_names": np.array(self.object_names, dtype=str),
+                  "meta": np.array(json.dumps(meta))}
+        if self.cch.centers_ is not None:
+            arrays.update(self.cch.to_arrays())
+        p.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(p, **arrays)
+        return p
+
+    @classmethod
+    def load(cls, path: str | Path) -> "ViewMemory":
+        p = Path(path)
+        if not p.is_file():
+            raise DataError(f"view memory '{p}' does not exist")
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError) as e:
+            raise DataError(f"view memory '{p}': not a readable .npz ({e})") from None
+        need = {"nodes", "edges", "counts", "object_names", "meta"}
+        if not need <= set(data):
+            raise DataError(f"view memory '{p}': missing arrays {sorted(need - set(data))}")
+        meta = json.loads(str(data["meta"]))
+        if meta.get("format") != FORMAT_VERSION:
+            raise DataError(f"view memory '{p}': format {meta.get('format')}, expected "
+                            f"{FORMAT_VERSION}")
+        cch = CCHExtractor.from_arrays(data) if "cch_lut" in data else CCHExtractor()
+        mem = cls(cch, GrowingNeuralGas(**meta["gng"]), bool(meta["prune_empty"]))
+        mem.nodes = np.asarray(data["nodes"], float)
+        mem.edges = np.asarray(data["edges"], int).reshape(-1, 2)
+        mem.counts = np.asarray(data["counts"], np.int64)
+        mem.object_names = [str(s) for s in data["object_names"]]
+        if mem.counts.shape != (mem.nodes.shape[0], len(mem.object_names)):
+            raise DataError(f"view memory '{p}': counts shape {mem.counts.shape} does not match "
+                            f"{mem.nodes.shape[0]} nodes × {len(mem.object_names)} objects")
+        return mem
