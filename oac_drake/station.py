@@ -261,6 +261,8 @@ class Station:
         self._build_cameras(builder, scene_graph, cameras, render_rate_hz)
         self.visualizer = None
         if meshcat is not None:
+            meshcat.SetCameraPose(np.array([1.1, 0.9, 0.75]), np.array([0.0, -0.1, 0.1]))
+            meshcat.SetProperty("/Grid", "visible", False)
             self.visualizer = MeshcatVisualizer.AddToBuilder(
                 builder, scene_graph, meshcat,
                 MeshcatVisualizerParams(role=Role.kIllustration, prefix="station"))

@@ -40,8 +40,8 @@ def table_sdf_string() -> str:
           <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
         </drake:proximity_properties></collision>
 {chr(10).join(legs)}
-      <visual name="pedestal"><pose>{px} {py} {-H / 2} 0 0 0</pose>
-        <geometry><box><size>0.3 0.3 {H}</size></box></geometry>
+      <visual name="pedestal"><pose>{px} {py} {-H / 2 - 0.001} 0 0 0</pose>
+        <geometry><box><size>0.3 0.3 {H - 0.002}</size></box></geometry>
         <material><diffuse>0.3 0.3 0.32 1</diffuse></material></visual>
       <collision name="pedestal"><pose>{px} {py} {-H / 2} 0 0 0</pose>
         <geometry><box><size>0.3 0.3 {H}</size></box></geometry></collision>

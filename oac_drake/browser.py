@@ -1,0 +1,50 @@
+"""Headless Chromium screenshots of HTML pages (Meshcat recordings), for tests and figures.
+
+Uses Debian's ``chromium`` with the flags that work on a machine without a display or network
+(software GL through SwiftShader, no background networking, a fresh profile).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+from oac_drake.errors import OacError
+
+CHROMIUM_CANDIDATES = ("chromium", "chromium-browser", "google-chrome")
+
+
+def find_chromium() -> str | None:
+    for name in CHROMIUM_CANDIDATES:
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def screenshot(url_or_path: str | Path, out_png: str | Path, *, width: int = 1024,
+               height: int = 768, virtual_time_ms: int = 8000, timeout_s: float = 120.0) -> Path:
+    """Render a page headless and write a PNG screenshot; raises OacError if chromium is missing
+    or fails."""
+    exe = find_chromium()
+    if exe is None:
+        raise OacError("headless screenshots need Debian's chromium (apt-get install chromium)")
+    target = str(url_or_path)
+    if not target.startswith(("http://", "https://", "file://")):
+        target = Path(target).resolve().as_uri()
+    out = Path(out_png).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="oac_chromium_") as profile:
+        cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+               "--enable-unsafe-swiftshader", "--disable-background-networking",
+               "--disable-component-update", "--disable-sync", "--no-first-run",
+               "--disable-quic", f"--user-data-dir={profile}",
+               f"--window-size={width},{height}", f"--virtual-time-budget={virtual_time_ms}",
+               f"--screenshot={out}", target]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+    if not out.is_file():
+        raise OacError(f"chromium wrote no screenshot of {target} (exit {proc.returncode}): "
+                       f"{proc.stderr.strip()[-400:]}")
+    return out
