@@ -212,3 +212,18 @@ def test_success_rules_errors_and_slip():
     assert not E.still_holding(4, 0.05, 0.0)
     assert not E.still_holding(4, 0.05, 0.04)
     assert not E.still_holding(2, 0.04, 0.07)
+
+
+def test_refine_directions_and_normals():
+    rng = np.random.default_rng(1)
+    P, pairs, groups = two_contours(6)
+    noisy = Primitives3D(P.X, P.direction + rng.normal(0, 0.3, P.direction.shape), P.phase,
+                         P.color, P.confidence, P.length)
+    ref = E.refine_directions_by_groups(noisy, groups)
+    np.testing.assert_allclose(np.abs(ref.direction[:, 0]), 1.0, atol=1e-9)
+    # a tilted normal is replaced by the fitted one (the 12 primitives span the plane z = 0.05)
+    tilted = np.array([[0.2, 0.0, 1.0]]) / np.linalg.norm([0.2, 0, 1])
+    n = E.refine_plane_normals(ref, pairs[:1], tilted, tol=0.01)
+    np.testing.assert_allclose(n[0], [0, 0, 1], atol=1e-9)
+    with pytest.raises(InputError):
+        E.refine_directions_by_groups(P, groups[:3])

@@ -152,7 +152,8 @@ class EgaParams:
     grasp_depth: how far past the edge (along the approach) the gripper centre is placed, so the
         pads (30 mm long) hold the contour rather than touching it with their tips.
     pinch_opening: initial opening δ of the pinch grasps EGA1/EGA3.
-    wide_clearance: EGA4 opens to the edge distance plus this on each side (capped at 70 mm).
+    wide_clearance: EGA4 opens to the edge distance plus this on each side (capped at 70 mm);
+        it needs at least ``wide_min_clearance`` per side within the 70 mm.
     inverted_clearance: EGA2 needs the closed fingers (2 × finger thickness) plus this on each
         side to fit between the edges.
     min_edge_distance / min_wide_distance: two-edge grasps need the edges this far apart
@@ -168,6 +169,7 @@ class EgaParams:
     grasp_depth: float = 0.012
     pinch_opening: float = 0.030
     wide_clearance: float = 0.010
+    wide_min_clearance: float = 0.004
     inverted_clearance: float = 0.004
     min_edge_distance: float = 0.010
     min_wide_distance: float = 0.020
@@ -286,7 +288,7 @@ def generate_egas(P: Primitives3D, pairs, normals, scores=None,
     x = np.cross(u, z)
     T = _frames(x, u, z, 0.5 * (Xi + Xj) + depth * z)
     if 4 in params.types:
-        sel = np.flatnonzero(ok & (dist + 2 * params.wide_clearance <= pg70.MAX_OPENING)
+        sel = np.flatnonzero(ok & (dist + 2 * params.wide_min_clearance <= pg70.MAX_OPENING)
                              & (dist >= params.min_wide_distance))
         add(T[sel], np.minimum(dist[sel] + 2 * params.wide_clearance, pg70.MAX_OPENING), 4,
             pairs[sel], ids_all[sel])
@@ -299,6 +301,69 @@ def generate_egas(P: Primitives3D, pairs, normals, scores=None,
     return Egas(np.concatenate([e.X_WG for e in out]), np.concatenate([e.opening for e in out]),
                 np.concatenate([e.ega_type for e in out]), np.concatenate([e.pair for e in out]),
                 np.concatenate([e.pair_id for e in out]), np.concatenate([e.score for e in out]))
+
+
+# --------------------------------------------------------------------------------------------
+# robust geometry from the relations (not in the paper: making Eq. 3 robust to stereo noise)
+# --------------------------------------------------------------------------------------------
+def refine_directions_by_groups(P: Primitives3D, groups, min_members: int = 3,
+                                min_extent: float = 0.015, max_rms: float = 0.003) -> Primitives3D:
+    """Replace the tangent Θ of primitives in a collinear group (a contour, paper E §2.2) by the
+    group's principal axis (SVD of the members' positions) when the group is long
+    (``min_extent``), has ``min_members`` and is straight (``max_rms`` off the line).
+
+    Single-primitive tangents from stereo are off by 10–20°; a straight contour's axis is much
+    better, and the grasp frame of Eq. 3 is built from it."""
+    g = np.asarray(groups, int).reshape(-1)
+    if len(g) != len(P):
+        raise InputError(f"refine_directions_by_groups: {len(g)} labels for {len(P)} primitives")
+    d = P.direction.copy()
+    for lab in np.unique(g[g >= 0]):
+        idx = np.flatnonzero(g == lab)
+        if len(idx) < min_members:
+            continue
+        X = P.X[idx]
+        c = X.mean(axis=0)
+        _, sv, vt = np.linalg.svd(X - c, full_matrices=False)
+        axis = vt[0]
+        proj = (X - c) @ axis
+        rms = np.sqrt(np.mean(np.sum((X - c - proj[:, None] * axis) ** 2, axis=1)))
+        if np.ptp(proj) < min_extent or rms > max_rms:
+            continue
+        sgn = np.sign(d[idx] @ axis)
+        sgn[sgn == 0] = 1.0
+        d[idx] = sgn[:, None] * axis
+    return Primitives3D(P.X, d, P.phase, P.color, P.confidence, P.length, P.frame)
+
+
+def refine_plane_normals(P: Primitives3D, pairs, normals, radius: float = 0.05,
+                         tol: float = 0.006, min_support: int = 5, min_spread: float = 0.01
+                         ) -> np.ndarray:
+    """Least-squares plane through the primitives supporting each pair's plane (within
+    ``radius`` of the pair's midpoint and ``tol`` of the plane); the fitted normal replaces the
+    pair's when at least ``min_support`` primitives spread over ``min_spread`` in two directions.
+    Returns (K, 3) normals with the input signs."""
+    pairs = np.asarray(pairs, int).reshape(-1, 2)
+    n0 = np.asarray(normals, float).reshape(-1, 3)
+    out = n0.copy()
+    if len(pairs) == 0 or len(P) == 0:
+        return out
+    c = 0.5 * (P.X[pairs[:, 0]] + P.X[pairs[:, 1]])
+    for a in range(0, len(pairs), 256):
+        b = slice(a, a + 256)
+        D = P.X[None, :, :] - c[b, None, :]
+        sup = (np.linalg.norm(D, axis=2) <= radius) & (np.abs(np.einsum("mnk,mk->mn", D, n0[b]))
+                                                       <= tol)
+        for r in np.flatnonzero(sup.sum(axis=1) >= min_support):
+            X = P.X[sup[r]]
+            Xc = X - X.mean(axis=0)
+            _, sv, vt = np.linalg.svd(Xc, full_matrices=False)
+            if sv[1] / np.sqrt(len(X)) < min_spread / 2:
+                continue                      # degenerate (a single line): keep the pair's normal
+            nn = vt[2]
+            k = a + r
+            out[k] = nn if nn @ n0[k] >= 0 else -nn
+    return out
 
 
 # --------------------------------------------------------------------------------------------

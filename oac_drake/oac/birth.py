@@ -54,6 +54,7 @@ class BirthConfig:
     scene_change_fraction: float = 0.002  # of pixels changed by > 25 grey levels → re-observe
     coplanar_max_distance: float = 0.08
     max_pairs: int = 4000
+    refine_geometry: bool = True          # group axes for Θ, fitted planes for n (not in paper)
     ega: E.EgaParams = E.EgaParams()
     rules: E.SuccessRules = E.SuccessRules()
     accumulation: AccumulationParams = AccumulationParams()
@@ -111,10 +112,14 @@ def observe(st, cfg: BirthConfig, index: int = 0, progress=None) -> Observation:
     L, R = st.render_stereo()
     stereo = st.stereo_calibration
     p2l, p2r, P = extract_primitives_3d(L, R, stereo)
+    groups = rel.collinear_groups(P, [stereo.left, stereo.right]) if len(P) else np.zeros(0, int)
+    if cfg.refine_geometry and len(P):
+        P = E.refine_directions_by_groups(P, groups)
     pairs, normals, scores = rel.coplanar_pairs(P, max_distance=cfg.coplanar_max_distance,
                                                 max_pairs=cfg.max_pairs)
+    if cfg.refine_geometry:
+        normals = E.refine_plane_normals(P, pairs, normals)
     egas = E.generate_egas(P, pairs, normals, scores, cfg.ega)
-    groups = rel.collinear_groups(P, [stereo.left, stereo.right]) if len(P) else np.zeros(0, int)
     cocolor = rel.cocolority(P, pairs, stereo.left) if len(pairs) else np.zeros(0, bool)
     _progress(progress, f"observation {index}: {len(p2l)}/{len(p2r)} 2D, {len(P)} 3D primitives, "
                         f"{len(pairs)} co-planar pairs, {len(egas)} EGAs")
@@ -404,4 +409,32 @@ def evaluate_birth(st, res: BirthResult, correct_distance: float = 0.005) -> dic
     except OacError:
         pass
     out["grasped_object"] = name
+    return out
+
+
+def birth_summary(res: BirthResult, evaluation: dict | None = None) -> dict:
+    """The JSON figures of an episode (keys of the ``oac-drake birth`` JSON)."""
+    ob = res.object_born
+    out = dict(
+        born=bool(res.born), outcome=res.outcome,
+        attempts=[a.as_dict() for a in res.attempts],
+        num_attempts=len(res.attempts),
+        num_observations=len(res.observations),
+        successful_ega_type=None if ob is None else int(ob.ega_type),
+        reduction_table=res.observations[0].table.as_dicts() if res.observations else [],
+        reduction_tables=[o.table.as_dicts() for o in res.observations],
+        egas_by_type=[{f"EGA{t}": c for t, c in o.egas.counts_by_type().items()}
+                      for o in res.observations],
+        model_num_primitives=0 if ob is None else len(ob.model),
+        frames_used=0 if ob is None else ob.frames_used,
+        stop_reason=None if ob is None else ob.stop_reason,
+        object_born=None if ob is None else ob.as_dict(),
+        oac_records=[r.as_dict() for r in res.oac_records],
+        wall_seconds=round(res.wall_seconds, 3),
+        timings={k: round(v, 3) for k, v in res.timings.items()},
+    )
+    ev = dict(model_within_5mm_fraction=None, coverage=None, alpha=None, beta=None, gamma=None)
+    if evaluation:
+        ev.update(evaluation)
+    out.update(ev)
     return out
