@@ -154,18 +154,18 @@ def _step_gain(wavelength: float, sigma: float) -> float:
     return float(a[32, n // 2 - 8: n // 2 + 8].max())
 
 
-def _raw_monogenic(gray: np.ndarray, wavelength: float, sigma: float, pad: int):
+def _raw_monogenic(gray: np.ndarray, wavelength: float, sigma: float, pad: int,
+                   workers: int = 1):
     h, w = gray.shape
-    padded = cv2.copyMakeBorder(gray, pad, pad, pad, pad, cv2.BORDER_REFLECT_101)
-    ph, pw = sfft.next_fast_len(padded.shape[0], real=True), sfft.next_fast_len(padded.shape[1],
-                                                                                real=True)
-    padded = cv2.copyMakeBorder(padded, 0, ph - padded.shape[0], 0, pw - padded.shape[1],
+    ph = sfft.next_fast_len(h + 2 * pad, real=True)
+    pw = sfft.next_fast_len(w + 2 * pad, real=True)
+    padded = cv2.copyMakeBorder(gray, pad, ph - h - pad, pad, pw - w - pad,
                                 cv2.BORDER_REFLECT_101)
     lg, lru, lrv = _filters((ph, pw), float(wavelength), float(sigma))
-    F = sfft.rfft2(padded, workers=2)
-    e = sfft.irfft2(F * lg, s=(ph, pw), workers=2)
-    r1 = sfft.irfft2(F * lru, s=(ph, pw), workers=2)
-    r2 = sfft.irfft2(F * lrv, s=(ph, pw), workers=2)
+    F = sfft.rfft2(padded, workers=workers)
+    e = sfft.irfft2(F * lg, s=(ph, pw), workers=workers)
+    r1 = sfft.irfft2(F * lru, s=(ph, pw), workers=workers)
+    r2 = sfft.irfft2(F * lrv, s=(ph, pw), workers=workers)
     sl = (slice(pad, pad + h), slice(pad, pad + w))
     return (e[sl].astype(np.float32), r1[sl].astype(np.float32), r2[sl].astype(np.float32))
 
@@ -236,21 +236,57 @@ def _winner_take_all(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int],
     return np.asarray(keep, dtype=np.intp)
 
 
-def _flow(prev_rgb: np.ndarray, rgb: np.ndarray, x: np.ndarray, p: Primitive2DParams) -> np.ndarray:
-    """Optic flow (pixels/frame, previous → current) at positions x of the current image."""
+def _normal_flow(g0: np.ndarray, g1: np.ndarray, x: np.ndarray, theta: np.ndarray,
+                 half: int, max_shift: float, step: float = 0.25) -> np.ndarray:
+    """Normal flow (the component along the edge normal, all an edge can tell: the aperture
+    problem) by a 1D SSD search of the intensity profile across the edge in the previous frame,
+    refined by a parabola through the SSD minimum."""
+    n = np.stack([-np.sin(theta), np.cos(theta)], axis=1)
+    t = np.arange(-half, half + 1, dtype=float)
+    shifts = np.arange(-max_shift, max_shift + 1e-9, step)
+    cur = bilinear(g1, x[:, None, 0] + t[None] * n[:, None, 0], x[:, None, 1] + t[None] * n[:, None, 1])
+    off = t[None, None, :] - shifts[None, :, None]                       # (1, S, T)
+    pu = x[:, None, None, 0] + off * n[:, None, None, 0]
+    pv = x[:, None, None, 1] + off * n[:, None, None, 1]
+    prev = bilinear(g0, pu.ravel(), pv.ravel()).reshape(len(x), len(shifts), len(t))
+    ssd = np.sum((prev - cur[:, None, :]) ** 2, axis=2)
+    k = np.clip(np.argmin(ssd, axis=1), 1, len(shifts) - 2)
+    r = np.arange(len(x))
+    a, b, c = ssd[r, k - 1], ssd[r, k], ssd[r, k + 1]
+    den = a - 2 * b + c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(den > 1e-12, 0.5 * (a - c) / den, 0.0)
+    sh = shifts[k] + np.clip(d, -1, 1) * step
+    return sh[:, None] * n
+
+
+def _flow(prev_rgb: np.ndarray, rgb: np.ndarray, x: np.ndarray, theta: np.ndarray,
+          p: Primitive2DParams) -> np.ndarray:
+    """Optic flow (pixels/frame, previous → current) at positions x of the current image.
+
+    Pyramidal Lucas–Kanade (tracked backwards from the current positions) where the window holds
+    2D structure; where LK reports failure (a straight edge: the aperture problem) the normal
+    flow from :func:`_normal_flow` is used instead.
+    """
     if len(x) == 0:
         return np.zeros((0, 2))
-    g1 = np.clip(_gray(rgb) * 255.0, 0, 255).astype(np.uint8)
-    g0 = np.clip(_gray(prev_rgb) * 255.0, 0, 255).astype(np.uint8)
+    g1f = _gray(rgb)
+    g0f = _gray(prev_rgb)
+    g1 = np.clip(g1f * 255.0, 0, 255).astype(np.uint8)
+    g0 = np.clip(g0f * 255.0, 0, 255).astype(np.uint8)
     pts = x.astype(np.float32).reshape(-1, 1, 2)
     win = int(p.flow_window) | 1
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
     back, status, _ = cv2.calcOpticalFlowPyrLK(g1, g0, pts, None, winSize=(win, win),
                                                maxLevel=int(p.flow_levels), criteria=crit,
-                                               minEigThreshold=1e-4)
+                                               minEigThreshold=1e-3)
     flow = (pts - back).reshape(-1, 2).astype(float)
     ok = (status.reshape(-1) == 1) & np.all(np.isfinite(flow), axis=1)
-    flow[~ok] = 0.0
+    if not np.all(ok):
+        s0 = cv2.GaussianBlur(g0f, (0, 0), 1.0)
+        s1 = cv2.GaussianBlur(g1f, (0, 0), 1.0)
+        flow[~ok] = _normal_flow(s0, s1, x[~ok], theta[~ok], half=int(np.ceil(p.wavelength)),
+                                 max_shift=float(win // 2))
     return flow
 
 
@@ -283,7 +319,7 @@ def extract_primitives_2d(image_rgb, previous_rgb=None,
     if p.ringing_ratio > 0:
         # suppress the side lobes (ringing) of the band-pass next to a strong edge or line
         r = max(1, int(round(p.wavelength)))
-        ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        ker = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1))
         cand &= A >= p.ringing_ratio * cv2.dilate(A, ker)
     cand[:b, :] = False
     cand[h - b:, :] = False
@@ -322,13 +358,13 @@ def extract_primitives_2d(image_rgb, previous_rgb=None,
     # Riesz response of a step brighter on +n is negative along n with this sign convention
     phase = np.arctan2(-o, e)
     energy = bilinear(A, u, v).astype(float)
-    smooth = cv2.GaussianBlur(rgb, (0, 0), 1.0)
+    smooth = cv2.blur(rgb, (3, 3))
     d = p.d_color
     color = np.stack([bilinear(smooth, u - d * n_u, v - d * n_v),
                       bilinear(rgb, u, v),
                       bilinear(smooth, u + d * n_u, v + d * n_v)], axis=1).astype(float)
     color = np.clip(color, 0.0, 1.0)
     x = np.stack([u, v], axis=1)
-    flow = _flow(prev, rgb, x, p) if prev is not None else np.zeros_like(x)
+    flow = _flow(prev, rgb, x, theta, p) if prev is not None else np.zeros_like(x)
     size = np.full(len(x), float(p.patch_size))
     return Primitives2D(x, theta, phase, color, flow, size, energy)

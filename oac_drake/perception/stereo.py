@@ -410,6 +410,19 @@ def extract_primitives_3d(left_rgb, right_rgb, stereo: StereoCalibration,
         if (int(cam.height), int(cam.width)) != lr.shape[:2]:
             raise InputError(f"extract_primitives_3d: image size {lr.shape[1]}x{lr.shape[0]} "
                              f"differs from calibration {cam.name} {cam.width}x{cam.height}")
+    # the two images in parallel: numpy, OpenCV and scipy.fft release the GIL
+    fut = _pool().submit(extract_primitives_2d, right_rgb, previous_right_rgb, params2d)
     L = extract_primitives_2d(left_rgb, previous_left_rgb, params2d)
-    R = extract_primitives_2d(right_rgb, previous_right_rgb, params2d)
+    R = fut.result()
     return L, R, reconstruct_3d(L, R, stereo, params)
+
+
+_POOL = None
+
+
+def _pool():
+    global _POOL
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+        _POOL = ThreadPoolExecutor(max_workers=1, thread_name_prefix="oac-stereo")
+    return _POOL
