@@ -18,7 +18,8 @@ from oac_drake.errors import InputError
 
 
 def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int = 3,
-                   html: bool = True, params2d=None, params3d=None) -> dict:
+                   html: bool = True, params2d=None, params3d=None,
+                   figure: str | None = None) -> dict:
     """Run the front end on a scenario; returns the JSON-ready report (SI units).
 
     With ``out_dir`` the PNG overlays, the ``.ply`` and (if ``html``) the Meshcat HTML are
@@ -101,11 +102,15 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
             (out / "primitives_3d.html").write_text(meshcat.StaticHtml())
             files.append("primitives_3d.html")
         report["files"] = files
+    if figure is not None:
+        from oac_drake.perception.figures import overview_figure
+        overview_figure(figure, left_rgb, L, P, stereo, err, crop=(150, 60, 620, 420))
     return report
 
 
 def _handler(args) -> int:
-    report = run_primitives(args.scenario, args.out, repeat=args.repeat, html=not args.no_html)
+    report = run_primitives(args.scenario, args.out, repeat=args.repeat, html=not args.no_html,
+                            figure=args.figure)
     text = json.dumps(report, indent=2)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -135,4 +140,5 @@ def register(subparsers) -> None:
     p.add_argument("--repeat", type=int, default=3,
                    help="extractions to time (median reported; default 3)")
     p.add_argument("--no-html", action="store_true", help="skip the Meshcat HTML")
+    p.add_argument("--figure", help="also write a 4-panel summary PNG (as in docs/perception.md)")
     p.set_defaults(func=_handler)

@@ -1,0 +1,47 @@
+"""`oac-drake primitives` and `oac-drake bench primitives` on the default scenario."""
+
+import json
+
+import pytest
+
+from oac_drake.cli import main
+
+KEYS = ["num_primitives_2d_left", "num_primitives_3d", "seconds_per_frame",
+        "median_position_error_m", "p90_position_error_m", "fraction_within_5mm",
+        "median_orientation_error_deg"]
+
+
+def test_primitives_command_writes_outputs_and_accurate_json(tmp_path, repo_root, capsys):
+    out = tmp_path / "out"
+    js = tmp_path / "r.json"
+    rc = main(["primitives", "--scenario", str(repo_root / "scenarios/default.yaml"),
+               "--out", str(out), "--json", str(js), "--repeat", "1"])
+    assert rc == 0
+    r = json.loads(js.read_text())
+    for k in KEYS:
+        assert k in r
+    assert r["num_primitives_2d_left"] > 200 and r["num_primitives_3d"] > 80
+    # accuracy against the simulator's meshes (goals of the issue: <= 3 mm median, >= 90 %)
+    assert r["median_position_error_m"] < 0.003
+    assert r["fraction_within_5mm"] > 0.9
+    assert r["median_orientation_error_deg"] < 15
+    for f in ("primitives_2d_left.png", "primitives_2d_right.png", "primitives_3d_W.ply",
+              "primitives_3d.html"):
+        assert (out / f).stat().st_size > 1000
+    ply = (out / "primitives_3d_W.ply").read_text().splitlines()
+    assert f"element edge {r['num_primitives_3d']}" in ply
+    assert "3D primitives" in capsys.readouterr().out
+
+
+def test_primitives_command_bad_scenario(tmp_path, capsys):
+    rc = main(["primitives", "--scenario", str(tmp_path / "missing.yaml"), "--out", str(tmp_path)])
+    assert rc == 1
+    assert "error" in capsys.readouterr().err
+
+
+def test_bench_quick(tmp_path):
+    js = tmp_path / "b.json"
+    assert main(["bench", "primitives", "--quick", "--repeat", "1", "--json", str(js)]) == 0
+    r = json.loads(js.read_text())
+    assert r["results"][0]["num_primitives_3d"] > 0
+    assert r["goals"]["fraction_within_5mm"] == pytest.approx(0.9)
