@@ -25,7 +25,7 @@ def find_chromium() -> str | None:
 
 
 def screenshot(url_or_path: str | Path, out_png: str | Path, *, width: int = 1024,
-               height: int = 768, virtual_time_ms: int = 8000, timeout_s: float = 120.0) -> Path:
+               height: int = 768, virtual_time_ms: int = 8000, timeout_s: float = 300.0, retries: int = 1) -> Path:
     """Render a page headless and write a PNG screenshot; raises OacError if chromium is missing
     or fails."""
     exe = find_chromium()
@@ -36,6 +36,17 @@ def screenshot(url_or_path: str | Path, out_png: str | Path, *, width: int = 102
         target = Path(target).resolve().as_uri()
     out = Path(out_png).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
+    for attempt in range(retries + 1):
+        try:
+            return _screenshot_once(exe, target, out, width, height, virtual_time_ms, timeout_s)
+        except subprocess.TimeoutExpired:
+            if attempt == retries:
+                raise OacError(f"chromium did not finish a screenshot of {target} within "
+                               f"{timeout_s:.0f} s ({retries + 1} attempts)") from None
+    raise AssertionError("unreachable")
+
+
+def _screenshot_once(exe, target, out, width, height, virtual_time_ms, timeout_s) -> Path:
     with tempfile.TemporaryDirectory(prefix="oac_chromium_") as profile:
         cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
                "--enable-unsafe-swiftshader", "--disable-background-networking",
