@@ -11,6 +11,12 @@ A CCH counts pairs of *neighbouring* pixels by their (quantised) values. Followi
 * each channel's co-occurrence space (value at p, value at q) is quantised to 80 clusters
   learned by k-means on the training views (sklearn ``KMeans``, seeded), so a view is described
   by 4 × 80 = 320 numbers: the fraction of its neighbouring pairs falling in each cluster.
+  k-means runs on the occupied cells of the 256 × 256 pair grid, weighted by log(1 + count)
+  (``weighting="log"``; ``"counts"`` weights every pair equally, i.e. plain k-means on all
+  pairs). With plain counts the large uniformly shaded faces of rendered objects pull many
+  centres onto their exact values, so a one-level change of shading as the object turns moves a
+  whole face to another cluster; the log weights spread the centres over the occurring pairs
+  (held-out recognition on the rendered 10 × 72 set: 94% with counts, 97% with log).
 
 Views are objects on a black background; pairs whose *both* pixels are background
 (max(R, G, B) ≤ ``background_threshold``) are ignored, so the histogram describes the object
@@ -38,7 +44,7 @@ CHANNELS = ("red", "green", "grad_red", "grad_green")
 #: Sum of each channel block of a histogram. With it the paper's e_max = 25000 and r = 5000
 #: reproduce the paper's network size on the rendered 10-object × 72-view set
 #: (``oac-drake bench gng``); see docs/gng.md.
-DEFAULT_FEATURE_SCALE = 80.0
+DEFAULT_FEATURE_SCALE = 90.0
 
 
 def _check_images(images, name: str = "images") -> np.ndarray:
@@ -123,20 +129,23 @@ class CCHExtractor:
         n_clusters: clusters per channel (paper: 80).
         background_threshold: max(R, G, B) at or below this is background (black).
         feature_scale: sum of each channel block of a histogram (see module docstring).
-        seed: seeds the pair sampling and k-means.
+        seed: seeds k-means.
+        weighting: k-means weight of each occupied (lo, hi) cell: "log" (default), "counts"
+            or "occupied" (see the module docstring).
     """
 
     n_clusters: int = 80
     background_threshold: int = 10
     feature_scale: float = DEFAULT_FEATURE_SCALE
     seed: int = 0
-    weighting: str = "counts"
+    weighting: str = "log"
 
     def __post_init__(self):
         if int(self.n_clusters) < 1:
             raise InputError(f"n_clusters: expected >= 1, got {self.n_clusters}")
         if not self.feature_scale > 0:
             raise InputError(f"feature_scale: expected > 0, got {self.feature_scale}")
+        _weights(np.ones(1), self.weighting)  # validates the name
         self.centers_: np.ndarray | None = None  # (4, n_clusters, 2) in (lo, hi) value space
         self._lut: np.ndarray | None = None  # (4, 256, 256) cluster of each (lo, hi)
 
@@ -217,12 +226,14 @@ class CCHExtractor:
         return {prefix + "centers": self.centers_, prefix + "lut": self._lut,
                 prefix + "params": np.array([self.n_clusters, self.background_threshold,
                                              self.feature_scale, self.seed],
-                                            float)}
+                                            float),
+                prefix + "weighting": np.array(self.weighting)}
 
     @classmethod
     def from_arrays(cls, arrays, prefix: str = "cch_") -> "CCHExtractor":
         p = np.asarray(arrays[prefix + "params"], float)
-        ex = cls(int(p[0]), int(p[1]), float(p[2]), int(p[3]))
+        w = str(arrays[prefix + "weighting"]) if prefix + "weighting" in arrays else "log"
+        ex = cls(int(p[0]), int(p[1]), float(p[2]), int(p[3]), w)
         ex.centers_ = np.asarray(arrays[prefix + "centers"], float)
         ex._lut = np.asarray(arrays[prefix + "lut"], np.int16)
         if ex._lut.shape != (len(CHANNELS), 256, 256):
