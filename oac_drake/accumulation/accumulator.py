@@ -209,8 +209,8 @@ def _check_pose(X, name):
 def accumulate_frame(state: AccumulationState, X_WO: np.ndarray, primitives_3d_W: Primitives3D,
                      primitives_2d_left: Primitives2D, primitives_2d_right: Primitives2D,
                      stereo: StereoCalibration, X_WG: np.ndarray | None = None,
-                     opening: float = 0.0, params: AccumulationParams = AccumulationParams()
-                     ) -> tuple[AccumulationState, FrameReport]:
+                     opening: float = 0.0, params: AccumulationParams = AccumulationParams(),
+                     jaw_offset: float = 0.0) -> tuple[AccumulationState, FrameReport]:
     """One accumulation step (paper E §4.1); returns the new state and a :class:`FrameReport`.
 
     Args:
@@ -220,7 +220,7 @@ def accumulate_frame(state: AccumulationState, X_WO: np.ndarray, primitives_3d_W
         primitives_2d_left/right: 2D primitives extracted at this frame.
         stereo: calibration of the head.
         X_WG, opening: gripper pose and jaw width for the gripper elimination (X_WG defaults to
-            X_WO).
+            X_WO); ``jaw_offset`` = (q_left - q_right)/2 shifts the finger boxes along y.
     """
     X_WO = _check_pose(X_WO, "X_WO")
     X_WG = X_WO if X_WG is None else _check_pose(X_WG, "X_WG")
@@ -273,7 +273,7 @@ def accumulate_frame(state: AccumulationState, X_WO: np.ndarray, primitives_3d_W
     # ---- 4: new primitives: crop near the hand, gripper elimination, into O ----------
     P = primitives_3d_W
     near = np.linalg.norm(P.X - X_WG[:3, 3], axis=1) <= params.crop_radius
-    in_grip = near & gripper_mask_W(P.X, X_WG, opening, params.gripper_margin)
+    in_grip = near & gripper_mask_W(P.X, X_WG, opening, params.gripper_margin, jaw_offset)
     keep = near & ~in_grip
     Xo = (P.X[keep] - t) @ R
     do = P.direction[keep] @ R

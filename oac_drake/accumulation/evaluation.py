@@ -17,7 +17,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from oac_drake import gripper as pg70
 from oac_drake.errors import InputError
 
 
@@ -102,7 +101,7 @@ def within_fraction(X_O: np.ndarray, distance, tol: float = 0.005) -> float:
 
 def surface_coverage(mesh_O, X_O: np.ndarray, tol: float = 0.01, opening: float | None = None,
                      num_samples: int = 4000, seed: int = 0,
-                     occlusion_margin: float = 0.01) -> float:
+                     occlusion_margin: float = 0.01, jaw_offset: float = 0.0) -> float:
     """Fraction of the true surface (area-uniform samples) within ``tol`` of a model primitive.
 
     The part of the surface hidden by the gripper — samples inside its bounding boxes (at jaw
@@ -114,7 +113,9 @@ def surface_coverage(mesh_O, X_O: np.ndarray, tol: float = 0.01, opening: float 
     pts, _ = trimesh.sample.sample_surface(mesh_O, num_samples, seed=seed)
     pts = np.asarray(pts)
     if opening is not None:
-        pts = pts[~pg70.points_in_gripper_boxes(pts, opening, occlusion_margin)]
+        from oac_drake.accumulation.gripper_elimination import points_in_gripper_boxes_G
+
+        pts = pts[~points_in_gripper_boxes_G(pts, opening, occlusion_margin, jaw_offset)]
     if len(pts) == 0:
         return float("nan")
     X_O = np.asarray(X_O, float).reshape(-1, 3)

@@ -646,3 +646,71 @@ def still_holding(ega_type: int, width_at_grasp: float, width_now: float,
     elif width_now <= rules.closed_width:
         return False
     return abs(width_now - width_at_grasp) <= slip_tolerance
+
+
+# --------------------------------------------------------------------------------------------
+# the whole proposal: relations → EGAs → reductions
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ProposalParams:
+    """Parameters of :func:`propose_egas` (distances in m)."""
+
+    roi_lo: tuple = (-0.40, -0.30, -0.005)
+    roi_hi: tuple = (0.40, 0.35, 0.30)
+    coplanar_max_distance: float = 0.08
+    max_pairs: int = 4000
+    refine_geometry: bool = True
+    type_priority: tuple = (4, 2, 1, 3)
+    ega: EgaParams = EgaParams()
+    table: dict = field(default_factory=dict)     # kwargs of filter_table_collision
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """Output of :func:`propose_egas`: every EGA generated, the reduced and ranked ones, Table 1."""
+
+    primitives: Primitives3D      # (direction-refined) primitives the EGAs were made from
+    pairs: np.ndarray
+    egas: Egas
+    reduced: Egas                 # ranked: try in this order
+    table: ReductionTable
+    groups: np.ndarray
+
+
+def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalParams(),
+                 reachable=None, self_collision_free=None, max_ik_checks: int | None = None,
+                 progress: bool = False) -> Proposal:
+    """Paper E §3: co-planar pairs → EGA1–4 → reductions (Table 1) → ranked EGAs.
+
+    Args:
+        P: 3D primitives in W.
+        cameras: the calibrated cameras (collinearity and co-colority are computed on the 2D
+            projections, paper E §2.2); the first one is used for co-colority.
+        reachable, self_collision_free: optional callables ``(X_WG, δ) -> bool`` (the station's
+            IK and its collision query); run on the best-ranked ``max_ik_checks`` EGAs only.
+    """
+    from oac_drake.perception import relations as rel
+
+    cams = list(cameras)
+    groups = rel.collinear_groups(P, cams) if len(P) else np.zeros(0, int)
+    if params.refine_geometry and len(P):
+        P = refine_directions_by_groups(P, groups)
+    pairs, normals, scores = rel.coplanar_pairs(P, max_distance=params.coplanar_max_distance,
+                                                max_pairs=params.max_pairs)
+    if params.refine_geometry:
+        normals = refine_plane_normals(P, pairs, normals)
+    egas = generate_egas(P, pairs, normals, scores, params.ega)
+    cocolor = rel.cocolority(P, pairs, cams[0]) if len(pairs) else np.zeros(0, bool)
+    cur, table = reduce_egas(egas, groups=groups, pair_cocolor=cocolor,
+                             roi=(params.roi_lo, params.roi_hi), table_kwargs=dict(params.table))
+    cur = cur.subset(rank_egas(cur, params.type_priority, plane_support(cur, P)))
+    if max_ik_checks is not None and len(cur) > max_ik_checks:
+        before = len(cur)
+        cur = cur.subset(np.arange(max_ik_checks))
+        table.add(f"IK budget (best {max_ik_checks} ranked)", before, len(cur))
+    if reachable is not None or self_collision_free is not None:
+        cur, t2 = reduce_egas(cur, reachable=reachable, self_collision_free=self_collision_free,
+                              progress=progress)
+        table.rows += t2.rows
+    cur = cur.subset(rank_egas(cur, params.type_priority, plane_support(cur, P)))
+    return Proposal(P, pairs, egas, cur, table, groups)

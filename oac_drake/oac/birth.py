@@ -39,10 +39,7 @@ class BirthConfig:
 
     max_attempts: int = 6                 # EGAs tried in total
     max_observations: int = 3
-    roi_lo: tuple = (-0.40, -0.30, -0.005)
-    roi_hi: tuple = (0.40, 0.35, 0.30)
     max_ik_checks: int = 60               # EGAs (best ranked first) sent to the IK stage
-    type_priority: tuple = (4, 2, 1, 3)
     pregrasp_distance: float = 0.08
     approach_speed: float = 0.10
     lift_height: float = 0.12
@@ -52,10 +49,8 @@ class BirthConfig:
     yaw_fraction: float = 0.6             # part of the frames turning about the vertical axis
     present_position: tuple = (0.0, 0.02, 0.26)
     scene_change_fraction: float = 0.002  # of pixels changed by > 25 grey levels → re-observe
-    coplanar_max_distance: float = 0.08
-    max_pairs: int = 4000
-    refine_geometry: bool = True          # group axes for Θ, fitted planes for n (not in paper)
-    ega: E.EgaParams = E.EgaParams()
+    model_min_observations: int = 2       # not in the paper: also re-reconstructed by stereo
+    proposal: E.ProposalParams = E.ProposalParams()
     rules: E.SuccessRules = E.SuccessRules()
     accumulation: AccumulationParams = AccumulationParams()
 
@@ -105,32 +100,15 @@ def _progress(progress, msg):
 # ------------------------------------------------------------------------------ observe
 def observe(st, cfg: BirthConfig, index: int = 0, progress=None) -> Observation:
     """Stereo → primitives → relations → EGAs → reduction (paper E §2, §3.1–§3.3)."""
-    from oac_drake.perception import relations as rel
     from oac_drake.perception.stereo import extract_primitives_3d
 
     t0 = time.perf_counter()
     L, R = st.render_stereo()
     stereo = st.stereo_calibration
     p2l, p2r, P = extract_primitives_3d(L, R, stereo)
-    groups = rel.collinear_groups(P, [stereo.left, stereo.right]) if len(P) else np.zeros(0, int)
-    if cfg.refine_geometry and len(P):
-        P = E.refine_directions_by_groups(P, groups)
-    pairs, normals, scores = rel.coplanar_pairs(P, max_distance=cfg.coplanar_max_distance,
-                                                max_pairs=cfg.max_pairs)
-    if cfg.refine_geometry:
-        normals = E.refine_plane_normals(P, pairs, normals)
-    egas = E.generate_egas(P, pairs, normals, scores, cfg.ega)
-    cocolor = rel.cocolority(P, pairs, stereo.left) if len(pairs) else np.zeros(0, bool)
-    _progress(progress, f"observation {index}: {len(p2l)}/{len(p2r)} 2D, {len(P)} 3D primitives, "
-                        f"{len(pairs)} co-planar pairs, {len(egas)} EGAs")
     ik_cache: dict = {}
-    budget = {"n": 0}
 
     def reachable(X, d):
-        # the best-ranked max_ik_checks EGAs get the IK test; the rest count as not checked
-        if budget["n"] >= cfg.max_ik_checks:
-            return False
-        budget["n"] += 1
         try:
             pre = X.copy()
             pre[:3, 3] -= cfg.pregrasp_distance * X[:3, 2]
@@ -145,14 +123,12 @@ def observe(st, cfg: BirthConfig, index: int = 0, progress=None) -> Observation:
         q_pre, q = ik_cache[X.tobytes()]
         return not st._ik.collisions(q, d) and not st._ik.collisions(q_pre, d)
 
-    cur, table = E.reduce_egas(egas, groups=groups, pair_cocolor=cocolor,
-                               roi=(cfg.roi_lo, cfg.roi_hi), table_kwargs={})
-    # IK is the expensive stage: rank first so the budget goes to the most promising EGAs
-    cur = cur.subset(E.rank_egas(cur, cfg.type_priority, E.plane_support(cur, P)))
-    cur, t2 = E.reduce_egas(cur, reachable=reachable, self_collision_free=self_free)
-    table.rows += t2.rows
-    order = E.rank_egas(cur, cfg.type_priority, E.plane_support(cur, P))
-    return Observation(index, L, R, p2l, p2r, P, pairs, egas, cur, table, order,
+    prop = E.propose_egas(P, [stereo.left, stereo.right], cfg.proposal, reachable, self_free,
+                          cfg.max_ik_checks)
+    _progress(progress, f"observation {index}: {len(p2l)}/{len(p2r)} 2D, {len(P)} 3D primitives, "
+                        f"{len(prop.pairs)} co-planar pairs, {len(prop.egas)} EGAs")
+    return Observation(index, L, R, p2l, p2r, prop.primitives, prop.pairs, prop.egas,
+                       prop.reduced, prop.table, np.arange(len(prop.reduced)),
                        time.perf_counter() - t0)
 
 
@@ -168,6 +144,16 @@ def _record_gripper(st, target: float, timeout: float, rules: E.SuccessRules) ->
         if len(trace) > 6 and np.ptp(tail) < 0.3 * rules.settle_tolerance:
             break
     return trace
+
+
+def jaw_offset(st) -> float:
+    """(q_left - q_right)/2: where the finger pair's centre is along y of G (proprioception;
+    the jaws are driven independently, a grasped object may sit off-centre)."""
+    try:
+        q = st.plant.GetPositions(st.plant_context, st.gripper_instance)
+        return float(q[0] - q[1]) / 2.0
+    except (AttributeError, IndexError):
+        return 0.0
 
 
 def _object_positions(st) -> dict:
@@ -288,7 +274,8 @@ def accumulate_object(st, attempt: AttemptRecord, X_WG_grasp: np.ndarray, cfg: B
         L, R = st.render_stereo()
         p2l, p2r, P = extract_primitives_3d(L, R, stereo)
         X_WG = st.X_WG()
-        state, rep = accumulate_frame(state, X_WG, P, p2l, p2r, stereo, X_WG, w, cfg.accumulation)
+        state, rep = accumulate_frame(state, X_WG, P, p2l, p2r, stereo, X_WG, w, cfg.accumulation,
+                                      jaw_offset(st))
         t_perc += time.perf_counter() - tp
         result.reports.append(rep)
         result.frames.append(dict(frame=k, X_WG=X_WG, width=w, num_3d=len(P),
@@ -300,9 +287,11 @@ def accumulate_object(st, attempt: AttemptRecord, X_WG_grasp: np.ndarray, cfg: B
     result.state = state
     result.timings["accumulation_motion_s"] = t_sim
     result.timings["accumulation_perception_s"] = t_perc
-    model = state.model(cfg.accumulation.keep_confidence)
+    model = state.model(cfg.accumulation.keep_confidence,
+                        min_observations=cfg.model_min_observations)
     _progress(progress, f"accumulation: {used} frames, {len(state)} accumulated, "
                         f"{len(model)} in the model ({stop})")
+    result.timings["jaw_offset"] = jaw_offset(st)
     return ObjectBorn(attempt.ega_type, attempt.index, model, used, width0, stop, X_WG_grasp)
 
 
@@ -400,7 +389,15 @@ def evaluate_birth(st, res: BirthResult, correct_distance: float = 0.005) -> dic
     out["model_within_5mm_fraction"] = within_fraction(model.X, dist, 0.005)
     out["model_within_2mm_fraction"] = within_fraction(model.X, dist, 0.002)
     out["foreign_fraction"] = (float(np.mean(dist(model.X) > 0.01)) if len(model) else None)
-    out["coverage"] = surface_coverage(mesh_O, model.X, 0.01, opening=res.object_born.grasp_width)
+    out["coverage"] = surface_coverage(mesh_O, model.X, 0.01, opening=res.object_born.grasp_width,
+                                       jaw_offset=res.timings.get("jaw_offset", 0.0))
+    if res.state is not None:        # the paper's rule alone (confidence fixed and >= 0.5)
+        pm = res.state.model(min_observations=1)
+        out["paper_rule_model_num_primitives"] = len(pm)
+        out["paper_rule_within_5mm_fraction"] = within_fraction(pm.X, dist, 0.005)
+        out["paper_rule_coverage"] = surface_coverage(
+            mesh_O, pm.X, 0.01, opening=res.object_born.grasp_width,
+            jaw_offset=res.timings.get("jaw_offset", 0.0))
     try:
         r = estimate_rates(res.reports, dist, correct_distance)
         out.update(alpha=r.alpha, beta=r.beta, gamma=r.gamma, rate_counts=dict(
@@ -437,4 +434,19 @@ def birth_summary(res: BirthResult, evaluation: dict | None = None) -> dict:
     if evaluation:
         ev.update(evaluation)
     out.update(ev)
-    return out
+    return _clean(out)
+
+
+def _clean(o):
+    """NaN → None and numpy scalars → python, so the JSON is valid."""
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, (np.floating, float)):
+        return None if not np.isfinite(o) else float(o)
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return o
