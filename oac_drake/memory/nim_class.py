@@ -60,6 +60,7 @@ class NimParams:
     pca_dim: int = 50
     gist_pca_dim: int = 50
     rule: str = "histogram"     # "histogram" (§2.2) or "bayes" (the Bayes-update variant)
+    inhibition_radius: float = 8.0  # contour locations this close to a fixation count as visited
 
     def __post_init__(self):
         if self.rule not in RULES:
@@ -105,6 +106,7 @@ class NimMemory:
     n_classes: int
     sigma: float
     rule: str = "histogram"
+    inhibition_radius: float = 0.0
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -284,7 +286,7 @@ def store(study: Sequence[ImageFeatures], labels: Sequence[int], s: int,
                      pca_components=comps, gists=(gist_raw - gmean) @ gcomps.T,
                      gist_labels=lab.copy(), gist_mean=gmean, gist_components=gcomps,
                      contours=tuple(contours), n_classes=n_classes, sigma=sigma,
-                     rule=params.rule)
+                     rule=params.rule, inhibition_radius=float(params.inhibition_radius))
 
 
 class NimSession:
@@ -311,6 +313,8 @@ class NimSession:
         n = memory.n_classes
         self.priority = rng.permutation(n).astype(np.float64)
         self.visited = np.zeros(len(test), bool)
+        self.blocked = np.zeros(len(test), bool)    # visited or inside the inhibition radius
+        self._bu_pos = 0
         self.fixations: list[int] = []
         self.pairs: list[tuple[int, int] | None] = []   # stored (p, q) behind each TD fixation
         self._bu_order = (np.asarray(bu_order) if bu_order is not None
@@ -350,7 +354,9 @@ class NimSession:
         return self.beliefs / tot if tot > 0 else np.full(n, 1.0 / n)
 
     def _random_unvisited(self) -> int:
-        free = np.nonzero(~self.visited)[0]
+        free = np.nonzero(~self.blocked)[0]
+        if free.size == 0:
+            free = np.nonzero(~self.visited)[0]
         return int(free[self.rng.integers(free.size)])
 
     def next_top_down(self) -> int:
@@ -371,7 +377,7 @@ class NimSession:
                 mapped = np.concatenate([mapped, np.asarray(idx, np.intp)])
                 self._mapped[key] = mapped
             chunk = mapped[pos:]
-            free = np.nonzero(~self.visited[chunk])[0]
+            free = np.nonzero(~self.blocked[chunk])[0]
             if free.size:
                 pos += int(free[0])
                 self._cursor[key] = pos      # every earlier entry leads to a visited location
@@ -385,8 +391,15 @@ class NimSession:
     def next_bottom_up(self) -> int:
         """NIM-CLASS: the next random (unvisited) contour location."""
         k = len(self.fixations)
-        if k < self._bu_order.size and not self.visited[self._bu_order[k]]:
-            return int(self._bu_order[k])
+        if self.memory.inhibition_radius <= 0:
+            if k < self._bu_order.size and not self.visited[self._bu_order[k]]:
+                return int(self._bu_order[k])
+            return self._random_unvisited()
+        while self._bu_pos < self._bu_order.size:
+            idx = int(self._bu_order[self._bu_pos])
+            self._bu_pos += 1
+            if not self.blocked[idx]:
+                return idx
         return self._random_unvisited()
 
     def step(self) -> int:
@@ -396,6 +409,16 @@ class NimSession:
                              "fixated; no location is left")
         idx = self.next_top_down() if self.top_down else self.next_bottom_up()
         self.visited[idx] = True
+        self.blocked[idx] = True
+        r = self.memory.inhibition_radius
+        if r > 0:
+            if self._tree is None:
+                self._tree = cKDTree(self.test.xy)
+            self.blocked[self._tree.query_ball_point(self.test.xy[idx], r)] = True
+            if self.blocked.all():          # inhibition exhausted: only exact visits remain
+                self.blocked[:] = self.visited
+                self._cursor.clear()
+                self._bu_pos = 0
         self.fixations.append(idx)
         x = self.memory.project(self.test.raw[idx])[0]
         if self.memory.rule == "bayes":

@@ -41,8 +41,8 @@ from oac_drake.errors import InputError
 class FeatureParams:
     """Parameters of the perceptual front-end (defaults stated in the module docstring)."""
 
-    patch_size: int = 32        # side of the fixated patch, pixels
-    n_scales: int = 3           # steerable pyramid height
+    patch_size: int = 64        # side of the fixated patch, pixels
+    n_scales: int = 4           # steerable pyramid height
     n_orientations: int = 4     # oriented bands per scale (pyramid order + 1)
     grid: int = 4               # each band's patch window pooled into grid × grid cells
     blur_sigma: float = 1.0     # Gaussian blur before Canny, pixels
@@ -51,6 +51,8 @@ class FeatureParams:
     spacing: int = 2            # at most one candidate fixation per spacing × spacing cell
     border: int = 4             # candidate fixations keep this far from the image border
     gist_size: int = 8          # gist: image downscaled to gist_size × gist_size (§5.1)
+    compress: float = 1.0       # pooled energies raised to this power before normalising
+    color_weight: float = 0.0   # > 0: append the patch's rg-chromaticity (2 × 2 cells) × weight
 
     def __post_init__(self):
         for name in ("patch_size", "n_scales", "n_orientations", "grid", "spacing", "gist_size"):
@@ -69,7 +71,8 @@ class FeatureParams:
     @property
     def dim(self) -> int:
         """Length of the raw (pre-PCA) local feature vector."""
-        return self.n_scales * self.n_orientations * self.grid ** 2
+        return self.n_scales * self.n_orientations * self.grid ** 2 + (
+            8 if self.color_weight > 0 else 0)
 
 
 @dataclass(frozen=True)
@@ -160,10 +163,13 @@ def _pyramid_bands(gray: np.ndarray, params: FeatureParams) -> list[np.ndarray]:
 
 
 def local_features(image: np.ndarray, xy: np.ndarray,
-                   params: FeatureParams = FeatureParams()) -> np.ndarray:
+                   params: FeatureParams = FeatureParams(),
+                   rgb: np.ndarray | None = None) -> np.ndarray:
     """(N, D) float32 raw local features of the patches centred at ``xy`` (module docstring)."""
     import cv2
 
+    if rgb is None and np.ndim(image) == 3:
+        rgb = np.asarray(image)
     gray = image if isinstance(image, _Gray) else to_gray(image)
     xy = np.asarray(xy, dtype=np.float64)
     if xy.ndim != 2 or xy.shape[1] != 2:
@@ -171,6 +177,8 @@ def local_features(image: np.ndarray, xy: np.ndarray,
     n = xy.shape[0]
     if n == 0:
         return np.zeros((0, params.dim), np.float32)
+    if rgb is not None and rgb.dtype.kind == "f" and rgb.max() <= 1.0:
+        rgb = rgb * 255.0
     bands = _pyramid_bands(gray, params)
     g = params.grid
     # centres of the grid cells relative to the fixation, base-resolution pixels
@@ -190,9 +198,39 @@ def local_features(image: np.ndarray, xy: np.ndarray,
         iv = np.clip(np.rint(sv), 0, hb - 1).astype(np.intp)
         out[:, bi, :] = pooled[iv, iu]
     out = out.reshape(n, -1)
+    if params.compress != 1.0:
+        out = out ** np.float32(params.compress)
     norm = np.linalg.norm(out, axis=1, keepdims=True)
     out /= np.maximum(norm, 1e-12)
+    if params.color_weight > 0:
+        if rgb is None:
+            raise InputError("local_features: color_weight > 0 needs an RGB image")
+        out = np.concatenate([out, params.color_weight * _chroma_cells(rgb, xy, params)], axis=1)
     return out
+
+
+def _chroma_cells(rgb: np.ndarray, xy: np.ndarray, params: FeatureParams) -> np.ndarray:
+    """(N, 8) rg chromaticity R/(R+G+B), G/(R+G+B) averaged over 2 × 2 cells of the patch.
+
+    Chromaticity does not change with the intensity of the light, so shading and brightness
+    changes leave it alone; dark pixels (sum < 30 of 765) count as grey (1/3, 1/3).
+    """
+    import cv2
+
+    rgb = np.asarray(rgb, dtype=np.float32)[:, :, :3]
+    tot = rgb.sum(axis=2)
+    dark = tot < 30.0
+    chrom = rgb[:, :, :2] / np.maximum(tot, 1e-6)[:, :, None]
+    chrom[dark] = 1.0 / 3.0
+    chrom -= 1.0 / 3.0
+    cell = max(1, params.patch_size // 2)
+    pooled = cv2.blur(chrom, (cell, cell), borderType=cv2.BORDER_REFLECT)
+    h, w = tot.shape
+    offs = np.array([-0.25, 0.25]) * params.patch_size
+    oy, ox = np.meshgrid(offs, offs, indexing="ij")
+    iu = np.clip(np.rint(xy[:, 0:1] + ox.reshape(1, -1)), 0, w - 1).astype(np.intp)
+    iv = np.clip(np.rint(xy[:, 1:2] + oy.reshape(1, -1)), 0, h - 1).astype(np.intp)
+    return pooled[iv, iu].reshape(xy.shape[0], -1).astype(np.float32)
 
 
 def gist_features(image: np.ndarray, params: FeatureParams = FeatureParams()) -> np.ndarray:
@@ -216,6 +254,6 @@ def extract_image_features(image: np.ndarray,
     """Contour locations, their raw local features and the gist of one image (computed once)."""
     gray = to_gray(image).view(_Gray)
     xy = contour_locations(gray, params)
-    raw = local_features(gray, xy, params)
+    raw = local_features(gray, xy, params, rgb=image if np.ndim(image) == 3 else None)
     return ImageFeatures(xy=xy, raw=raw, gist=gist_features(gray, params),
                          shape=(int(gray.shape[0]), int(gray.shape[1])))

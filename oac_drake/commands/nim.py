@@ -1,0 +1,161 @@
+"""``oac-drake nim``: NIM-CLASS / NIM-CLASS^TD classification on an ar13 data set (paper B).
+
+``--dataset DIR`` is the layout ``oac-drake views --protocol ar13 --out DIR`` writes
+(``DIR/index.json`` with, per view, the object, its class index, the view number 1..13, the
+condition and the PNG path; view 1 is studied, views 2..13 are classified; see
+:mod:`oac_drake.memory.ar13`). Prints the accuracy over the test views, split into occluded
+(views 8–13) and unoccluded (2–7) ones, and optionally writes JSON and a PNG.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+
+def add_model_arguments(p) -> None:
+    """Front-end and memory parameters shared by ``oac-drake nim`` and ``bench nim``."""
+    from oac_drake.memory.nim_class import NimParams
+    from oac_drake.memory.nim_features import FeatureParams
+
+    fd, nd = FeatureParams(), NimParams()
+    g = p.add_argument_group("model parameters (paper B §2, §5)")
+    g.add_argument("--patch-size", type=int, default=fd.patch_size,
+                   help=f"fixated patch side in pixels (default {fd.patch_size})")
+    g.add_argument("--scales", type=int, default=fd.n_scales,
+                   help=f"steerable pyramid scales (default {fd.n_scales})")
+    g.add_argument("--orientations", type=int, default=fd.n_orientations,
+                   help=f"steerable pyramid orientations (default {fd.n_orientations})")
+    g.add_argument("--pca-dim", type=int, default=nd.pca_dim,
+                   help=f"PCA dimension of the local features (default {nd.pca_dim})")
+    g.add_argument("--inhibition-radius", type=float, default=nd.inhibition_radius,
+                   help="contour locations within this many pixels of a fixation count as "
+                        f"visited (default {nd.inhibition_radius:g}; 0 = exact location only)")
+    g.add_argument("--bayes", action="store_true",
+                   help="Bayes-update rule instead of the nearest-neighbour label histogram")
+
+
+def model_params(args):
+    from oac_drake.memory.nim_class import NimParams
+    from oac_drake.memory.nim_features import FeatureParams
+
+    fp = FeatureParams(patch_size=args.patch_size, n_scales=args.scales,
+                       n_orientations=args.orientations)
+    npar = NimParams(pca_dim=args.pca_dim, inhibition_radius=args.inhibition_radius,
+                     rule="bayes" if args.bayes else "histogram")
+    return fp, npar
+
+
+def dataset_features(dataset, params, progress: bool = False):
+    """Features of every study and test view of an :class:`Ar13Dataset`, computed once.
+
+    Returns ``(study, study_labels, test, test_labels, test_views)``.
+    """
+    from oac_drake.memory.nim_features import extract_image_features
+
+    views = list(dataset.study) + list(dataset.test)
+    it = views
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(views, desc="features", unit="img", leave=False)
+    feats = [extract_image_features(dataset.image(v), params) for v in it]
+    ns = len(dataset.study)
+    return (feats[:ns], [v.label for v in dataset.study], feats[ns:],
+            [v.label for v in dataset.test], list(dataset.test))
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "nim", help="saccade-based classification (NIM-CLASS / NIM-CLASS^TD, paper B)",
+        description="Store s contour fixations of each study view (view 1) of an ar13 data set "
+                    "and classify every test view (2..13) from t fixations: NIM-CLASS (random "
+                    "fixations along contours, nearest-neighbour label histogram) or, with "
+                    "--top-down, NIM-CLASS^TD (gist + saccades to the locations that best "
+                    "separate the two most likely classes).")
+    p.add_argument("--dataset", required=True,
+                   help="directory written by `oac-drake views --protocol ar13 --out DIR`")
+    p.add_argument("--top-down", action="store_true", help="NIM-CLASS^TD (paper B §5)")
+    p.add_argument("--s", type=int, default=100, help="storage fixations per study view")
+    p.add_argument("--t", type=int, default=100, help="test fixations per test view")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default=None, help="write the result to this JSON file")
+    p.add_argument("--plot", default=None,
+                   help="PNG: accuracy after each fixation and the fixations on one test view")
+    p.add_argument("--no-progress", action="store_true")
+    add_model_arguments(p)
+    p.set_defaults(func=handler)
+
+
+def handler(args) -> int:
+    import numpy as np
+
+    from oac_drake.memory.ar13 import load_ar13
+    from oac_drake.memory.nim_class import NimSession, evaluate, store
+
+    t0 = time.perf_counter()
+    fp, npar = model_params(args)
+    ds = load_ar13(args.dataset)
+    study, sl, test, tl, tviews = dataset_features(ds, fp, progress=not args.no_progress)
+    correct = evaluate(study, sl, test, tl, [args.s], args.t, args.top_down, seed=args.seed,
+                       params=npar)[0]                            # (n_test, t)
+    occ = np.array([v.occluded for v in tviews])
+    final = correct[:, -1]
+    seconds = time.perf_counter() - t0
+    name = "NIM-CLASS^TD" if args.top_down else "NIM-CLASS"
+    per_view = {int(v): float(final[[tv.view == v for tv in tviews]].mean())
+                for v in sorted({tv.view for tv in tviews})}
+    result = {
+        "model": name, "dataset": str(args.dataset), "s": args.s, "t": args.t,
+        "seed": args.seed, "rule": npar.rule, "n_test": int(final.size),
+        "accuracy": float(final.mean()),
+        "accuracy_occluded": float(final[occ].mean()) if occ.any() else None,
+        "accuracy_unoccluded": float(final[~occ].mean()) if (~occ).any() else None,
+        "accuracy_per_view": per_view,
+        "accuracy_vs_t": correct.mean(axis=0).round(4).tolist(),
+        "seconds": seconds,
+    }
+    print(f"{name}  s={args.s} t={args.t} seed={args.seed}  on {ds.n_classes} classes, "
+          f"{final.size} test views")
+    print(f"  accuracy {100 * result['accuracy']:.1f}%   occluded "
+          f"{100 * (result['accuracy_occluded'] or 0):.1f}%   unoccluded "
+          f"{100 * (result['accuracy_unoccluded'] or 0):.1f}%   ({seconds:.1f} s)")
+    print("  per view: " + "  ".join(f"{v}:{100 * a:.0f}%" for v, a in per_view.items()))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=1))
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        mem = store(study, sl, args.s, picks=None, rng=args.seed, params=npar)
+        j = next((k for k, v in enumerate(tviews) if v.occluded), 0)
+        sess = NimSession(mem, test[j], args.top_down, rng=args.seed)
+        sess.run(args.t)
+        fig, ax = plt.subplots(1, 2, figsize=(10, 4.2))
+        ax[0].imshow(ds.image(tviews[j]))
+        xy = sess.fixation_xy
+        ax[0].plot(xy[:, 0], xy[:, 1], "-", color="cyan", lw=0.6, alpha=0.6)
+        ax[0].scatter(xy[:, 0], xy[:, 1], c=np.arange(len(xy)), cmap="autumn", s=12)
+        ax[0].set_title(f"{tviews[j].object} view {tviews[j].view} ({tviews[j].condition})\n"
+                        f"→ {ds.objects[sess.decision]}", fontsize=9)
+        ax[0].axis("off")
+        ts = np.arange(1, args.t + 1)
+        ax[1].plot(ts, 100 * correct.mean(0), "k", label="all")
+        if occ.any():
+            ax[1].plot(ts, 100 * correct[occ].mean(0), color="0.7", label="occluded")
+        if (~occ).any():
+            ax[1].plot(ts, 100 * correct[~occ].mean(0), color="0.35", label="unoccluded")
+        ax[1].set_xlabel("test fixations t")
+        ax[1].set_ylabel("% correct")
+        ax[1].set_title(f"{name}, s = {args.s}", fontsize=9)
+        ax[1].set_ylim(0, 100)
+        ax[1].legend(fontsize=8)
+        fig.tight_layout()
+        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(args.plot, dpi=90)
+        plt.close(fig)
+    return 0
