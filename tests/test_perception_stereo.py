@@ -96,3 +96,27 @@ def test_bad_inputs():
         reconstruct_3d(Primitives2D.empty(), Primitives2D.empty(), StereoCalibration(st.left, st.left))
     with pytest.raises(InputError, match="StereoCalibration"):
         reconstruct_3d(Primitives2D.empty(), Primitives2D.empty(), st.left)
+
+
+def test_colour_sides_survive_projection_into_both_cameras():
+    """Θ is oriented so that the 3D colour sides keep their meaning when projected (relations)."""
+    from scipy.spatial import cKDTree
+
+    from oac_drake.perception.relations import project_primitives_2d
+    st = stereo_head()
+    faces = box_polygons((0.0, 0.0, 0.05), (0.12, 0.08, 0.1), yaw=0.3)
+    table = [np.array([[-0.6, -0.4, 0], [0.6, -0.4, 0], [0.6, 0.4, 0], [-0.6, 0.4, 0]])]
+    cols = [(60, 130, 60), (200, 40, 40), (40, 40, 200), (220, 220, 40), (200, 40, 200),
+            (40, 200, 200), (240, 240, 240)]
+    imgs = [render_polygons(c, table + faces, cols) for c in (st.left, st.right)]
+    L, R, P = extract_primitives_3d(*imgs, st)
+    assert len(P) >= 20
+    for cam, prims in ((st.left, L), (st.right, R)):
+        Q = project_primitives_2d(P, cam)
+        d, k = cKDTree(prims.x).query(Q.x)
+        near = d < 5.0          # primitives sample a contour every ρ = 5 px or so
+        assert near.mean() > 0.8
+        same = np.abs(Q.color[near] - prims.color[k[near]]).mean(axis=(1, 2)) < 0.15
+        assert same.mean() > 0.85, cam.name
+        dth = np.abs(np.angle(np.exp(2j * (Q.theta[near] - prims.theta[k[near]])))) / 2
+        assert np.median(np.degrees(dth)) < 3.0
