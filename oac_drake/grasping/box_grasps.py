@@ -34,7 +34,7 @@ import numpy as np
 from oac_drake import gripper as pg70
 from oac_drake.errors import InputError
 from oac_drake.grasping.fit_split import BoxTree
-from oac_drake.grasping.grasp_quality import DEFAULT_MU, grasp_quality
+from oac_drake.grasping.grasp_quality import DEFAULT_MU, estimate_normals, grasp_quality
 from oac_drake.grasping.mvbb import _as_points
 
 BACKUP, PINCH = 0, 1
@@ -158,6 +158,7 @@ def box_grasp_hypotheses(points_W, tree: BoxTree, table_z: float | None = 0.0,
         strat.append(STRATEGY_NAMES.index(s))
     if len(pts) > max_points:
         pts = pts[np.random.default_rng(seed).choice(len(pts), max_points, replace=False)]
+    normals = estimate_normals(pts)
     center = pts.mean(axis=0)
     radius = float(np.max(np.linalg.norm(pts - center, axis=1)))
     node_ids = tree.leaves if nodes is None else np.asarray(nodes, dtype=np.int64)
@@ -221,7 +222,8 @@ def box_grasp_hypotheses(points_W, tree: BoxTree, table_z: float | None = 0.0,
                         eps = vol = 0.0
                         if reason == OK:
                             q = grasp_quality(pts, X, opening, pad_hx, pad_hz, mu=mu,
-                                              center_W=center, torque_radius=radius)
+                                              center_W=center, torque_radius=radius,
+                                              normals_W=normals)
                             if q.num_contacts == 0:
                                 reason = NO_CONTACT
                             eps, vol = q.epsilon, q.volume

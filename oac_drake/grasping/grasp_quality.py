@@ -17,7 +17,10 @@ Contacts of the closing PG 70 (:func:`parallel_jaw_contacts`): the object points
 jaws in the pads' footprint (|x| <= finger width/2, |z| <= pad depth/2 in G), the first points
 each pad meets while closing along y (the extreme y on each side) and all points within
 ``patch_tol`` of them (the compliant contact patch), reduced to the corners of the patch. The
-contact normal is the pad normal (a flat pad against any convex surface).
+contact normal of a patch is the mean of the object's surface normals there (estimated by PCA
+over the ``k`` nearest points, oriented along the pad's push), so a pad on a slanted surface
+(a cone, a tangent grazing contact) gets the slanted normal and the friction cone decides
+whether it holds; with no normals given the pad normal is used.
 """
 
 from __future__ import annotations
@@ -49,9 +52,11 @@ def _tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def contact_wrenches(p: np.ndarray, n: np.ndarray, center: np.ndarray, torque_radius: float,
-                     mu: float = DEFAULT_MU, cone_edges: int = CONE_EDGES) -> np.ndarray:
-    """Primitive wrenches (K * cone_edges, 6) of K point contacts at ``p`` with inward unit
-    normals ``n`` (the direction the finger pushes the object)."""
+                     mu: float = DEFAULT_MU, cone_edges: int = CONE_EDGES,
+                     torsion: float = 0.0) -> np.ndarray:
+    """Primitive wrenches (K * cone_edges [* 2], 6) of K point contacts at ``p`` with inward unit
+    normals ``n`` (the direction the finger pushes the object). ``torsion`` > 0 adds a soft-finger
+    torsional friction moment +-torsion * |f_n| about the normal to every cone edge (m)."""
     p = np.asarray(p, float).reshape(-1, 3)
     n = np.asarray(n, float).reshape(-1, 3)
     if len(p) != len(n):
@@ -64,8 +69,15 @@ def contact_wrenches(p: np.ndarray, n: np.ndarray, center: np.ndarray, torque_ra
     f = (n[:, None, :] + mu * (np.cos(phi)[None, :, None] * t1[:, None, :]
                                + np.sin(phi)[None, :, None] * t2[:, None, :]))  # (K, E, 3)
     r = np.asarray(p - center)[:, None, :]
-    tau = np.cross(np.broadcast_to(r, f.shape), f) / max(float(torque_radius), 1e-12)
-    return np.concatenate([f, tau], axis=-1).reshape(-1, 6)
+    rr = max(float(torque_radius), 1e-12)
+    tau = np.cross(np.broadcast_to(r, f.shape), f) / rr
+    w = np.concatenate([f, tau], axis=-1)
+    if torsion > 0:
+        t_n = (torsion / rr) * n[:, None, :]
+        w = np.concatenate([w + np.concatenate([np.zeros_like(f), np.broadcast_to(t_n, f.shape)], -1),
+                            w - np.concatenate([np.zeros_like(f), np.broadcast_to(t_n, f.shape)], -1)],
+                           axis=1)
+    return w.reshape(-1, 6)
 
 
 def l1_gws_quality(wrenches: np.ndarray) -> tuple[float, float]:
@@ -82,8 +94,24 @@ def l1_gws_quality(wrenches: np.ndarray) -> tuple[float, float]:
     return (eps if eps > 1e-12 else 0.0), float(hull.volume)
 
 
+def estimate_normals(points: np.ndarray, k: int = 12) -> np.ndarray:
+    """Unoriented unit surface normals (N, 3) of a point set by PCA of the ``k`` nearest points."""
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points, float)
+    k = int(min(k, len(p)))
+    if k < 3:
+        return np.tile([0.0, 0.0, 1.0], (len(p), 1))
+    _, idx = cKDTree(p).query(p, k=k)
+    nb = p[idx] - p[idx].mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", nb, nb)
+    _, vec = np.linalg.eigh(cov)
+    return vec[:, :, 0]
+
+
 def parallel_jaw_contacts(p_G: np.ndarray, opening: float, pad_half_x: float,
-                          pad_half_z: float, patch_tol: float = 0.002, max_per_pad: int = 6
+                          pad_half_z: float, patch_tol: float = 0.002, max_per_pad: int = 6,
+                          normals_G: np.ndarray | None = None
                           ) -> tuple[np.ndarray, np.ndarray] | None:
     """Contact points and inward normals (in G) of the two pads closing on points ``p_G``
     starting from jaw width ``opening``; None if a pad touches nothing."""
@@ -93,11 +121,21 @@ def parallel_jaw_contacts(p_G: np.ndarray, opening: float, pad_half_x: float,
     q = p[m]
     if len(q) == 0:
         return None
+    qn = None if normals_G is None else np.asarray(normals_G, float)[m]
     pts, nrm = [], []
     for side in (+1, -1):  # +y pad pushes towards -y and vice versa
         y = side * q[:, 1]
         top = y.max()
-        patch = q[y >= top - patch_tol]
+        sel = y >= top - patch_tol
+        patch = q[sel]
+        push = np.array([0.0, -float(side), 0.0])
+        if qn is None:
+            n_patch = push
+        else:
+            nn = qn[sel]
+            nn = nn * np.where(nn @ push < 0, -1.0, 1.0)[:, None]
+            n_patch = nn.sum(axis=0)
+            n_patch = n_patch / max(np.linalg.norm(n_patch), 1e-12)
         if len(patch) > max_per_pad:
             xz = patch[:, [0, 2]]
             # the patch corners: extremes along 8 directions in the pad plane
@@ -106,25 +144,28 @@ def parallel_jaw_contacts(p_G: np.ndarray, opening: float, pad_half_x: float,
             idx = np.unique(np.argmax(xz @ d.T, axis=0))
             patch = patch[idx]
         pts.append(patch)
-        nrm.append(np.tile([0.0, -float(side), 0.0], (len(patch), 1)))
+        nrm.append(np.tile(n_patch, (len(patch), 1)))
     return np.vstack(pts), np.vstack(nrm)
 
 
 def grasp_quality(points_W: np.ndarray, X_WG: np.ndarray, opening: float, pad_half_x: float,
                   pad_half_z: float, mu: float = DEFAULT_MU, center_W: np.ndarray | None = None,
-                  torque_radius: float | None = None, patch_tol: float = 0.002) -> GraspQuality:
+                  torque_radius: float | None = None, patch_tol: float = 0.002,
+                  normals_W: np.ndarray | None = None, torsion: float = 0.0) -> GraspQuality:
     """epsilon and volume of the L1 GWS for the PG 70 closing at pose ``X_WG`` on the object
-    points ``points_W``."""
+    points ``points_W`` (optional surface normals ``normals_W``, see :func:`estimate_normals`)."""
     pts = np.asarray(points_W, float)
     X = np.asarray(X_WG, float)
     c = pts.mean(axis=0) if center_W is None else np.asarray(center_W, float)
     r = float(np.max(np.linalg.norm(pts - c, axis=1))) if torque_radius is None else torque_radius
     p_G = (pts - X[:3, 3]) @ X[:3, :3]
-    cont = parallel_jaw_contacts(p_G, opening, pad_half_x, pad_half_z, patch_tol)
+    n_G = None if normals_W is None else np.asarray(normals_W, float) @ X[:3, :3]
+    cont = parallel_jaw_contacts(p_G, opening, pad_half_x, pad_half_z, patch_tol,
+                                 normals_G=n_G)
     if cont is None:
         return GraspQuality(0.0, 0.0, 0, False)
     pc_G, n_G = cont
     pc_W = pc_G @ X[:3, :3].T + X[:3, 3]
     n_W = n_G @ X[:3, :3].T
-    eps, vol = l1_gws_quality(contact_wrenches(pc_W, n_W, c, r, mu))
+    eps, vol = l1_gws_quality(contact_wrenches(pc_W, n_W, c, r, mu, torsion=torsion))
     return GraspQuality(eps, vol, len(pc_W), eps > 0.0)

@@ -76,16 +76,26 @@ def bunny_like_points(n: int = 35947, seed: int = 0) -> np.ndarray:
     return pts
 
 
-def object_surface_points(name: str, n: int = 2000, seed: int = 0, scale: float = 1.0
-                          ) -> np.ndarray:
+def object_surface_points(name: str, n: int = 2000, seed: int = 0, scale: float = 1.0,
+                          physical: bool = False) -> np.ndarray:
     """Surface samples (N, 3) of the built-in object ``name`` in its frame O (hidden inner
-    surfaces of overlapping parts removed)."""
+    surfaces of overlapping parts removed).
+
+    ``physical=False`` samples the visual surface (what a camera sees); ``physical=True`` the
+    surface the physics engine uses: the collision parts, meshes replaced by their convex hull
+    (Drake's point contact treats a mesh as its convex hull), e.g. a solid mug without its cavity.
+    """
     import trimesh
 
     from oac_drake.objects import get_object, part_mesh
 
     spec = get_object(name)
-    parts = [part_mesh(p, scale) for p in spec.parts if p.visual]
+    if physical:
+        parts = [part_mesh(p, scale) for p in spec.parts if p.collision]
+        parts = [m.convex_hull if p.kind == "mesh" else m
+                 for m, p in zip(parts, [q for q in spec.parts if q.collision])]
+    else:
+        parts = [part_mesh(p, scale) for p in spec.parts if p.visual]
     areas = np.array([m.area for m in parts])
     rng = np.random.default_rng(seed)
     out, have = [], 0
