@@ -146,6 +146,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true",
                     help="s, t in {10, 20, 40, 70, 100}, 2 repeats")
+    ap.add_argument("--s-values", default=None, help="comma-separated s values (overrides)")
+    ap.add_argument("--t-values", default=None, help="comma-separated t values (overrides)")
     ap.add_argument("--json", default=None)
     ap.add_argument("--plots", default=str(REPO / "build" / "bench_nim"),
                     help="directory for nim_tables.png, nim_surface.png, nim_fig3.png")
@@ -156,7 +158,13 @@ def main(argv: list[str]) -> int:
     s_values = [10, 20, 40, 70, 100] if args.quick else GRID
     t_values = [10, 20, 40, 70, 100] if args.quick else GRID
     repeats = min(args.repeats, 2) if args.quick else args.repeats
+    if args.s_values:
+        s_values = sorted(int(v) for v in args.s_values.split(","))
+    if args.t_values:
+        t_values = sorted(int(v) for v in args.t_values.split(","))
     fig3_s = sorted(set(s_values) | ({5, 15, 30, 50} if args.quick else {5, 150, 200}))
+    if args.s_values:
+        fig3_s = list(s_values)
     t0 = time.perf_counter()
 
     root = Path(args.dataset)
@@ -168,6 +176,8 @@ def main(argv: list[str]) -> int:
     ds = load_ar13(root)
     study, sl, test, tl, tviews = dataset_features(ds, fp, progress=not args.no_progress)
     t_feat = time.perf_counter() - t0
+    n_min = min(len(f) for f in study)
+    fig3_s = [s for s in fig3_s if s <= n_min or s in s_values]
     occ = np.array([v.occluded for v in tviews])
     t_max = max(t_values)
     s_all = sorted(set(s_values) | set(fig3_s))

@@ -408,6 +408,16 @@ class NimSession:
             raise InputError(f"t: all {len(self.test)} contour locations of the test image were "
                              "fixated; no location is left")
         idx = self.next_top_down() if self.top_down else self.next_bottom_up()
+        self._mark(idx)
+        self.fixations.append(idx)
+        x = self.memory.project(self.test.raw[idx])[0]
+        if self.memory.rule == "bayes":
+            self.beliefs = self.beliefs + self.memory.class_log_likelihood(x)
+        else:
+            self.beliefs[self.memory.nearest_label(x)] += 1.0
+        return idx
+
+    def _mark(self, idx: int) -> None:
         self.visited[idx] = True
         self.blocked[idx] = True
         r = self.memory.inhibition_radius
@@ -419,13 +429,29 @@ class NimSession:
                 self.blocked[:] = self.visited
                 self._cursor.clear()
                 self._bu_pos = 0
-        self.fixations.append(idx)
-        x = self.memory.project(self.test.raw[idx])[0]
-        if self.memory.rule == "bayes":
-            self.beliefs = self.beliefs + self.memory.class_log_likelihood(x)
-        else:
-            self.beliefs[self.memory.nearest_label(x)] += 1.0
-        return idx
+
+    @classmethod
+    def restore(cls, memory: NimMemory, test: ImageFeatures, top_down: bool,
+                rng: np.random.Generator | int | None, beliefs: np.ndarray,
+                fixations: Sequence[int]) -> "NimSession":
+        """A session continued from saved beliefs and fixations (e.g. a Drake abstract state).
+
+        ``rng`` must be seeded like the original session's so the tie-break priority and the
+        bottom-up order are the same; the result's next :meth:`step` is what the original's
+        would have been (up to the random fallback).
+        """
+        sess = cls(memory, test, top_down, rng)
+        b = np.asarray(beliefs, dtype=np.float64)
+        if b.shape != (memory.n_classes,):
+            raise InputError(f"beliefs: expected shape ({memory.n_classes},), got {b.shape}")
+        sess.beliefs = b.copy()
+        for idx in fixations:
+            idx = int(idx)
+            if not 0 <= idx < len(test):
+                raise InputError(f"fixations: index {idx} outside 0..{len(test) - 1}")
+            sess._mark(idx)
+            sess.fixations.append(idx)
+        return sess
 
     def run(self, t: int) -> np.ndarray:
         """Make ``t`` fixations; returns the (t,) decisions after each fixation."""
