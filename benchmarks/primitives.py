@@ -30,6 +30,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--quick", action="store_true", help="default scenario only, 3 repeats")
     ap.add_argument("--repeat", type=int, default=None, help="timed extractions per scenario")
     ap.add_argument("--out", help="also write overlays/PLY/HTML per scenario under this dir")
+    ap.add_argument("--parallel", action="store_true",
+                    help="left and right images in two threads (faster on idle cores)")
     args = ap.parse_args(argv)
     from tqdm import tqdm
 
@@ -42,7 +44,8 @@ def main(argv: list[str]) -> int:
     for sc in tqdm(scen, desc="scenarios", file=sys.stderr):
         path = REPO / sc
         out = None if args.out is None else str(Path(args.out) / path.stem)
-        r = run_primitives(str(path), out, repeat=repeat, html=out is not None)
+        r = run_primitives(str(path), out, repeat=repeat, html=out is not None,
+                           parallel=args.parallel)
         r["scenario"] = sc
         results.append(r)
     goals = {"frames_per_second": 10.0, "median_position_error_m": 0.003,
@@ -63,8 +66,15 @@ def main(argv: list[str]) -> int:
               f"{100 * r['fraction_on_feature_edges']:>11.1f}")
     print(f"{'goal (issue 3)':<22}{'':>6}{'':>6}{'>= 10':>9}{'':>8}{'<= 3':>8}{'':>8}"
           f"{'>= 90':>8}")
-    print("timings are wall clock on a CPU shared with other jobs (pessimistic); CPU ms sums "
-          "both threads")
+    for r in results:
+        print(f"{Path(r['scenario']).stem}: paper 'sparse, non-overlapping, on contours' -> "
+              f"one 2D primitive per {r['pixels_per_primitive_2d']:.0f} px, spacing min "
+              f"{r['min_spacing_px_2d']:.1f} / median {r['median_spacing_px_2d']:.1f} px "
+              f"(patch ρ = {r['patch_size_px']:.0f} px), "
+              f"{100 * r['fraction_on_feature_edges']:.0f}% of 3D primitives within 5 mm of a "
+              f"true mesh edge, {100 * r['fraction_within_5mm']:.0f}% within 5 mm of a surface")
+    print("timings are wall clock on a CPU shared with other jobs (pessimistic); CPU ms is "
+          "process CPU time (all threads)")
     report = {"benchmark": "primitives", "paper": "E §2.1 (qualitative: sparse, "
               "non-overlapping, on contours)", "goals": goals, "seed": 0,
               "repeat": repeat, "results": results}

@@ -120,3 +120,23 @@ def test_colour_sides_survive_projection_into_both_cameras():
         assert same.mean() > 0.85, cam.name
         dth = np.abs(np.angle(np.exp(2j * (Q.theta[near] - prims.theta[k[near]])))) / 2
         assert np.median(np.degrees(dth)) < 3.0
+
+
+def test_band_pairs_equals_brute_force():
+    from hypothesis import given, settings
+    from hypothesis import strategies as hs
+
+    from oac_drake.perception.stereo import _band_pairs
+
+    @settings(max_examples=60, deadline=None)
+    @given(hs.lists(hs.floats(0, 100), max_size=30), hs.lists(hs.floats(0, 100), max_size=30),
+           hs.floats(0.0, 20.0))
+    def check(a, b, band):
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        i, j = _band_pairs(a, b, band)
+        got = sorted(zip(i.tolist(), j.tolist()))
+        want = sorted((p, q) for p in range(len(a)) for q in range(len(b))
+                      if abs(a[p] - b[q]) <= band)
+        assert got == want
+
+    check()

@@ -19,7 +19,7 @@ from oac_drake.errors import InputError
 
 def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int = 3,
                    html: bool = True, params2d=None, params3d=None,
-                   figure: str | None = None) -> dict:
+                   figure: str | None = None, parallel: bool = False) -> dict:
     """Run the front end on a scenario; returns the JSON-ready report (SI units).
 
     With ``out_dir`` the PNG overlays, the ``.ply`` and (if ``html``) the Meshcat HTML are
@@ -49,10 +49,14 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
     times, cpu = [], []
     for _ in range(int(repeat)):
         t0, c0 = time.perf_counter(), time.process_time()
-        L, R, P = extract_primitives_3d(left_rgb, right_rgb, stereo, params2d, params3d)
+        L, R, P = extract_primitives_3d(left_rgb, right_rgb, stereo, params2d, params3d,
+                                        parallel=parallel)
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
+    from scipy.spatial import cKDTree
+
     surfaces = SceneSurfaces(scene_surface_meshes(st.scene_graph, st.context))
+    spacing = (cKDTree(L.x).query(L.x, k=2)[0][:, 1] if len(L) > 1 else np.zeros(0))
     ev = evaluate_primitives_3d(P, surfaces)
     _, depth = stereo.left.project(P.X) if len(P) else (None, np.zeros(0))
     in_range = (depth >= 0.6) & (depth <= 1.0)
@@ -80,10 +84,14 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
         "fraction_within_5mm_depth_0p6_to_1p0m":
             float(np.mean(err[in_range] <= 0.005)) if np.any(in_range) else 0.0,
         "mean_confidence": float(np.mean(P.confidence)) if len(P) else 0.0,
+        # the paper's qualitative claims, quantified: sparse, non-overlapping, on contours
+        "pixels_per_primitive_2d": float(stereo.left.width * stereo.left.height / max(len(L), 1)),
+        "min_spacing_px_2d": float(spacing.min()) if len(spacing) else float("nan"),
+        "median_spacing_px_2d": float(np.median(spacing)) if len(spacing) else float("nan"),
+        "patch_size_px": float(np.median(L.size)) if len(L) else float("nan"),
     }
     if out_dir is not None:
         import cv2
-        from scipy.spatial import cKDTree
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
@@ -110,7 +118,7 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
 
 def _handler(args) -> int:
     report = run_primitives(args.scenario, args.out, repeat=args.repeat, html=not args.no_html,
-                            figure=args.figure)
+                            figure=args.figure, parallel=args.parallel)
     text = json.dumps(report, indent=2)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
@@ -140,5 +148,7 @@ def register(subparsers) -> None:
     p.add_argument("--repeat", type=int, default=3,
                    help="extractions to time (median reported; default 3)")
     p.add_argument("--no-html", action="store_true", help="skip the Meshcat HTML")
+    p.add_argument("--parallel", action="store_true",
+                   help="extract the two images' primitives in two threads")
     p.add_argument("--figure", help="also write a 4-panel summary PNG (as in docs/perception.md)")
     p.set_defaults(func=_handler)

@@ -105,6 +105,15 @@ class MonogenicResponse:
     normal_angle: np.ndarray  # angle of the edge normal from +u, from the orientation tensor
 
 
+def _as_rgb_u8(image, name: str = "image") -> np.ndarray:
+    """Validated (H, W, 3) uint8 RGB (float input in [0, 1] is rounded)."""
+    a = np.asarray(image)
+    if a.ndim == 3 and a.shape[2] in (3, 4) and a.dtype == np.uint8 and min(a.shape[:2]) >= 16:
+        return np.ascontiguousarray(a[:, :, :3])
+    f = as_rgb_float(image, name)
+    return np.round(f * 255.0).astype(np.uint8)
+
+
 def as_rgb_float(image, name: str = "image") -> np.ndarray:
     """Validate an (H, W, 3|4) uint8 (or float in [0, 1]) image and return float32 RGB in [0, 1]."""
     a = np.asarray(image)
@@ -125,7 +134,10 @@ def as_rgb_float(image, name: str = "image") -> np.ndarray:
 
 
 def _gray(rgb: np.ndarray) -> np.ndarray:
-    return (rgb @ np.array([0.299, 0.587, 0.114], np.float32)).astype(np.float32)
+    """Luminance (0.299 R + 0.587 G + 0.114 B) as float32 in [0, 1] of a uint8 or float image."""
+    if rgb.dtype == np.uint8:
+        return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(np.float32) * np.float32(1 / 255)
+    return cv2.cvtColor(np.ascontiguousarray(rgb, np.float32), cv2.COLOR_RGB2GRAY)
 
 
 @lru_cache(maxsize=16)
@@ -304,10 +316,10 @@ def extract_primitives_2d(image_rgb, previous_rgb=None,
     """
     p = params or Primitive2DParams()
     p.validate()
-    rgb = as_rgb_float(image_rgb, "image_rgb")
+    rgb = _as_rgb_u8(image_rgb, "image_rgb")
     prev = None
     if previous_rgb is not None:
-        prev = as_rgb_float(previous_rgb, "previous_rgb")
+        prev = _as_rgb_u8(previous_rgb, "previous_rgb")
         if prev.shape != rgb.shape:
             raise InputError(f"previous_rgb: shape {prev.shape} differs from image_rgb {rgb.shape}")
     h, w = rgb.shape[:2]
@@ -358,12 +370,13 @@ def extract_primitives_2d(image_rgb, previous_rgb=None,
     # Riesz response of a step brighter on +n is negative along n with this sign convention
     phase = np.arctan2(-o, e)
     energy = bilinear(A, u, v).astype(float)
-    smooth = cv2.blur(rgb, (3, 3))
+    smooth = cv2.blur(rgb, (3, 3))        # uint8; bilinear() promotes to float
+    raw = rgb
     d = p.d_color
     color = np.stack([bilinear(smooth, u - d * n_u, v - d * n_v),
-                      bilinear(rgb, u, v),
+                      bilinear(raw, u, v),
                       bilinear(smooth, u + d * n_u, v + d * n_v)], axis=1).astype(float)
-    color = np.clip(color, 0.0, 1.0)
+    color = np.clip(color / 255.0, 0.0, 1.0)
     x = np.stack([u, v], axis=1)
     flow = _flow(prev, rgb, x, theta, p) if prev is not None else np.zeros_like(x)
     size = np.full(len(x), float(p.patch_size))

@@ -395,8 +395,12 @@ def reconstruct_3d(left: Primitives2D, right: Primitives2D, stereo: StereoCalibr
 def extract_primitives_3d(left_rgb, right_rgb, stereo: StereoCalibration,
                           params2d: Primitive2DParams | None = None,
                           params: StereoParams | None = None,
-                          previous_left_rgb=None, previous_right_rgb=None):
+                          previous_left_rgb=None, previous_right_rgb=None,
+                          parallel: bool = False):
     """Convenience: 2D primitives of both images and their 3D reconstruction.
+
+    ``parallel=True`` extracts the right image's primitives in a second thread (numpy, OpenCV
+    and scipy.fft release the GIL): faster on idle cores, slower on a loaded machine.
 
     Returns ``(left: Primitives2D, right: Primitives2D, primitives_3d_W: Primitives3D)``.
     """
@@ -410,10 +414,13 @@ def extract_primitives_3d(left_rgb, right_rgb, stereo: StereoCalibration,
         if (int(cam.height), int(cam.width)) != lr.shape[:2]:
             raise InputError(f"extract_primitives_3d: image size {lr.shape[1]}x{lr.shape[0]} "
                              f"differs from calibration {cam.name} {cam.width}x{cam.height}")
-    # the two images in parallel: numpy, OpenCV and scipy.fft release the GIL
-    fut = _pool().submit(extract_primitives_2d, right_rgb, previous_right_rgb, params2d)
-    L = extract_primitives_2d(left_rgb, previous_left_rgb, params2d)
-    R = fut.result()
+    if parallel:
+        fut = _pool().submit(extract_primitives_2d, right_rgb, previous_right_rgb, params2d)
+        L = extract_primitives_2d(left_rgb, previous_left_rgb, params2d)
+        R = fut.result()
+    else:
+        L = extract_primitives_2d(left_rgb, previous_left_rgb, params2d)
+        R = extract_primitives_2d(right_rgb, previous_right_rgb, params2d)
     return L, R, reconstruct_3d(L, R, stereo, params)
 
 
