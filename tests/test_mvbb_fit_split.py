@@ -1,0 +1,101 @@
+"""Fit-and-split (paper C §IV-B/C): best split, Eq. 2 gain, box tree."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from oac_drake.errors import InputError
+from oac_drake.grasping.fit_split import best_split, fit_and_split, gain_eq2
+from oac_drake.grasping.mvbb import mvbb
+from oac_drake.grasping.shapes import (box_points, bunny_like_points, object_surface_points,
+                                       two_boxes_points)
+
+
+def _check_tree(tree, pts, min_points):
+    leaves = tree.leaves
+    assert np.array_equal(np.sort(np.unique(tree.point_leaf)), np.sort(leaves))
+    assert tree.num_points[leaves].sum() == len(pts)
+    for i in leaves:
+        b = tree.box(int(i))
+        mine = pts[tree.point_leaf == i]
+        assert len(mine) == tree.num_points[i] >= min_points
+        assert b.contains(mine, tol=1e-9).all()
+    # children partition their parent
+    for i in range(tree.num_nodes):
+        c = tree.children[i]
+        if c[0] >= 0:
+            assert tree.num_points[c].sum() == tree.num_points[i]
+            assert tree.parent[c[0]] == tree.parent[c[1]] == i
+
+
+def test_gain_eq2():
+    assert gain_eq2(1.0, 2.0, 4.0, 6.0) == pytest.approx((1 + 2 + 6) / (4 + 6))
+    assert gain_eq2(0.0, 0.0, 0.0, 0.0) == 1.0
+
+
+def test_box_of_points_gives_one_box():
+    rng = np.random.default_rng(0)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    pts = box_points((0.1, 0.06, 0.04), 1500, seed=1, R=q)
+    tree = fit_and_split(pts, gain=0.98)
+    assert tree.num_leaves == 1
+    assert tree.gain[0] >= 0.98  # the split was tried and rejected by Theta*
+
+
+def test_two_separated_boxes_give_two_leaves_split_in_the_gap():
+    pts = two_boxes_points(800, gap=0.1)
+    cand = best_split(pts, mvbb(pts))
+    left = pts[cand.lower]
+    assert len(left) == 400 and np.ptp(left[:, 0]) < 0.07  # exactly one box on each side
+    tree = fit_and_split(pts, gain=0.90)
+    assert tree.num_leaves == 2
+    _check_tree(tree, pts, 5)
+    vol = tree.volumes()[tree.leaves]
+    assert sorted(vol) == pytest.approx(sorted([0.06 * 0.05 * 0.04, 0.04 * 0.05 * 0.07]), rel=1e-3)
+
+
+def test_gain_zero_returns_the_root_alone():
+    pts = two_boxes_points(400)
+    tree = fit_and_split(pts, gain=0.0)
+    assert tree.num_nodes == 1 and tree.num_leaves == 1
+    assert tree.root.volume == pytest.approx(mvbb(pts).volume)
+
+
+@pytest.mark.parametrize("name", ["two_boxes", "mug", "duck", "bunny"])
+def test_gain_threshold_is_monotone(name):
+    if name == "two_boxes":
+        pts = two_boxes_points(600)
+    elif name == "bunny":
+        pts = bunny_like_points(4000, seed=1)
+    else:
+        pts = object_surface_points(name, 800, seed=2)
+    counts = []
+    for t in (0.0, 0.85, 0.90, 0.94, 0.98):
+        tree = fit_and_split(pts, gain=t)
+        _check_tree(tree, pts, 5)
+        counts.append(tree.num_leaves)
+    assert counts == sorted(counts), counts
+    assert counts[0] == 1
+
+
+def test_min_points_is_respected_and_validated():
+    pts = bunny_like_points(1500, seed=3)
+    tree = fit_and_split(pts, gain=0.99, min_points=40)
+    _check_tree(tree, pts, 40)
+    with pytest.raises(InputError):
+        fit_and_split(pts, min_points=0)
+    with pytest.raises(InputError):
+        fit_and_split(pts, gain=float("nan"))
+
+
+def test_transformed_tree_moves_boxes():
+    pts = two_boxes_points(400)
+    tree = fit_and_split(pts, gain=0.9)
+    X = np.eye(4)
+    X[:3, :3] = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
+    X[:3, 3] = [1, 2, 3]
+    t2 = tree.transformed(X)
+    moved = pts @ X[:3, :3].T + X[:3, 3]
+    for i in t2.leaves:
+        assert t2.box(int(i)).contains(moved[tree.point_leaf == i]).all()

@@ -1,0 +1,103 @@
+"""MvbbPlanner LeafSystem, the Drake physics trial and the mvbb / grasp-boxes commands."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from oac_drake.cli import main
+from oac_drake.grasping.shapes import box_points, object_surface_points, two_boxes_points
+
+
+def test_mvbb_planner_from_point_cloud_port():
+    from pydrake.common.value import AbstractValue
+    from pydrake.perception import PointCloud
+
+    from oac_drake.systems.mvbb_planner import MvbbPlanner
+
+    pts = object_surface_points("block", 800, seed=1)
+    table = np.c_[np.random.default_rng(0).uniform(-0.2, 0.2, (300, 2)), np.zeros(300)]
+    cloud = np.vstack([pts + [0.1, 0.0, 0.0], table])  # the table points must be dropped
+    pc = PointCloud(len(cloud))
+    pc.mutable_xyzs()[:] = cloud.T.astype(np.float32)
+    planner = MvbbPlanner()
+    ctx = planner.CreateDefaultContext()
+    planner.GetInputPort("point_cloud_W").FixValue(ctx, AbstractValue.Make(pc))
+    tree = planner.GetOutputPort("box_tree_W").Eval(ctx)
+    hyps = planner.GetOutputPort("box_grasps_W").Eval(ctx)
+    assert tree.num_leaves == 1
+    # the block's points within 4 mm of the table are dropped with the table
+    assert np.sort(tree.root.extent) == pytest.approx([0.046, 0.05, 0.05], abs=2e-3)
+    assert tree.root.center[:2] == pytest.approx([0.1, 0.0], abs=2e-3)
+    assert hyps.valid.sum() > 0 and hyps.epsilon[0] > 0
+    # the best grasp closes on the block: grasp centre inside the box footprint
+    assert np.linalg.norm(hyps.X_WG[0][:2, 3] - [0.1, 0.0]) < 0.03
+
+
+def test_mvbb_planner_empty_cloud_gives_empty_outputs():
+    from pydrake.common.value import AbstractValue
+    from pydrake.perception import PointCloud
+
+    from oac_drake.systems.mvbb_planner import MvbbPlanner
+
+    planner = MvbbPlanner()
+    ctx = planner.CreateDefaultContext()
+    planner.GetInputPort("point_cloud_W").FixValue(ctx, AbstractValue.Make(PointCloud(0)))
+    assert planner.GetOutputPort("box_tree_W").Eval(ctx).num_nodes == 0
+    assert len(planner.GetOutputPort("box_grasps_W").Eval(ctx)) == 0
+
+
+def test_physics_top_grasp_of_block_succeeds_and_air_grasp_fails():
+    from oac_drake.systems.grasp_physics import simulate_grasp
+
+    X = np.eye(4)
+    X[:3, :3] = np.diag([1.0, -1.0, -1.0])  # approach straight down, close along -y
+    X[:3, 3] = [0.0, 0.0, 0.03]
+    r = simulate_grasp("block", X, opening=0.07)
+    assert r.success, r
+    assert r.lift_achieved > 0.08
+    assert 0.035 < r.final_width < 0.052  # the 5 cm block between the pads (compliant)
+    X[:3, 3] = [0.15, 0.0, 0.03]  # next to the block
+    r = simulate_grasp("block", X, opening=0.07)
+    assert not r.success and r.final_width < 0.002
+
+
+def test_mvbb_command_json(tmp_path):
+    pts = two_boxes_points(400)
+    f = tmp_path / "two.xyz"
+    np.savetxt(f, pts)
+    out = tmp_path / "o.json"
+    assert main(["mvbb", str(f), "--gain", "0.9", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["num_points"] == 400 and d["seconds"] >= 0
+    assert len(d["leaves"]) == 2
+    for b in [d["root"], *d["leaves"]]:
+        assert set(b) >= {"center", "rotation", "extent", "num_points"}
+        R = np.array(b["rotation"])
+        assert R.shape == (3, 3) and np.allclose(R.T @ R, np.eye(3), atol=1e-9)
+        loc = np.abs((pts - b["center"]) @ R)
+        if b is d["root"]:
+            assert np.all(loc <= np.array(b["extent"]) / 2 + 1e-9)
+    assert sum(b["num_points"] for b in d["leaves"]) == 400
+    assert main(["mvbb", str(f), "--gain", "0", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["leaves"] == [json.loads(out.read_text())["root"]]
+
+
+def test_mvbb_command_errors(tmp_path, capsys):
+    assert main(["mvbb", str(tmp_path / "none.ply")]) == 1
+    assert "no such file" in capsys.readouterr().err
+    f = tmp_path / "p.npy"
+    np.save(f, box_points(n=100))
+    assert main(["grasp-boxes", str(f), "--simulate"]) == 1
+    assert "--object" in capsys.readouterr().err
+
+
+def test_grasp_boxes_command(tmp_path):
+    out = tmp_path / "g.json"
+    assert main(["grasp-boxes", "--object", "block", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    h = d["hypotheses"]
+    assert len(h) == 24 and any(x["valid"] for x in h)
+    assert h[0]["valid"] and h[0]["epsilon"] > 0
