@@ -69,10 +69,18 @@ class NimParams:
             raise InputError("NimParams: pca_dim and gist_pca_dim must be >= 1")
 
 
+def _single_thread_blas():
+    """Small matrices: one BLAS thread is faster, and much faster on a shared CPU."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def _fit_pca(x: np.ndarray, dim: int) -> tuple[np.ndarray, np.ndarray]:
     mean = x.mean(axis=0)
     xc = x - mean
-    _, sv, vt = np.linalg.svd(xc, full_matrices=False)
+    with _single_thread_blas():
+        _, sv, vt = np.linalg.svd(xc, full_matrices=False)
     rank = int(np.sum(sv > 1e-10 * max(sv[0], 1e-300))) if sv.size else 0
     k = max(1, min(dim, rank, x.shape[0] - 1 if x.shape[0] > 1 else 1))
     return mean, vt[:k].copy()
@@ -512,6 +520,14 @@ def evaluate(study: Sequence[ImageFeatures], study_labels: Sequence[int],
     out = np.zeros((len(s_values), len(test), t_max), bool)
     for j, f in enumerate(test):
         check_t(t_max, len(f))
+    with _single_thread_blas():
+        _evaluate_into(out, study, study_labels, test, tl, s_values, t_max, top_down, seeds,
+                       picks, params, progress)
+    return out
+
+
+def _evaluate_into(out, study, study_labels, test, tl, s_values, t_max, top_down, seeds, picks,
+                   params, progress) -> None:
     for si, s in enumerate(s_values):
         mem = store(study, study_labels, s, picks=picks, params=params)
         for j, f in enumerate(test):
@@ -522,4 +538,3 @@ def evaluate(study: Sequence[ImageFeatures], study_labels: Sequence[int],
             out[si, j] = sess.run(t_max) == tl[j]
             if progress is not None:
                 progress.update(1)
-    return out
