@@ -182,21 +182,32 @@ def _raw_monogenic(gray: np.ndarray, wavelength: float, sigma: float, pad: int,
     return (e[sl].astype(np.float32), r1[sl].astype(np.float32), r2[sl].astype(np.float32))
 
 
-def monogenic(gray: np.ndarray, params: Primitive2DParams | None = None) -> MonogenicResponse:
-    """Monogenic signal (log-Gabor + Riesz) of a float intensity image in [0, 1]."""
-    p = params or Primitive2DParams()
+def _monogenic_parts(gray: np.ndarray, p: Primitive2DParams):
+    """e, r1, r2 (normalised: unit step -> energy 1), energy A, and the Gaussian-averaged
+    orientation tensor [r1², r1 r2, r2²] (three (H, W) images)."""
     g = np.ascontiguousarray(gray, np.float32)
     pad = int(np.ceil(2 * p.wavelength))
     e, r1, r2 = _raw_monogenic(g, p.wavelength, p.bandwidth_sigma, pad)
-    gain = _step_gain(p.wavelength, p.bandwidth_sigma)
-    e, r1, r2 = e / gain, r1 / gain, r2 / gain
+    k = np.float32(1.0 / _step_gain(p.wavelength, p.bandwidth_sigma))
+    e *= k
+    r1 *= k
+    r2 *= k
     energy = np.sqrt(e * e + r1 * r1 + r2 * r2)
     s = p.tensor_sigma if p.tensor_sigma is not None else p.wavelength / 2.0
-    txx = cv2.GaussianBlur(r1 * r1, (0, 0), s)
-    txy = cv2.GaussianBlur(r1 * r2, (0, 0), s)
-    tyy = cv2.GaussianBlur(r2 * r2, (0, 0), s)
-    normal = 0.5 * np.arctan2(2.0 * txy, txx - tyy)
-    return MonogenicResponse(energy, e, r1, r2, normal.astype(np.float32))
+    tensor = [cv2.GaussianBlur(q, (0, 0), s) for q in (r1 * r1, r1 * r2, r2 * r2)]
+    return e, r1, r2, energy, tensor
+
+
+def _normal_angle(txx, txy, tyy) -> np.ndarray:
+    """Angle of the dominant eigenvector of the tensors (txx, txy, tyy): the edge normal."""
+    return 0.5 * np.arctan2(2.0 * txy, txx - tyy)
+
+
+def monogenic(gray: np.ndarray, params: Primitive2DParams | None = None) -> MonogenicResponse:
+    """Monogenic signal (log-Gabor + Riesz) of a float intensity image in [0, 1]."""
+    p = params or Primitive2DParams()
+    e, r1, r2, energy, tensor = _monogenic_parts(gray, p)
+    return MonogenicResponse(energy, e, r1, r2, _normal_angle(*tensor).astype(np.float32))
 
 
 def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -324,8 +335,7 @@ def extract_primitives_2d(image_rgb, previous_rgb=None,
             raise InputError(f"previous_rgb: shape {prev.shape} differs from image_rgb {rgb.shape}")
     h, w = rgb.shape[:2]
     gray = _gray(rgb)
-    m = monogenic(gray, p)
-    A = m.energy
+    even, odd_u, odd_v, A, tensor = _monogenic_parts(gray, p)
     b = int(np.ceil(p.border_px))
     cand = A >= p.min_contrast
     if p.ringing_ratio > 0:
@@ -340,7 +350,7 @@ def extract_primitives_2d(image_rgb, previous_rgb=None,
     rows, cols = np.nonzero(cand)
     if rows.size == 0:
         return Primitives2D.empty()
-    phi = m.normal_angle[rows, cols].astype(float)
+    phi = _normal_angle(*(t[rows, cols].astype(float) for t in tensor))
     nu, nv = np.cos(phi), np.sin(phi)
     a0 = A[rows, cols]
     am = bilinear(A, cols - nu, rows - nv)
@@ -365,8 +375,8 @@ def extract_primitives_2d(image_rgb, previous_rgb=None,
     # tangent angle in [0, pi) and the normal n = (-sin θ, cos θ) the conventions use
     theta = np.mod(phi + 0.5 * np.pi, np.pi)
     n_u, n_v = -np.sin(theta), np.cos(theta)
-    e = bilinear(m.even, u, v).astype(float)
-    o = (bilinear(m.odd_u, u, v) * n_u + bilinear(m.odd_v, u, v) * n_v).astype(float)
+    e = bilinear(even, u, v).astype(float)
+    o = (bilinear(odd_u, u, v) * n_u + bilinear(odd_v, u, v) * n_v).astype(float)
     # Riesz response of a step brighter on +n is negative along n with this sign convention
     phase = np.arctan2(-o, e)
     energy = bilinear(A, u, v).astype(float)
