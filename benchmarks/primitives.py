@@ -53,7 +53,7 @@ def main(argv: list[str]) -> int:
     print("\nEarly cognitive vision (paper E §2.1): primitives of a 640x480 stereo pair")
     print("paper (qualitative, Fig. 1): sparse, non-overlapping primitives on contours; "
           "3D primitives from stereo correspondences")
-    hdr = f"{'scenario':<22}{'2D L':>6}{'3D':>6}{'pairs/s':>9}{'CPU ms':>8}{'med mm':>8}" \
+    hdr = f"{'scenario':<22}{'2D L':>6}{'3D':>6}{'pairs/s':>9}{'CPU ms':>8}{'1/CPU':>7}{'med mm':>8}" \
           f"{'p90 mm':>8}{'<5mm %':>8}{'ori deg':>8}{'on edges %':>11}"
     print(hdr)
     print("-" * len(hdr))
@@ -61,10 +61,11 @@ def main(argv: list[str]) -> int:
         print(f"{Path(r['scenario']).stem:<22}{r['num_primitives_2d_left']:>6}"
               f"{r['num_primitives_3d']:>6}{r['frames_per_second']:>9.1f}"
               f"{r['cpu_seconds_per_frame'] * 1e3:>8.0f}"
+              f"{1.0 / max(r['cpu_seconds_per_frame'], 1e-9):>7.1f}"
               f"{r['median_position_error_m'] * 1e3:>8.2f}{r['p90_position_error_m'] * 1e3:>8.2f}"
               f"{100 * r['fraction_within_5mm']:>8.1f}{r['median_orientation_error_deg']:>8.1f}"
               f"{100 * r['fraction_on_feature_edges']:>11.1f}")
-    print(f"{'goal (issue 3)':<22}{'':>6}{'':>6}{'>= 10':>9}{'':>8}{'<= 3':>8}{'':>8}"
+    print(f"{'goal (issue 3)':<22}{'':>6}{'':>6}{'>= 10':>9}{'':>8}{'':>7}{'<= 3':>8}{'':>8}"
           f"{'>= 90':>8}")
     for r in results:
         print(f"{Path(r['scenario']).stem}: paper 'sparse, non-overlapping, on contours' -> "
@@ -73,8 +74,8 @@ def main(argv: list[str]) -> int:
               f"(patch ρ = {r['patch_size_px']:.0f} px), "
               f"{100 * r['fraction_on_feature_edges']:.0f}% of 3D primitives within 5 mm of a "
               f"true mesh edge, {100 * r['fraction_within_5mm']:.0f}% within 5 mm of a surface")
-    print("timings are wall clock on a CPU shared with other jobs (pessimistic); CPU ms is "
-          "process CPU time (all threads)")
+    print("pairs/s is wall clock on a CPU shared with other jobs (pessimistic); CPU ms is "
+          "process CPU time (all threads), 1/CPU the rate one free core would give")
     report = {"benchmark": "primitives", "paper": "E §2.1 (qualitative: sparse, "
               "non-overlapping, on contours)", "goals": goals, "seed": 0,
               "repeat": repeat, "results": results}
