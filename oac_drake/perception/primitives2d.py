@@ -194,7 +194,8 @@ def _monogenic_parts(gray: np.ndarray, p: Primitive2DParams):
     r2 *= k
     energy = np.sqrt(e * e + r1 * r1 + r2 * r2)
     s = p.tensor_sigma if p.tensor_sigma is not None else p.wavelength / 2.0
-    tensor = [cv2.GaussianBlur(q, (0, 0), s) for q in (r1 * r1, r1 * r2, r2 * r2)]
+    ks = 2 * int(np.ceil(2.5 * s)) + 1      # ±2.5 σ (OpenCV's default for float is ±4 σ)
+    tensor = [cv2.GaussianBlur(q, (ks, ks), s) for q in (r1 * r1, r1 * r2, r2 * r2)]
     return e, r1, r2, energy, tensor
 
 
@@ -235,27 +236,27 @@ def _winner_take_all(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int],
 
     Returns the indices of the kept candidates. A kept candidate blocks a disc of the given
     radius in an occupancy bitmap; later (weaker) candidates inside a blocked disc are dropped.
-    The check is a bytearray look-up per candidate, the marking one numpy slice per kept one.
+    The check is a bytearray look-up per candidate, the marking one numpy slice per kept one
+    (the bitmap is padded by the disc radius, so no clipping is needed).
     """
     h, w = shape
-    r = int(np.ceil(radius)) - 1
-    r = max(r, 0)
+    r = max(int(np.ceil(radius)) - 1, 0)
     yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
     disc = ((yy * yy + xx * xx) < radius * radius).astype(np.uint8)
-    buf = bytearray(h * w)
-    occ = np.frombuffer(buf, dtype=np.uint8).reshape(h, w)
-    flat = (rows * w + cols).tolist()
+    W = w + 2 * r
+    buf = bytearray((h + 2 * r) * W)
+    occ = np.frombuffer(buf, dtype=np.uint8).reshape(h + 2 * r, W)
+    flat = ((rows + r) * W + (cols + r)).tolist()
     rl = rows.tolist()
     cl = cols.tolist()
+    d = 2 * r + 1
     keep = []
     for k, f in enumerate(flat):
         if buf[f]:
             continue
         keep.append(k)
         y, x = rl[k], cl[k]
-        y0, y1 = max(y - r, 0), min(y + r + 1, h)
-        x0, x1 = max(x - r, 0), min(x + r + 1, w)
-        occ[y0:y1, x0:x1] |= disc[y0 - y + r:y1 - y + r, x0 - x + r:x1 - x + r]
+        occ[y:y + d, x:x + d] |= disc
     return np.asarray(keep, dtype=np.intp)
 
 
