@@ -140,3 +140,43 @@ def test_band_pairs_equals_brute_force():
         assert got == want
 
     check()
+
+
+def test_converging_cameras_reconstruct_after_rectification():
+    left = look_at_camera((-0.05, 0.55, 0.55), (0, 0, 0.05), name="left")
+    right = look_at_camera((0.05, 0.55, 0.55), (0, 0, 0.05), name="right")
+    st = StereoCalibration(left, right)
+    faces = box_polygons((0.0, 0.0, 0.05), (0.12, 0.08, 0.1), yaw=0.4)
+    cols = [(120, 40, 30), (220, 90, 60), (180, 70, 50), (160, 60, 40), (200, 80, 55),
+            (140, 50, 35)]
+    imgs = [render_polygons(c, faces, cols) for c in (left, right)]
+    _, _, P = extract_primitives_3d(*imgs, st)
+    A = np.concatenate(faces)
+    B = np.concatenate([np.roll(f, -1, axis=0) for f in faces])
+    d, _ = _segment_distance(P.X, A, B)
+    assert len(P) >= 30
+    # (the exact geometry of rectified triangulation is checked elsewhere; here image noise on
+    # slanted box edges leaves ~12 % beyond 5 mm)
+    assert np.median(d) < 0.003 and np.mean(d < 0.005) > 0.8
+
+
+def test_rectified_triangulation_is_exact_for_ideal_primitives():
+    left = look_at_camera((-0.05, 0.55, 0.55), (0, 0, 0.05), name="left")
+    right = look_at_camera((0.05, 0.55, 0.55), (0, 0, 0.05), name="right")
+    st = StereoCalibration(left, right)
+    D = np.array([0.2, 0.1, 1.0]) / np.linalg.norm([0.2, 0.1, 1.0])
+    X = np.array([0.02, 0.01, 0.05]) + np.arange(8)[:, None] * 0.01 * D
+
+    def prims(cam):
+        uv, _ = cam.project(X)
+        uv2, _ = cam.project(X + 1e-3 * D)
+        th = np.mod(np.arctan2(*(uv2 - uv).T[::-1]), np.pi)
+        n = len(X)
+        return Primitives2D(uv, th, np.full(n, 1.5), np.full((n, 3, 3), 0.5), np.zeros((n, 2)),
+                            np.full(n, 5.0), np.ones(n))
+    from oac_drake.perception.stereo import StereoParams
+    for refine in (0.0, 16.0):
+        P = reconstruct_3d(prims(left), prims(right), st, StereoParams(contour_refine_px=refine))
+        assert len(P) == len(X)
+        np.testing.assert_allclose(P.X, X, atol=1e-9)
+        np.testing.assert_allclose(np.abs(P.direction @ D), 1.0, atol=1e-9)
