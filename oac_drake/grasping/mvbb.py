@@ -233,7 +233,7 @@ def _frames_with_axes(pts: np.ndarray, dirs: np.ndarray) -> np.ndarray:
 
 
 def _frame_volumes(pts: np.ndarray, frames: np.ndarray) -> np.ndarray:
-    loc = np.einsum("nk,dkj->dnj", pts, frames)
+    loc = np.matmul(pts[None, :, :], frames)  # (D, N, 3)
     return np.prod(loc.max(axis=1) - loc.min(axis=1), axis=1)
 
 
@@ -390,18 +390,23 @@ def grid_coreset(q: np.ndarray, R: np.ndarray, cells: int) -> np.ndarray:
 
 
 def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
+    """Normals of the (up to) ``k`` largest hull facets, near-duplicates (coplanar triangles of
+    one face) merged."""
     if k <= 0 or hull is None:
         return np.zeros((0, 3))
     eq = hull.equations[:, :3]
     tri = hull.points[hull.simplices]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    # merge coplanar triangles: group normals by rounding
-    key = np.round(eq, 6)
-    uniq, inv = np.unique(key, axis=0, return_inverse=True)
-    tot = np.bincount(inv.ravel(), weights=area)
-    order = np.argsort(-tot)[:k]
-    n = uniq[order]
-    return n / np.linalg.norm(n, axis=1, keepdims=True)
+    c = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = np.einsum("ij,ij->i", c, c)
+    order = np.argsort(-area)[:4 * k]
+    out: list[np.ndarray] = []
+    for i in order:
+        n = eq[i]
+        if all(abs(float(n @ m)) < 1 - 1e-6 for m in out):
+            out.append(n)
+            if len(out) == k:
+                break
+    return np.array(out).reshape(-1, 3)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -409,7 +414,8 @@ def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
 
 
 def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optimise: bool = True,
-         face_candidates: int = 16, coreset_cells: int = 16, starts: int = 3, seed: int = 0,
+         face_candidates: int = 16, coreset_cells: int = 16, coreset_min_points: int = 1500,
+         starts: int = 3, seed: int = 0,
          stats: MvbbStats | None = None) -> OrientedBox:
     """Approximate minimum-volume bounding box of ``points`` (N, 3) after Barequet & Har-Peled.
 
@@ -432,7 +438,7 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
         box = _degenerate_box(pts, q, rank, R_pca, st)
         return box
     R_d = diameter_frame(q)
-    if coreset_cells and len(q) > max(3 * coreset_cells * coreset_cells, 4000):
+    if coreset_cells and len(q) > coreset_min_points:
         core = q[grid_coreset(q, R_d, coreset_cells)]
     else:
         core = q
@@ -465,6 +471,8 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
     st.volume_after_grid = vol
     if optimise:  # local optimisation from the best few starts
         for k in order[:starts]:
+            if vols[k] > 1.03 * vols[order[0]]:  # only near-best starts are worth polishing
+                break
             Rk, vk, sw = _local_optimise(h, _proper(cands[k]), float(vols[k]))
             st.optimisation_sweeps += sw
             if vk < vol:
