@@ -243,3 +243,27 @@ def test_bad_scenario_via_cli(tmp_path, capsys):
 
 def test_notebook_01_station(notebook_runner):
     notebook_runner("01_station.ipynb")
+
+
+def test_station_leaf_systems_with_fixed_inputs():
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from oac_drake.station import GripperCommandSource, GripperPose, JawWidth, look_at
+
+    jw = JawWidth()
+    ctx = jw.CreateDefaultContext()
+    jw.get_input_port(0).FixValue(ctx, [0.012, 0.018, 0.0, 0.0])
+    assert jw.get_output_port().Eval(ctx)[0] == pytest.approx(0.030)
+    gc = GripperCommandSource(0.07)
+    ctx = gc.CreateDefaultContext()
+    gc.set_width(ctx, 0.1)  # clipped to the PG 70's opening
+    assert np.allclose(gc.get_output_port().Eval(ctx), [0.035, 0.035, 0, 0])
+    X_BG = RigidTransform([0, 0, 0.14])
+    gp = GripperPose(1, X_BG)
+    ctx = gp.CreateDefaultContext()
+    X_WB = RigidTransform(RollPitchYaw(0.1, 0.2, 0.3), [0.1, 0.2, 0.3])
+    gp.get_input_port(0).FixValue(ctx, [RigidTransform(), X_WB])
+    assert np.allclose(gp.get_output_port().Eval(ctx).GetAsMatrix4(), (X_WB @ X_BG).GetAsMatrix4())
+    X = look_at([0, 1, 1], [0, 0, 0])
+    assert np.allclose(X[:3, 2], np.array([0, -1, -1]) / np.sqrt(2))   # +z looks at the target
+    assert X[:3, 1] @ [0, 0, 1] < 0                                      # +y points down
