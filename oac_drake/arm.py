@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oac_drake.sdf_util import write_text
+
 SHOULDER_HEIGHT = 0.35
 UPPER_ARM = 0.35
 FOREARM = 0.35
@@ -115,9 +117,7 @@ def arm_sdf_string() -> str:
 
 
 def write_sdf(path: Path = ARM_SDF_PATH) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(arm_sdf_string())
-    return path
+    return write_text(path, arm_sdf_string())
 
 
 if __name__ == "__main__":

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oac_drake.sdf_util import proximity_xml, write_text
+
 MAX_OPENING = 0.070          # m, full jaw width
 JAW_TRAVEL = MAX_OPENING / 2  # m, per jaw
 GRIP_FORCE_N = 40.0           # N, effort limit per jaw (force-limited closing)
@@ -121,12 +123,7 @@ def pg70_sdf_string() -> str:
       <collision name="pad_collision">
         <pose>0 {cy:.4f} {pad_z:.4f} 0 0 0</pose>
         <geometry><box><size>{fx} {fy} {PAD_DEPTH}</size></box></geometry>
-        <drake:proximity_properties>
-          <drake:mu_dynamic>1.0</drake:mu_dynamic>
-          <drake:mu_static>1.0</drake:mu_static>
-          <drake:point_contact_stiffness>2e5</drake:point_contact_stiffness>
-          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
-        </drake:proximity_properties>
+{proximity_xml(1.0)}
       </collision>
     </link>
     <joint name="{name}_joint" type="prismatic">
@@ -171,9 +168,7 @@ def pg70_sdf_string() -> str:
 
 
 def write_sdf(path: Path = PG70_SDF_PATH) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(pg70_sdf_string())
-    return path
+    return write_text(path, pg70_sdf_string())
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from oac_drake.errors import ModelError
+from oac_drake.sdf_util import proximity_xml
 
 MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 OBJECTS_DIR = MODELS_DIR / "objects"
@@ -208,23 +209,13 @@ def object_sdf(spec: ObjectSpec, model_name: str | None = None, scale: float = 1
             items.append(f"""      <collision name="collision_{i}">
         <pose>{pose}</pose>
         <geometry>{cgeo}</geometry>
-        <drake:proximity_properties>
-          <drake:mu_dynamic>0.8</drake:mu_dynamic>
-          <drake:mu_static>0.8</drake:mu_static>
-          <drake:point_contact_stiffness>2e5</drake:point_contact_stiffness>
-          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
-        </drake:proximity_properties>
+{proximity_xml(0.8)}
       </collision>""")
     for j, sp in enumerate(_support_points(spec) * s):
         items.append(f"""      <collision name="support_{j}">
         <pose>{sp[0]:.6f} {sp[1]:.6f} {sp[2]:.6f} 0 0 0</pose>
         <geometry><sphere><radius>{SUPPORT_RADIUS * s:.6f}</radius></sphere></geometry>
-        <drake:proximity_properties>
-          <drake:mu_dynamic>0.8</drake:mu_dynamic>
-          <drake:mu_static>0.8</drake:mu_static>
-          <drake:point_contact_stiffness>2e5</drake:point_contact_stiffness>
-          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
-        </drake:proximity_properties>
+{proximity_xml(0.8)}
       </collision>""")
     body = "\n".join(items)
     return f"""<?xml version="1.0"?>

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from oac_drake.scenario import TABLE_SIZE
+from oac_drake.sdf_util import proximity_xml
 
 STATION_DIR = Path(__file__).resolve().parents[1] / "models" / "station"
 TABLE_SDF_PATH = STATION_DIR / "table.sdf"
@@ -34,11 +35,7 @@ def table_sdf_string() -> str:
         <material><diffuse>0.72 0.66 0.56 1</diffuse></material></visual>
       <collision name="top"><pose>0 0 {-t / 2} 0 0 0</pose>
         <geometry><box><size>{lx} {ly} {t}</size></box></geometry>
-        <drake:proximity_properties>
-          <drake:mu_dynamic>0.6</drake:mu_dynamic><drake:mu_static>0.6</drake:mu_static>
-          <drake:point_contact_stiffness>2e5</drake:point_contact_stiffness>
-          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
-        </drake:proximity_properties></collision>
+{proximity_xml(0.6)}</collision>
 {chr(10).join(legs)}
       <visual name="pedestal"><pose>{px} {py} {-H / 2 - 0.001} 0 0 0</pose>
         <geometry><box><size>0.3 0.3 {H - 0.002}</size></box></geometry>
