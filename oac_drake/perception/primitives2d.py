@@ -6,7 +6,8 @@ local, multi-modal contour descriptors ("primitives"). This module extracts them
 1. **Quadrature filter (monogenic signal).** The intensity image is band-pass filtered with a
    radial log-Gabor filter ``G(q) = exp(-log²(q/q0) / (2 log² σ))``, ``q0 = 1/λ``; the even
    response ``e`` is the band-passed image and the two odd responses ``(r1, r2)`` are its Riesz
-   transform (frequency response ``-i q_u/|q|``, ``-i q_v/|q|``), all via one FFT. Local energy
+   transform (frequency response ``-i q_u/|q|``, ``-i q_v/|q|``), all via one forward real DFT
+   and three inverse ones (OpenCV, CCS-packed spectra). Local energy
    ``A = sqrt(e² + r1² + r2²)``, normalised so that a unit intensity step gives ``A = 1``.
 2. **Orientation θ** of the edge tangent from the orientation tensor of the odd responses
    (Gaussian-averaged ``r rᵀ``; stable on lines where ``r`` vanishes at the centre), and the
@@ -33,7 +34,6 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
-import scipy.fft as sfft
 
 from oac_drake.errors import InputError
 from oac_drake.perception.types import Primitives2D
@@ -141,21 +141,6 @@ def _gray(rgb: np.ndarray) -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
-def _filters(shape: tuple[int, int], wavelength: float, sigma: float):
-    """Frequency responses (rfft2 layout) of the even log-Gabor and the two Riesz-odd filters."""
-    h, w = shape
-    fu = sfft.rfftfreq(w)[None, :]
-    fv = sfft.fftfreq(h)[:, None]
-    q = np.sqrt(fu * fu + fv * fv)
-    q[0, 0] = 1.0
-    lg = np.exp(-(np.log(q * wavelength) ** 2) / (2.0 * np.log(sigma) ** 2))
-    lg[0, 0] = 0.0
-    ru = -1j * fu / q
-    rv = -1j * fv / q
-    return lg.astype(np.float32), (lg * ru).astype(np.complex64), (lg * rv).astype(np.complex64)
-
-
-@lru_cache(maxsize=16)
 def _step_gain(wavelength: float, sigma: float) -> float:
     """Energy of the filter at a unit step (used to normalise the energy to contrast units)."""
     n = 256
@@ -166,20 +151,49 @@ def _step_gain(wavelength: float, sigma: float) -> float:
     return float(a[32, n // 2 - 8: n // 2 + 8].max())
 
 
-def _raw_monogenic(gray: np.ndarray, wavelength: float, sigma: float, pad: int,
-                   workers: int = 1):
+@lru_cache(maxsize=16)
+def _filters_ccs(shape: tuple[int, int], wavelength: float, sigma: float):
+    """The three filters as OpenCV CCS-packed spectra (for ``cv2.mulSpectrums``): the DFT of
+    their (real) spatial kernels."""
+    h, w = shape
+    fu = np.fft.fftfreq(w)[None, :]
+    fv = np.fft.fftfreq(h)[:, None]
+    q = np.sqrt(fu * fu + fv * fv)
+    q[0, 0] = 1.0
+    lg = np.exp(-(np.log(q * wavelength) ** 2) / (2.0 * np.log(sigma) ** 2))
+    lg[0, 0] = 0.0
+    out = []
+    for H in (lg, lg * (-1j * fu / q), lg * (-1j * fv / q)):
+        kernel = np.fft.ifft2(H).real.astype(np.float32)
+        out.append(cv2.dft(kernel))
+    return tuple(out)
+
+
+def _dft_len(n: int) -> int:
+    """Smallest m >= n of the form 2^a · k, a >= 4, k in {1, 3, 5, 7, 9, 15, 21}: sizes on which
+    OpenCV's real DFT is fastest (measured: 512×672 is ~1.6× faster than cv2's own 512×675)."""
+    best = None
+    for k in (1, 3, 5, 7, 9, 15, 21):
+        m = 16 * k
+        while m < n:
+            m *= 2
+        best = m if best is None else min(best, m)
+    return int(best)
+
+
+def _raw_monogenic(gray: np.ndarray, wavelength: float, sigma: float, pad: int):
+    """Even (log-Gabor) and odd (Riesz) responses of ``gray``; OpenCV's real DFT (CCS packed)
+    with reflect padding of ``pad`` pixels."""
     h, w = gray.shape
-    ph = sfft.next_fast_len(h + 2 * pad, real=True)
-    pw = sfft.next_fast_len(w + 2 * pad, real=True)
+    ph = _dft_len(h + 2 * pad)
+    pw = _dft_len(w + 2 * pad)
     padded = cv2.copyMakeBorder(gray, pad, ph - h - pad, pad, pw - w - pad,
                                 cv2.BORDER_REFLECT_101)
-    lg, lru, lrv = _filters((ph, pw), float(wavelength), float(sigma))
-    F = sfft.rfft2(padded, workers=workers)
-    e = sfft.irfft2(F * lg, s=(ph, pw), workers=workers)
-    r1 = sfft.irfft2(F * lru, s=(ph, pw), workers=workers)
-    r2 = sfft.irfft2(F * lrv, s=(ph, pw), workers=workers)
+    F = cv2.dft(padded)
     sl = (slice(pad, pad + h), slice(pad, pad + w))
-    return (e[sl].astype(np.float32), r1[sl].astype(np.float32), r2[sl].astype(np.float32))
+    flags = cv2.DFT_INVERSE | cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE
+    return tuple(cv2.dft(cv2.mulSpectrums(F, Hf, 0), flags=flags)[sl]
+                 for Hf in _filters_ccs((ph, pw), float(wavelength), float(sigma)))
 
 
 def _monogenic_parts(gray: np.ndarray, p: Primitive2DParams):
