@@ -60,7 +60,7 @@ class NimParams:
     pca_dim: int = 50
     gist_pca_dim: int = 50
     rule: str = "histogram"     # "histogram" (§2.2) or "bayes" (the Bayes-update variant)
-    inhibition_radius: float = 8.0  # contour locations this close to a fixation count as visited
+    inhibition_radius: float = 12.0  # contour locations this close to a fixation count as visited
 
     def __post_init__(self):
         if self.rule not in RULES:
@@ -513,27 +513,28 @@ def evaluate(study: Sequence[ImageFeatures], study_labels: Sequence[int],
     """
     tl = _check_labels(test_labels, len(test), "test_labels")
     s_values = [int(s) for s in s_values]
-    ss = np.random.SeedSequence([int(seed), int(repeat)])
-    seeds = ss.generate_state(len(study) + len(test) * (len(s_values) + 1))
-    picks = [np.random.default_rng(int(seeds[i])).permutation(len(f))
+    base = [int(seed), int(repeat)]
+    picks = [np.random.default_rng(base + [0, i]).permutation(len(f))
              for i, f in enumerate(study)]
     out = np.zeros((len(s_values), len(test), t_max), bool)
     for j, f in enumerate(test):
         check_t(t_max, len(f))
     with _single_thread_blas():
-        _evaluate_into(out, study, study_labels, test, tl, s_values, t_max, top_down, seeds,
+        _evaluate_into(out, study, study_labels, test, tl, s_values, t_max, top_down, base,
                        picks, params, progress)
     return out
 
 
-def _evaluate_into(out, study, study_labels, test, tl, s_values, t_max, top_down, seeds, picks,
+def _evaluate_into(out, study, study_labels, test, tl, s_values, t_max, top_down, base, picks,
                    params, progress) -> None:
     for si, s in enumerate(s_values):
         mem = store(study, study_labels, s, picks=picks, params=params)
         for j, f in enumerate(test):
-            bu_rng = np.random.default_rng(int(seeds[len(study) + j]))
-            bu_order = bu_rng.permutation(len(f))
-            rng = np.random.default_rng(int(seeds[len(study) + len(test) * (si + 1) + j]))
+            # one random fixation order per test image (shared by every s: nested over t), and
+            # a generator per (s, image) for tie-breaks and random fallbacks — keyed by the s
+            # value, so a cell does not depend on which other s values are evaluated
+            bu_order = np.random.default_rng(base + [1, j]).permutation(len(f))
+            rng = np.random.default_rng(base + [2, s, j])
             sess = NimSession(mem, f, top_down, rng, bu_order=bu_order)
             out[si, j] = sess.run(t_max) == tl[j]
             if progress is not None:
