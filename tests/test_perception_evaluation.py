@@ -53,3 +53,21 @@ def test_ply_and_overlay(tmp_path):
     assert ov.shape == (80, 100, 3) and ov.max() > 0
     with pytest.raises(InputError):
         save_primitives_ply(tmp_path / "x.ply", P2)
+
+
+def test_npz_roundtrip(tmp_path):
+    from oac_drake.errors import DataError
+    from oac_drake.perception.io import load_primitives_npz, save_primitives_npz
+    P = _p3([[0, 0, 0], [0.1, 0, 0]], [[1, 0, 0], [0, 1, 0]]).transformed(np.eye(4), "O")
+    Q = load_primitives_npz(save_primitives_npz(tmp_path / "p.npz", P))
+    assert Q.frame == "O"
+    np.testing.assert_array_equal(Q.X, P.X)
+    P2 = Primitives2D(np.array([[10.0, 10.0]]), np.array([0.3]), np.zeros(1),
+                      np.ones((1, 3, 3)), np.zeros((1, 2)), np.array([5.0]), np.ones(1))
+    Q2 = load_primitives_npz(save_primitives_npz(tmp_path / "q.npz", P2))
+    np.testing.assert_array_equal(Q2.theta, P2.theta)
+    with pytest.raises(DataError):
+        load_primitives_npz(tmp_path / "missing.npz")
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(DataError):
+        load_primitives_npz(tmp_path / "bad.npz")

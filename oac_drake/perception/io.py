@@ -10,7 +10,8 @@ import numpy as np
 from oac_drake.errors import InputError
 from oac_drake.perception.types import Primitives2D, Primitives3D
 
-__all__ = ["draw_primitives_2d", "save_primitives_ply"]
+__all__ = ["draw_primitives_2d", "save_primitives_ply", "save_primitives_npz",
+           "load_primitives_npz"]
 
 
 def draw_primitives_2d(image_rgb: np.ndarray, P: Primitives2D, scale: int = 2,
@@ -77,3 +78,38 @@ def save_primitives_ply(path, P: Primitives3D, half_length: float | None = None)
     edges = [f"{2 * k} {2 * k + 1}" for k in range(n)]
     p.write_text("\n".join(lines + body + edges) + "\n")
     return p
+
+
+_FIELDS_2D = ("x", "theta", "phase", "color", "flow", "size", "energy")
+_FIELDS_3D = ("X", "direction", "phase", "color", "confidence", "length")
+
+
+def save_primitives_npz(path, P) -> Path:
+    """Save :class:`Primitives2D` or :class:`Primitives3D` (with its frame) as a compressed .npz."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    if isinstance(P, Primitives3D):
+        np.savez_compressed(p, kind="3d", frame=P.frame, **{f: getattr(P, f) for f in _FIELDS_3D})
+    elif isinstance(P, Primitives2D):
+        np.savez_compressed(p, kind="2d", **{f: getattr(P, f) for f in _FIELDS_2D})
+    else:
+        raise InputError(f"save_primitives_npz: expected Primitives2D/3D, got {type(P).__name__}")
+    return p
+
+
+def load_primitives_npz(path):
+    """Load primitives written by :func:`save_primitives_npz`."""
+    from oac_drake.errors import DataError
+    p = Path(path)
+    if not p.is_file():
+        raise DataError(f"{p}: no such primitives file")
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            kind = str(z["kind"])
+            if kind == "3d":
+                return Primitives3D(*(z[f] for f in _FIELDS_3D), frame=str(z["frame"]))
+            if kind == "2d":
+                return Primitives2D(*(z[f] for f in _FIELDS_2D))
+    except (KeyError, ValueError, OSError) as e:
+        raise DataError(f"{p}: not a primitives file ({e})") from None
+    raise DataError(f"{p}: unknown primitives kind {kind!r}")

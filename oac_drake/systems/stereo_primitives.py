@@ -129,8 +129,8 @@ def draw_primitives_3d(meshcat: Meshcat, P: Primitives3D, path: str = "/primitiv
 
 
 class Primitives3DVisualizer(LeafSystem):
-    """Draws its ``primitives_3d_W`` input in Meshcat on every publish (forced, and periodic if
-    ``period`` > 0)."""
+    """Draws its ``primitives_3d_W`` input in Meshcat on every publish (initialization, forced,
+    and periodic if ``period`` > 0)."""
 
     def __init__(self, meshcat: Meshcat, path: str = "/primitives", period: float = 0.0,
                  line_width: float = 3.0):
@@ -141,6 +141,7 @@ class Primitives3DVisualizer(LeafSystem):
         self._in = self.DeclareAbstractInputPort("primitives_3d_W",
                                                  AbstractValue.Make(Primitives3D.empty("W")))
         self.DeclareForcedPublishEvent(self._publish)
+        self.DeclareInitializationPublishEvent(self._publish)
         if period > 0:
             self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
 
