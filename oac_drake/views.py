@@ -81,7 +81,10 @@ _LIGHTS_C = {
     "right": [((-1.0, 0.25, 0.45), 1.1), ((0.0, 0.35, 1.0), 0.2)],
     "both": [((1.0, 0.25, 0.45), 0.8), ((-1.0, 0.25, 0.45), 0.8), ((0.0, 0.35, 1.0), 0.2)],
 }
-_ALOI_LIGHTS = {"neutral": _LIGHTS_C["neutral"]}
+# ALOI-like studio lighting: a frontal key light plus fill lights from both sides and above, so
+# the shading of a face changes gradually as the object turns.
+_ALOI_LIGHTS = {"neutral": [((0.0, 0.35, 1.0), 0.6), ((1.0, 0.3, 0.6), 0.3),
+                            ((-1.0, 0.3, 0.6), 0.3), ((0.0, 1.0, 0.3), 0.25)]}
 
 # Occluder bands as fractions of the object's height (from the top): (from, to).
 _BANDS = {"upper": (0.12, 0.42), "lower": (0.58, 0.98)}

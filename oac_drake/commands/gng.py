@@ -65,9 +65,8 @@ def train_and_report(vs, e_max=None, r=None, seed=0, holdout=False, sweep=False,
     if len(vs.labels) < 2:
         raise DataError(f"view set: needs at least 2 views, got {len(vs.labels)}")
     t0 = time.perf_counter()
-    cch = CCHExtractor(seed=seed).fit(vs.images)
-    t1 = time.perf_counter()
-    F = cch.transform(vs.images)
+    cch = CCHExtractor(seed=seed)
+    F = cch.fit_transform(vs.images)
     t2 = time.perf_counter()
     mem = ViewMemory(cch, _gng(e_max, r, seed))
     mem.fit_features(F, vs.labels, vs.objects)
@@ -82,16 +81,17 @@ def train_and_report(vs, e_max=None, r=None, seed=0, holdout=False, sweep=False,
         "gng_nodes_before_pruning": int(g.n_nodes_),
         "iterations": int(g.n_iter_), "converged": bool(g.converged_),
         "e_max": float(g.e_max), "r": float(g.r), "feature_scale": float(cch.feature_scale),
-        "seconds": t3 - t0, "seconds_cch_fit": t1 - t0, "seconds_cch_transform": t2 - t1,
-        "seconds_gng": t3 - t2,
+        "seconds": t3 - t0, "seconds_cch": t2 - t0, "seconds_gng": t3 - t2,
     }
     art = {"memory": mem, "features": F, "labels": vs.labels}
     if holdout:
         tr, te = holdout_split(vs)
         if tr.sum() < 2 or te.sum() < 1:
             raise DataError("view set: too few views per object for a train/test split")
-        cch_h = CCHExtractor(seed=seed).fit(vs.images[tr])
-        Fh = cch_h.transform(vs.images)
+        cch_h = CCHExtractor(seed=seed)
+        Fh = np.zeros_like(F)
+        Fh[tr] = cch_h.fit_transform(vs.images[tr])
+        Fh[te] = cch_h.transform(vs.images[te])
         mh = ViewMemory(cch_h, _gng(e_max, r, seed)).fit_features(Fh[tr], vs.labels[tr],
                                                                   vs.objects)
         sh = mh.statistics(Fh[te], vs.labels[te])
@@ -197,7 +197,8 @@ def print_report(report: dict) -> None:
           f"{report['mean_nodes_per_object']:.2f}, mean labels/view "
           f"{report['mean_labels_per_view']:.2f}, unique {100 * report['unique_fraction']:.0f}%, "
           f"2-3 candidates {100 * report['fraction_2_3']:.0f}%, {report['iterations']} "
-          f"iterations, {report['seconds']:.2f} s (GNG {report['seconds_gng']:.2f} s)")
+          f"iterations, {report['seconds']:.2f} s (CCH {report['seconds_cch']:.2f} s, GNG + labels "
+          f"{report['seconds_gng']:.2f} s)")
     if "holdout" in report:
         h = report["holdout"]
         print(f"held-out views: {h['test_views']} classified, true object among candidates "

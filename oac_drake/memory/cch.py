@@ -16,7 +16,8 @@ A CCH counts pairs of *neighbouring* pixels by their (quantised) values. Followi
   pairs). With plain counts the large uniformly shaded faces of rendered objects pull many
   centres onto their exact values, so a one-level change of shading as the object turns moves a
   whole face to another cluster; the log weights spread the centres over the occurring pairs
-  (held-out recognition on the rendered 10 × 72 set: 94% with counts, 97% with log).
+  (held-out recognition on the 10 × 72 set rendered with a single frontal light: 94% with
+  counts, 97% with log; with the renderer's ALOI-like fill lights both reach 99%).
 
 Views are objects on a black background; pairs whose *both* pixels are background
 (max(R, G, B) ≤ ``background_threshold``) are ignored, so the histogram describes the object
@@ -44,7 +45,7 @@ CHANNELS = ("red", "green", "grad_red", "grad_green")
 #: Sum of each channel block of a histogram. With it the paper's e_max = 25000 and r = 5000
 #: reproduce the paper's network size on the rendered 10-object × 72-view set
 #: (``oac-drake bench gng``); see docs/gng.md.
-DEFAULT_FEATURE_SCALE = 90.0
+DEFAULT_FEATURE_SCALE = 110.0
 
 
 def _check_images(images, name: str = "images") -> np.ndarray:
@@ -91,7 +92,7 @@ def channel_images(rgb: np.ndarray, background_threshold: int = 10):
         gy = sy[2:] - sy[:-2]
         mag = np.sqrt((gx * gx + gy * gy).astype(np.float64)) * 0.25
         out.append(np.minimum(np.rint(mag), 255).astype(np.uint8))
-    fg = rgb.max(axis=-1) > background_threshold
+    fg = np.maximum(np.maximum(rgb[..., 0], rgb[..., 1]), rgb[..., 2]) > background_threshold
     return out, fg
 
 
@@ -119,6 +120,18 @@ def _weights(counts: np.ndarray, weighting: str) -> np.ndarray:
     if weighting == "occupied":
         return np.ones(len(counts))
     raise InputError(f"weighting: expected 'counts', 'log' or 'occupied', got {weighting!r}")
+
+
+def pair_code_counts(rgb: np.ndarray, background_threshold: int = 10) -> list:
+    """Per channel, the occupied cells (lo·256 + hi) of the pair grid and their counts."""
+    chans, fg = channel_images(rgb, background_threshold)
+    out = []
+    for ch in chans:
+        lo, hi = _pairs(ch, fg)
+        h = np.bincount(lo.astype(np.int32) * 256 + hi, minlength=256 * 256)
+        nz = np.flatnonzero(h)
+        out.append((nz, h[nz]))
+    return out
 
 
 @dataclass
@@ -155,19 +168,20 @@ class CCHExtractor:
 
     def fit(self, images) -> "CCHExtractor":
         """k-means (seeded) of each channel's (lo, hi) neighbour pairs over the training views."""
+        imgs = _check_images(images)
+        return self._fit_codes([pair_code_counts(im, self.background_threshold) for im in imgs])
+
+    def _fit_codes(self, codes: list) -> "CCHExtractor":
         from scipy.spatial import cKDTree
         from sklearn.cluster import KMeans
         from sklearn.exceptions import ConvergenceWarning
 
-        imgs = _check_images(images)
         # All neighbouring pairs of all training views, as counts over the 256×256 (lo, hi)
         # grid: weighted k-means on the occupied cells equals k-means on every pair.
         counts = np.zeros((len(CHANNELS), 256 * 256), np.int64)
-        for im in imgs:
-            chans, fg = channel_images(im, self.background_threshold)
-            for c, ch in enumerate(chans):
-                lo, hi = _pairs(ch, fg)
-                counts[c] += np.bincount(lo.astype(np.int32) * 256 + hi, minlength=256 * 256)
+        for per_image in codes:
+            for c, (nz, h) in enumerate(per_image):
+                counts[c][nz] += h
         k = int(self.n_clusters)
         centers = np.zeros((len(CHANNELS), k, 2))
         luts = np.zeros((len(CHANNELS), 256, 256), np.int16)
@@ -201,15 +215,17 @@ class CCHExtractor:
         """320-D CCH of one (H, W, 3) image (zeros if it has no foreground pixel)."""
         self._require_fit()
         im = _check_images(image, "image")[0]
-        chans, fg = channel_images(im, self.background_threshold)
+        return self._transform_codes(pair_code_counts(im, self.background_threshold))
+
+    def _transform_codes(self, per_image: list) -> np.ndarray:
         k = int(self.n_clusters)
         out = np.zeros(len(CHANNELS) * k)
-        for c, ch in enumerate(chans):
-            lo, hi = _pairs(ch, fg)
-            if lo.size == 0:
+        for c, (nz, h) in enumerate(per_image):
+            tot = h.sum()
+            if tot == 0:
                 continue
-            h = np.bincount(self._lut[c][lo, hi], minlength=k).astype(float)
-            out[c * k:(c + 1) * k] = h * (self.feature_scale / lo.size)
+            hist = np.bincount(self._lut[c].ravel()[nz], weights=h, minlength=k)
+            out[c * k:(c + 1) * k] = hist * (self.feature_scale / tot)
         return out
 
     def transform(self, images) -> np.ndarray:
@@ -218,7 +234,11 @@ class CCHExtractor:
         return np.stack([self.transform_one(im) for im in imgs])
 
     def fit_transform(self, images) -> np.ndarray:
-        return self.fit(images).transform(images)
+        """fit + transform, extracting every image's neighbour pairs once."""
+        imgs = _check_images(images)
+        codes = [pair_code_counts(im, self.background_threshold) for im in imgs]
+        self._fit_codes(codes)
+        return np.stack([self._transform_codes(c) for c in codes])
 
     # -- persistence (plain arrays, no pickle) ---------------------------------------------------
     def to_arrays(self, prefix: str = "cch_") -> dict:

@@ -96,8 +96,7 @@ class ViewMemory:
 
     def fit(self, images, labels, object_names=None) -> "ViewMemory":
         """Learn the CCH quantisation, train the GNG on the CCHs and label its nodes."""
-        self.cch.fit(images)
-        F = self.cch.transform(images)
+        F = self.cch.fit_transform(images)
         return self.fit_features(F, labels, object_names)
 
     def fit_features(self, features, labels, object_names=None) -> "ViewMemory":
