@@ -11,7 +11,7 @@ local, multi-modal contour descriptors ("primitives"). This module extracts them
    ``A = sqrt(e² + r1² + r2²)``, normalised so that a unit intensity step gives ``A = 1``.
 2. **Orientation θ** of the edge tangent from the orientation tensor of the odd responses
    (Gaussian-averaged ``r rᵀ``; stable on lines where ``r`` vanishes at the centre), and the
-   **phase** ``ω = atan2(r·n, e)`` with n = (-sin θ, cos θ): ω ≈ 0 bright line, |ω| ≈ π dark
+   **phase** ``ω = atan2(-r·n, e)`` with n = (-sin θ, cos θ): ω ≈ 0 bright line, |ω| ≈ π dark
    line, ω ≈ +π/2 step brighter on the *right* (x + d·n) side, ω ≈ -π/2 brighter on the left.
 3. **Localisation.** Non-maximum suppression of ``A`` across the edge (along n), a contrast
    threshold, then a **winner-take-all** in decreasing energy that keeps a candidate only if no
@@ -20,8 +20,10 @@ local, multi-modal contour descriptors ("primitives"). This module extracts them
    The kept positions are refined to sub-pixel precision by a parabola through ``A`` at
    ``x - n, x, x + n``.
 4. **Colour** sampled (bilinear) on the left ``x - d·n`` and right ``x + d·n`` of the edge
-   (slightly smoothed image) and in the middle ``x`` (raw image, so thin lines keep theirs); **optic flow** f by pyramidal Lucas–Kanade from the
-   previous frame (``cv2.calcOpticalFlowPyrLK``), tracked backwards from the current positions;
+   (3×3-smoothed image) and in the middle ``x`` (raw image, so thin lines keep theirs);
+   **optic flow** f by pyramidal Lucas–Kanade from the previous frame
+   (``cv2.calcOpticalFlowPyrLK``, tracked backwards from the current positions), and the normal
+   flow (1D search across the edge) where LK fails on a straight edge (aperture problem);
    **patch size** ρ.
 
 Pure numpy/scipy/OpenCV; no pydrake.
@@ -308,10 +310,8 @@ def _flow(prev_rgb: np.ndarray, rgb: np.ndarray, x: np.ndarray, theta: np.ndarra
     """
     if len(x) == 0:
         return np.zeros((0, 2))
-    g1f = _gray(rgb)
-    g0f = _gray(prev_rgb)
-    g1 = np.clip(g1f * 255.0, 0, 255).astype(np.uint8)
-    g0 = np.clip(g0f * 255.0, 0, 255).astype(np.uint8)
+    g1 = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)          # both uint8 RGB (validated)
+    g0 = cv2.cvtColor(prev_rgb, cv2.COLOR_RGB2GRAY)
     pts = x.astype(np.float32).reshape(-1, 1, 2)
     win = int(p.flow_window) | 1
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
@@ -321,8 +321,8 @@ def _flow(prev_rgb: np.ndarray, rgb: np.ndarray, x: np.ndarray, theta: np.ndarra
     flow = (pts - back).reshape(-1, 2).astype(float)
     ok = (status.reshape(-1) == 1) & np.all(np.isfinite(flow), axis=1)
     if not np.all(ok):
-        s0 = cv2.GaussianBlur(g0f, (0, 0), 1.0)
-        s1 = cv2.GaussianBlur(g1f, (0, 0), 1.0)
+        s0 = cv2.GaussianBlur(g0.astype(np.float32) / 255.0, (0, 0), 1.0)
+        s1 = cv2.GaussianBlur(g1.astype(np.float32) / 255.0, (0, 0), 1.0)
         flow[~ok] = _normal_flow(s0, s1, x[~ok], theta[~ok], half=int(np.ceil(p.wavelength)),
                                  max_shift=float(win // 2))
     return flow

@@ -37,7 +37,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from oac_drake.errors import InputError
-from oac_drake.perception.primitives2d import Primitive2DParams, as_rgb_float, extract_primitives_2d
+from oac_drake.perception.primitives2d import Primitive2DParams, _as_rgb_u8, extract_primitives_2d
 from oac_drake.perception.types import (CameraCalibration, Primitives2D, Primitives3D,
                                         StereoCalibration)
 
@@ -405,8 +405,8 @@ def extract_primitives_3d(left_rgb, right_rgb, stereo: StereoCalibration,
     Returns ``(left: Primitives2D, right: Primitives2D, primitives_3d_W: Primitives3D)``.
     """
     _check_calibration(stereo)
-    lr = as_rgb_float(left_rgb, "left_rgb")
-    rr = as_rgb_float(right_rgb, "right_rgb")
+    lr = _as_rgb_u8(left_rgb, "left_rgb")
+    rr = _as_rgb_u8(right_rgb, "right_rgb")
     if lr.shape != rr.shape:
         raise InputError(f"extract_primitives_3d: left {lr.shape[:2]} and right {rr.shape[:2]} "
                          "images differ in size")
@@ -416,11 +416,11 @@ def extract_primitives_3d(left_rgb, right_rgb, stereo: StereoCalibration,
                              f"differs from calibration {cam.name} {cam.width}x{cam.height}")
     if parallel:
         fut = _pool().submit(extract_primitives_2d, right_rgb, previous_right_rgb, params2d)
-        L = extract_primitives_2d(left_rgb, previous_left_rgb, params2d)
+        L = extract_primitives_2d(lr, previous_left_rgb, params2d)
         R = fut.result()
     else:
-        L = extract_primitives_2d(left_rgb, previous_left_rgb, params2d)
-        R = extract_primitives_2d(right_rgb, previous_right_rgb, params2d)
+        L = extract_primitives_2d(lr, previous_left_rgb, params2d)
+        R = extract_primitives_2d(rr, previous_right_rgb, params2d)
     return L, R, reconstruct_3d(L, R, stereo, params)
 
 
