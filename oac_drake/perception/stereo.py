@@ -415,7 +415,7 @@ def extract_primitives_3d(left_rgb, right_rgb, stereo: StereoCalibration,
             raise InputError(f"extract_primitives_3d: image size {lr.shape[1]}x{lr.shape[0]} "
                              f"differs from calibration {cam.name} {cam.width}x{cam.height}")
     if parallel:
-        fut = _pool().submit(extract_primitives_2d, right_rgb, previous_right_rgb, params2d)
+        fut = _pool().submit(extract_primitives_2d, rr, previous_right_rgb, params2d)
         L = extract_primitives_2d(lr, previous_left_rgb, params2d)
         R = fut.result()
     else:
