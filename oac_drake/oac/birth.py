@@ -38,14 +38,16 @@ class BirthConfig:
     """Parameters of one birth episode (distances m, angles deg)."""
 
     max_attempts: int = 6                 # EGAs tried in total
-    max_observations: int = 3
-    max_ik_checks: int = 60               # EGAs (best ranked first) sent to the IK stage
+    max_observations: int = 6            # a failure that changed the scene → observe again
+    max_ik_checks: int = 100              # EGAs (best ranked first) sent to the IK stage
     pregrasp_distance: float = 0.08
     approach_speed: float = 0.10
     lift_height: float = 0.12
     close_timeout: float = 1.5
+    hold_squeeze: float | None = 0.012    # hold at measured width - this (None: keep closing)
     frames: int = 24                      # accumulation frames (incl. the first)
     step_deg: float = 5.0
+    frame_move_seconds: float | None = None   # None: the station picks the duration
     yaw_fraction: float = 0.6             # part of the frames turning about the vertical axis
     present_position: tuple = (0.0, 0.02, 0.26)
     scene_change_fraction: float = 0.002  # of pixels changed by > 25 grey levels → re-observe
@@ -179,10 +181,19 @@ def execute_ega(st, egas: E.Egas, i: int, cfg: BirthConfig, index: int, obs_inde
                                 cfg.rules)
         out = E.judge_grasp(t, trace, cfg.rules)
         success, reason, width = out.success, out.reason, out.final_width
+        if success and cfg.hold_squeeze is not None:
+            # hold: command a width just below the measured one instead of "closed": each jaw's
+            # PD then also centres the object (independent jaws would otherwise let the jaw pair
+            # and the object drift along the closing axis), still squeezing ~kp·squeeze/2
+            st.set_gripper(max(0.0, width - cfg.hold_squeeze) if t != 2
+                           else min(pg70.MAX_OPENING, width + cfg.hold_squeeze))
+            st.advance(0.2)
         if success:
             st.lift(cfg.lift_height)
             w = st.gripper_width()
-            if not E.still_holding(t, width, w, cfg.rules):
+            # the paper's rule again after the lift (the object may pivot in a pinch: the width
+            # may change, but fully closed / fully open means it is gone)
+            if not E.still_holding(t, width, w, cfg.rules, slip_tolerance=np.inf):
                 success, reason = False, f"lost during the lift (width {w * 1000:.1f} mm)"
     except IkError as e:
         success, reason, width = False, f"motion failed: {e}", st.gripper_width()
@@ -221,7 +232,7 @@ def _rot(axis, deg):
 
 def rotation_schedule(cfg: BirthConfig, R0: np.ndarray) -> list[np.ndarray]:
     """Orientations of G for the accumulation frames: 5° steps about the vertical axis, then
-    about the horizontal x axis (several axes so more of the object is seen)."""
+    about the gripper's x axis (several axes so more of the object is seen)."""
     n_yaw = int(round(cfg.frames * cfg.yaw_fraction))
     out, yaw, tilt = [], 0.0, 0.0
     for k in range(cfg.frames):
@@ -230,7 +241,9 @@ def rotation_schedule(cfg: BirthConfig, R0: np.ndarray) -> list[np.ndarray]:
                 yaw += cfg.step_deg
             else:
                 tilt += cfg.step_deg
-        out.append(_rot([1, 0, 0], tilt) @ _rot([0, 0, 1], yaw) @ R0)
+        # tilt about the gripper's own x axis (perpendicular to the closing axis): gravity then
+        # loads the two pads, it does not pivot the object about the closing axis
+        out.append(_rot([0, 0, 1], yaw) @ R0 @ _rot([1, 0, 0], tilt))
     return out
 
 
@@ -260,7 +273,7 @@ def accumulate_object(st, attempt: AttemptRecord, X_WG_grasp: np.ndarray, cfg: B
         T[:3, 3] = cfg.present_position
         ts = time.perf_counter()
         try:
-            st.move_to(T)
+            st.move_to(T, duration=cfg.frame_move_seconds)
         except IkError as e:
             stop = f"rotation stopped at frame {k}: pose unreachable ({str(e)[:80]})"
             break
@@ -278,7 +291,10 @@ def accumulate_object(st, attempt: AttemptRecord, X_WG_grasp: np.ndarray, cfg: B
                                       jaw_offset(st))
         t_perc += time.perf_counter() - tp
         result.reports.append(rep)
-        result.frames.append(dict(frame=k, X_WG=X_WG, width=w, num_3d=len(P),
+        # ground truth for the evaluation only (never used to decide): objects in G
+        X_GW = np.linalg.inv(X_WG)
+        truth = {n: X_GW @ st.X_WO(n) for n in st.object_names}
+        result.frames.append(dict(frame=k, X_WG=X_WG, width=w, num_3d=len(P), X_GO_true=truth,
                                   num_accumulated=rep.num_accumulated, num_model=rep.num_model,
                                   eliminated_gripper=rep.eliminated_gripper))
         if k in keep_at:

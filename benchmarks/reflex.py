@@ -1,0 +1,131 @@
+"""Benchmark: success rate of the grasp reflex (paper E §3.3: ~90 % on a simple scene, ~25 % on
+a complex one; a success = one of (up to) six EGAs succeeded, footnote c).
+
+Each episode builds the station with the objects at random poses (fixed seeds), observes, reduces
+the EGAs and tries up to six of them (re-observing when a failure changed the scene), judging
+each by the jaw width and by holding the object through the lift. No accumulation.
+
+Scenes: ``simple`` = one object alone on the table (cycling over --objects, at a random position
+and yaw: the paper's "simple plane" had one object on a plane), ``clutter`` =
+``scenarios/complex_clutter.yaml`` with every object's position jittered and yaw randomised, or
+any scenario file (jittered the same way).
+
+    oac-drake bench reflex [--quick] [--episodes N] [--scenes simple,clutter] [--json OUT]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+# objects the 70 mm PG 70 can span in this simulation (can: 68 mm; mug and bowl collide as solid
+# convex bodies, so their rims cannot be pinched; ball 70 mm): see docs/birth.md
+SIMPLE_OBJECTS = ("block", "box", "bottle", "duck", "cone")
+PAPER = {"simple": 0.90, "clutter": 0.25}
+GOAL = {"simple": 0.90, "clutter": 0.40}
+
+
+def scene_text(scene: str, k: int, rng: np.random.Generator, objects) -> str:
+    import yaml
+
+    if scene == "simple":
+        name = objects[k % len(objects)]
+        x, y = rng.uniform([-0.08, -0.06], [0.08, 0.10])
+        return (f"seed: {k}\nobjects:\n  - {{name: {name}, model: {name}, position: "
+                f"[{x:.4f}, {y:.4f}, 0.0], rpy_deg: [0, 0, {rng.uniform(0, 360):.1f}]}}\n")
+    path = REPO / "scenarios" / "complex_clutter.yaml" if scene == "clutter" else Path(scene)
+    data = yaml.safe_load(path.read_text())
+    for o in data.get("objects", []):
+        if o.get("position") is not None:
+            p = np.asarray(o["position"], float)
+            p[:2] += rng.uniform(-0.02, 0.02, 2)
+            o["position"] = [round(float(v), 4) for v in p]
+        o["rpy_deg"] = [0, 0, round(float(rng.uniform(0, 360)), 1)]
+    data["seed"] = int(k)
+    return yaml.safe_dump(data)
+
+
+def run_episode(text: str, max_attempts: int):
+    from oac_drake.oac.birth import BirthConfig, run_birth_episode
+    from oac_drake.scenario import scenario_from_string
+    from oac_drake.station import Station
+
+    st = Station(scenario_from_string(text, "<reflex benchmark>"), cameras=True)
+    res = run_birth_episode(st, BirthConfig(max_attempts=max_attempts), accumulate=False)
+    held = [a for a in res.attempts if a.success]
+    obj = None
+    if held:
+        X = st.X_WG()[:3, 3]
+        d = {n: np.linalg.norm(st.X_WO(n)[:3, 3] - X) for n in st.object_names}
+        obj = min(d, key=d.get) if min(d.values()) < 0.15 else None
+    return res, obj
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="oac-drake bench reflex", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--episodes", type=int, default=20, help="episodes per scene")
+    ap.add_argument("--scenes", default="simple,clutter")
+    ap.add_argument("--objects", default=",".join(SIMPLE_OBJECTS),
+                    help="objects cycled through in the simple scene")
+    ap.add_argument("--max-attempts", type=int, default=6)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="4 episodes per scene")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    n = 4 if args.quick else args.episodes
+    objects = [o for o in args.objects.split(",") if o]
+    from tqdm import tqdm
+
+    results = {}
+    for scene in [s for s in args.scenes.split(",") if s]:
+        rng = np.random.default_rng(args.seed)
+        eps = []
+        for k in tqdm(range(n), desc=f"reflex {scene}"):
+            text = scene_text(scene, k, rng, objects)
+            t0 = time.perf_counter()
+            res, obj = run_episode(text, args.max_attempts)
+            eps.append(dict(
+                episode=k, success=any(a.success for a in res.attempts), grasped=obj,
+                attempts=len(res.attempts), successes=sum(a.success for a in res.attempts),
+                ega_types=[a.ega_type for a in res.attempts],
+                reasons=[a.reason[:80] for a in res.attempts], outcome=res.outcome,
+                observations=len(res.observations),
+                first_object=(text.split("model: ")[1].split(",")[0] if scene == "simple"
+                              else None),
+                reduction_table=res.observations[0].table.as_dicts() if res.observations else [],
+                seconds=round(time.perf_counter() - t0, 2)))
+        n_att = sum(e["attempts"] for e in eps)
+        results[scene] = dict(
+            episodes=len(eps), success_rate=float(np.mean([e["success"] for e in eps])),
+            per_attempt_success=(sum(e["successes"] for e in eps) / n_att) if n_att else None,
+            mean_attempts=float(np.mean([e["attempts"] for e in eps])),
+            mean_seconds=float(np.mean([e["seconds"] for e in eps])),
+            paper=PAPER.get(scene), goal=GOAL.get(scene), runs=eps)
+    print(f"{'scene':10s} {'episodes':>8s} {'success':>8s} {'paper':>6s} {'goal':>6s} "
+          f"{'per-attempt':>11s} {'s/episode':>9s}")
+    for s, r in results.items():
+        pa = "-" if r["per_attempt_success"] is None else f"{r['per_attempt_success']:.2f}"
+        print(f"{s:10s} {r['episodes']:8d} {r['success_rate']:8.2f} "
+              f"{(r['paper'] or float('nan')):6.2f} {(r['goal'] or float('nan')):6.2f} "
+              f"{pa:>11s} {r['mean_seconds']:9.1f}")
+    if "simple" in results:
+        per = {}
+        for e in results["simple"]["runs"]:
+            per.setdefault(e["first_object"], []).append(e["success"])
+        print("simple scene per object: " + ", ".join(f"{k} {np.mean(v):.2f} ({len(v)})"
+                                                     for k, v in per.items()))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(results, indent=1, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

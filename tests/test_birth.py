@@ -1,0 +1,57 @@
+"""End-to-end birth episode in the station (small: one EGA attempt budget of 2, 6 frames) and the
+bad situations (nothing on the table)."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pydrake")
+
+BLOCK = """seed: 0
+objects:
+  - {name: block, model: block, position: [0.0, 0.0, 0.0], rpy_deg: [0, 0, 20]}
+"""
+
+
+def test_birth_cli_block_episode(tmp_path):
+    from oac_drake.cli import main
+
+    scen = tmp_path / "block.yaml"
+    scen.write_text(BLOCK)
+    out = tmp_path / "out"
+    rc = main(["birth", "--scenario", str(scen), "--out", str(out), "--json",
+               str(tmp_path / "b.json"), "--frames", "9", "--max-attempts", "2", "--no-meshcat",
+               "--quiet"])
+    assert rc == 0
+    d = json.loads((tmp_path / "b.json").read_text())
+    for k in ("born", "attempts", "successful_ega_type", "reduction_table",
+              "model_num_primitives", "model_within_5mm_fraction", "coverage", "alpha", "beta",
+              "gamma", "wall_seconds"):
+        assert k in d
+    # the reflex grasps the block (a top-down wide grasp), the model is born from 9 frames
+    assert d["born"] is True, d["outcome"]
+    assert d["successful_ega_type"] == 4
+    assert d["frames_used"] == 9 and d["model_num_primitives"] > 0
+    assert d["model_within_5mm_fraction"] >= 0.8
+    assert d["attempts"][-1]["success"] and d["attempts"][-1]["final_width"] > 0.04
+    rows = d["reduction_table"]
+    assert all(r["remaining"] <= r["initial"] for r in rows)
+    assert rows[0]["initial"] > rows[-1]["remaining"] > 0
+    for f in ("model.ply", "egas.png", "accumulation.png", "model.png", "reduction_table.txt",
+              "attempts.json", "birth.json"):
+        assert (out / f).is_file(), f
+
+
+def test_birth_on_an_empty_table_ends_cleanly():
+    from oac_drake.oac.birth import BirthConfig, birth_summary, run_birth_episode
+    from oac_drake.scenario import scenario_from_string
+    from oac_drake.station import Station
+
+    st = Station(scenario_from_string("seed: 0\nobjects: []\n"), cameras=True)
+    res = run_birth_episode(st, BirthConfig(frames=2, max_attempts=2))
+    s = birth_summary(res)
+    assert s["born"] is False and s["successful_ega_type"] is None
+    assert s["outcome"]
+    assert s["model_num_primitives"] == 0
+    json.dumps(s)   # valid JSON (no NaN objects)
