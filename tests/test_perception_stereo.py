@@ -180,3 +180,16 @@ def test_rectified_triangulation_is_exact_for_ideal_primitives():
         assert len(P) == len(X)
         np.testing.assert_allclose(P.X, X, atol=1e-9)
         np.testing.assert_allclose(np.abs(P.direction @ D), 1.0, atol=1e-9)
+
+
+def test_parallel_extraction_gives_the_same_primitives():
+    st = stereo_head(width=320, height=240)
+    faces = box_polygons((0.0, 0.0, 0.05), (0.12, 0.08, 0.1), yaw=0.4)
+    cols = [(120, 40, 30), (220, 90, 60), (180, 70, 50), (160, 60, 40), (200, 80, 55),
+            (140, 50, 35)]
+    imgs = [render_polygons(c, faces, cols) for c in (st.left, st.right)]
+    a = extract_primitives_3d(*imgs, st)
+    b = extract_primitives_3d(*imgs, st, parallel=True)
+    assert len(a[2]) == len(b[2]) > 0
+    np.testing.assert_array_equal(a[2].X, b[2].X)
+    np.testing.assert_array_equal(a[1].x, b[1].x)
