@@ -60,27 +60,37 @@ def _pairs_array(pairs, n: int, name="pairs") -> np.ndarray:
 
 
 # ------------------------------------------------------------------ co-planarity
+def _norm(v):
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
 def coplanarity(X_i, t_i, X_j, t_j, min_span_deg: float = 10.0):
     """Plane normal (M, 3) and co-planarity error (M,) (largest out-of-plane sine) of pairs.
 
-    The error is ``inf`` where no plane is defined (collinear primitives).
+    With n = t_i × t_j the tangents lie in the plane exactly and the error is |d̂·n|; with
+    n = t_i × d̂ (near-parallel tangents) it is |t_j·n|. The error is ``inf`` where no plane is
+    defined (collinear primitives).
     """
     X_i, t_i, X_j, t_j = (np.asarray(a, float).reshape(-1, 3) for a in (X_i, t_i, X_j, t_j))
     d = X_j - X_i
-    dn = np.linalg.norm(d, axis=1)
+    dn = _norm(d)
     dh = d / np.maximum(dn, 1e-12)[:, None]
     s_min = np.sin(np.radians(min_span_deg))
     c = np.cross(t_i, t_j)
-    cn = np.linalg.norm(c, axis=1)
-    c2 = np.cross(t_i, dh)
-    c2n = np.linalg.norm(c2, axis=1)
+    cn = _norm(c)
     use_tangents = cn >= s_min
-    n = np.where(use_tangents[:, None], c / np.maximum(cn, 1e-12)[:, None],
-                 c2 / np.maximum(c2n, 1e-12)[:, None])
-    err = np.maximum.reduce([np.abs(np.sum(t_i * n, 1)), np.abs(np.sum(t_j * n, 1)),
-                             np.abs(np.sum(dh * n, 1))])
-    undefined = (~use_tangents & (c2n < s_min)) | (dn < 1e-12)
-    err = np.where(undefined, np.inf, err)
+    n = c / np.maximum(cn, 1e-12)[:, None]
+    err = np.abs(np.einsum("ij,ij->i", dh, n))
+    par = np.flatnonzero(~use_tangents)
+    undefined = dn < 1e-12
+    if len(par):
+        c2 = np.cross(t_i[par], dh[par])
+        c2n = _norm(c2)
+        n2 = c2 / np.maximum(c2n, 1e-12)[:, None]
+        n[par] = n2
+        err[par] = np.abs(np.einsum("ij,ij->i", t_j[par], n2))
+        undefined[par] |= c2n < s_min
+    err[undefined] = np.inf
     return n, err
 
 
@@ -112,13 +122,16 @@ def coplanar_pairs(P: Primitives3D, max_distance: float = 0.1, min_distance: flo
     if len(P) < 2:
         return empty
     tree = cKDTree(P.X)
-    pairs = tree.query_pairs(r=float(max_distance), output_type="ndarray").astype(np.intp)
+    pairs = tree.query_pairs(r=float(max_distance), output_type="ndarray")
     if len(pairs) == 0:
         return empty
     i, j = pairs[:, 0], pairs[:, 1]
-    dist = np.linalg.norm(P.X[j] - P.X[i], axis=1)
-    keep = dist >= min_distance
-    i, j = i[keep], j[keep]
+    if min_distance > 0:
+        close = tree.query_pairs(r=float(min_distance), output_type="ndarray")
+        if len(close):
+            n_ = len(P)
+            drop = np.isin(i * n_ + j, close[:, 0] * n_ + close[:, 1])
+            i, j = i[~drop], j[~drop]
     n, err = coplanarity(P.X[i], P.direction[i], P.X[j], P.direction[j], min_span_deg)
     tol = np.sin(np.radians(max_angle_deg))
     ok = err <= tol
