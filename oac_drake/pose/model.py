@@ -421,18 +421,31 @@ class HierarchicalModel:
                 if keep.sum() < 3:
                     continue
                 kept_total += int(keep.sum())
-                ps_, qs_ = ys[keep].mean(0), qt.average(yq[keep])
+                ys_k = ys[keep]
+                ps_, qs_ = ys_k.mean(0), qt.average(yq[keep])
                 pr_, qr_ = rp[mr].mean(0), qt.average(rq[mr])
                 Rc = qt.multiply(qs_, qt.conjugate(qr_))
                 per_q.append(Rc)
-                per_c.append((ps_, pr_))
+                # covariance of the centroid difference (a line's centroid is uncertain along it)
+                eps = (0.01 * self.size) ** 2 * np.eye(3)
+                cov_s = (np.cov(ys_k.T) + eps) / ys_k.shape[0]
+                cov_r = (np.cov(rp[mr].T) + eps) / int(mr.sum())
+                per_c.append((ps_, pr_, cov_s, cov_r))
                 wts.append(float(keep.sum()))
             if not per_q:
                 break
             w = np.asarray(wts)
             qm = qt.average(np.asarray(per_q), w)
             Rm = qt.to_matrix(qm)
-            tr = sum(wi * (ps_ - Rm @ pr_) for wi, (ps_, pr_) in zip(w, per_c)) / w.sum()
+            # translation: generalised least squares over the class centroids,
+            # t = (Σ W_c)⁻¹ Σ W_c (m_scene,c - R m_ref,c) with W_c = Cov_c⁻¹ (rotated into scene)
+            A = np.zeros((3, 3))
+            bvec = np.zeros(3)
+            for ps_, pr_, cov_s, cov_r in per_c:
+                Wc = np.linalg.inv(cov_s + Rm @ cov_r @ Rm.T)
+                A += Wc
+                bvec += Wc @ (ps_ - Rm @ pr_)
+            tr = np.linalg.solve(A, bvec)
             T = se3.make_transform(Rm, tr)
         return T, float(kept_total / max(len(p), 1))
 
