@@ -112,3 +112,16 @@ def test_uniform_and_bad_images():
     img, _, _ = _slanted_step(30.0, size=64)
     rgba = np.concatenate([img, np.full(img.shape[:2] + (1,), 255, np.uint8)], axis=2)
     assert len(extract_primitives_2d(rgba)) == len(extract_primitives_2d(img))
+
+
+def test_noise_adaptive_threshold_keeps_primitives_on_the_edge():
+    img, c, a = _slanted_step(30.0, size=200, dark=(40, 40, 40), bright=(200, 200, 200))
+    rng = np.random.default_rng(0)
+    noisy = np.clip(img + rng.normal(0, 10, img.shape), 0, 255).astype(np.uint8)
+    P = extract_primitives_2d(noisy)
+    dist = -(P.x[:, 0] - c) * np.sin(a) + (P.x[:, 1] - c) * np.cos(a)
+    assert len(P) >= 20
+    assert np.mean(np.abs(dist) < 1.0) > 0.9, "noise must not create primitives off the edge"
+    # without the noise estimate the fixed threshold lets the noise through
+    P0 = extract_primitives_2d(noisy, params=Primitive2DParams(noise_factor=0.0))
+    assert len(P0) > 3 * len(P)

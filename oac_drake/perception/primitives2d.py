@@ -59,6 +59,8 @@ class Primitive2DParams:
         max_primitives: keep at most this many (strongest first); None for no limit.
         ringing_ratio: a candidate needs at least this fraction of the largest energy within λ
             (removes the filter's side lobes beside strong edges and lines; 0 disables).
+        noise_factor: the threshold is at least this many times the median energy (noise
+            estimate; inactive on clean images, 0 disables).
         flow_window: Lucas–Kanade window (pixels, odd), flow_levels: pyramid levels.
     """
 
@@ -71,6 +73,7 @@ class Primitive2DParams:
     tensor_sigma: float | None = None
     max_primitives: int | None = None
     ringing_ratio: float = 0.5
+    noise_factor: float = 3.5
     flow_window: int = 21
     flow_levels: int = 3
 
@@ -352,7 +355,12 @@ def extract_primitives_2d(image_rgb, previous_rgb=None,
     gray = _gray(rgb)
     even, odd_u, odd_v, A, tensor = _monogenic_parts(gray, p)
     b = int(np.ceil(p.border_px))
-    cand = A >= p.min_contrast
+    thr = p.min_contrast
+    if p.noise_factor > 0:
+        # image noise: the energy of pure noise is Rayleigh-like; its median over the image
+        # (mostly edge-free) estimates its scale (cf. Kovesi's noise compensation)
+        thr = max(thr, p.noise_factor * float(np.median(A[::2, ::2])))
+    cand = A >= thr
     if p.ringing_ratio > 0:
         # suppress the side lobes (ringing) of the band-pass next to a strong edge or line
         r = max(1, int(round(p.wavelength)))
