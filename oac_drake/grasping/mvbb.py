@@ -6,8 +6,8 @@ Har-Peled [15] ("Efficiently approximating the minimum-volume bounding box of a 
 dimensions", J. Algorithms 2001). :func:`mvbb` follows that algorithm:
 
 1. Reduce the input: large inputs to the grid core set of [15] (per grid cell of the three
-   coordinate planes of the diameter box, the two extreme points), then to its convex-hull
-   vertices (qhull).
+   coordinate planes of the diameter box, the two extreme points), then to its
+   convex-hull vertices (qhull); points the core set missed are added back at the end (step 6).
 2. *Approximate diameter direction*: a few farthest-point sweeps give a direction d1 close to the
    diameter; the same in the plane orthogonal to d1 gives d2; d3 = d1 x d2. The box aligned with
    (d1, d2, d3) is a constant-factor approximation of the MVBB.
@@ -20,9 +20,10 @@ dimensions", J. Algorithms 2001). :func:`mvbb` follows that algorithm:
    wins. The axis-aligned and PCA frames and the normals of the largest hull faces are added as
    candidates, so the result is never worse than those boxes.
 5. *Local optimisation* (as in Barequet & Har-Peled's "improve by optimising one axis at a
-   time", also used by ApproxMVBB): keep one box axis, re-solve the exact minimum-area rectangle
+   time", also used by ApproxMVBB): keep one box axis, re-solve the minimum-area rectangle
    of all hull vertices in the orthogonal plane, accept if the volume drops; repeat over the three
    axes until no axis improves.
+6. Points outside the core set's box are added to the hull and step 5 is repeated (<= 3 times).
 
 The final extents are always computed from *all* input points in float64, so every point lies in
 its box up to rounding. :func:`mvbb_reference` is the near-exact reference used by tests and the
@@ -144,16 +145,22 @@ def _proper(R: np.ndarray) -> np.ndarray:
     return Q
 
 
+def _lo_hi(points: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Min and max of the points' coordinates along the columns of R. Computed on the (3, N)
+    layout: numpy reduces a contiguous row ~100x faster than a column of an (N, 3) array."""
+    lt = R.T @ points.T
+    return lt.min(axis=1), lt.max(axis=1)
+
+
 def box_from_frame(points: np.ndarray, R: np.ndarray) -> OrientedBox:
     """The smallest box with axes ``R`` (columns) that contains ``points`` (float64, exact)."""
-    loc = points @ R
-    lo, hi = loc.min(axis=0), loc.max(axis=0)
+    lo, hi = _lo_hi(points, R)
     return OrientedBox(R @ (0.5 * (lo + hi)), R.copy(), hi - lo, int(len(points)))
 
 
 def _frame_volume(points: np.ndarray, R: np.ndarray) -> float:
-    loc = points @ R
-    return float(np.prod(loc.max(axis=0) - loc.min(axis=0)))
+    lo, hi = _lo_hi(points, R)
+    return float(np.prod(hi - lo))
 
 
 def _orthonormal_basis(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -221,30 +228,49 @@ def _frames_with_axes(pts: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     e1, e2 = _bases(dirs)
     c = pts.mean(axis=0)
     q = pts - c
-    p1, p2 = q @ e1.T, q @ e2.T  # (S, D)
-    s = np.maximum(np.maximum(np.abs(p1).max(0), np.abs(p2).max(0)), 1e-300)
-    p2d = (np.stack([p1, p2], axis=-1) / s[None, :, None]).astype(np.float32)  # (S, D, 2)
+    p1, p2 = e1 @ q.T, e2 @ q.T  # (D, S)
+    s = np.maximum(np.maximum(np.abs(p1).max(1), np.abs(p2).max(1)), 1e-300)
+    p2d = (np.stack([p1, p2], axis=-1) / s[:, None, None]).astype(np.float32)  # (D, S, 2)
     ang = np.empty(len(dirs))
     for d in range(len(dirs)):
-        ang[d] = cv2.minAreaRect(np.ascontiguousarray(p2d[:, d]))[2]
+        ang[d] = cv2.minAreaRect(p2d[d])[2]
     ang = np.deg2rad(ang)[:, None]
     u1 = np.cos(ang) * e1 + np.sin(ang) * e2
     return np.stack([u1, _cross(dirs, u1), dirs], axis=-1)
 
 
 def _frame_volumes(pts: np.ndarray, frames: np.ndarray) -> np.ndarray:
-    loc = np.matmul(pts[None, :, :], frames)  # (D, N, 3)
-    return np.prod(loc.max(axis=1) - loc.min(axis=1), axis=1)
+    loc = np.matmul(np.swapaxes(frames, 1, 2), pts.T)  # (D, 3, N)
+    return np.prod(loc.max(axis=2) - loc.min(axis=2), axis=1)
 
 
 def _frame_with_axis(pts: np.ndarray, v: np.ndarray, exact: bool) -> np.ndarray:
     """Frame whose third axis is ``v`` and whose two others are the min-area rectangle's sides
     of ``pts`` projected onto the plane orthogonal to ``v``."""
-    e1, e2 = _orthonormal_basis(v)
-    p2 = np.stack([pts @ e1, pts @ e2], axis=1)
-    a = min_area_rectangle(p2)[0] if exact else _min_area_rectangle_fast(p2)
+    v = np.asarray(v, dtype=np.float64)
+    a0 = (1.0, 0.0, 0.0) if abs(v[0]) < 0.9 else (0.0, 1.0, 0.0)
+    e1 = np.array([v[1] * a0[2] - v[2] * a0[1], v[2] * a0[0] - v[0] * a0[2],
+                   v[0] * a0[1] - v[1] * a0[0]])
+    e1 /= np.sqrt(e1 @ e1)
+    e2 = np.array([v[1] * e1[2] - v[2] * e1[1], v[2] * e1[0] - v[0] * e1[2],
+                   v[0] * e1[1] - v[1] * e1[0]])
+    E = np.empty((3, 2))
+    E[:, 0], E[:, 1] = e1, e2
+    p2 = pts @ E
+    if exact:
+        a = min_area_rectangle(p2)[0]
+    else:
+        c = p2.mean(axis=0)
+        p2 = p2 - c
+        s = float(np.abs(p2).max()) or 1.0
+        a = float(np.deg2rad(cv2.minAreaRect((p2 * (1.0 / s)).astype(np.float32))[2]))
     u1 = np.cos(a) * e1 + np.sin(a) * e2
-    return np.stack([u1, _cross(v, u1), v], axis=1)
+    R = np.empty((3, 3))
+    R[:, 0] = u1
+    R[:, 1] = [v[1] * u1[2] - v[2] * u1[1], v[2] * u1[0] - v[0] * u1[2],
+               v[0] * u1[1] - v[1] * u1[0]]
+    R[:, 2] = v
+    return R
 
 
 @lru_cache(maxsize=16)
@@ -280,7 +306,8 @@ def _grid_directions(grid: int) -> np.ndarray:
 
 
 def _farthest(pts: np.ndarray, p: np.ndarray) -> np.ndarray:
-    return pts[int(np.argmax(((pts - p) ** 2).sum(axis=1)))]
+    d = pts - p
+    return pts[int(np.argmax(np.einsum("ij,ij->i", d, d)))]
 
 
 def approx_diameter_direction(pts: np.ndarray, sweeps: int = 3) -> np.ndarray:
@@ -324,7 +351,8 @@ def _degeneracy(q: np.ndarray) -> tuple[int, np.ndarray]:
     if scale == 0.0:
         return 0, np.eye(3)
     R = pca_frame(q)
-    ext = np.ptp(q @ R, axis=0)
+    lo, hi = _lo_hi(q, R)
+    ext = hi - lo
     tol = 1e-10 * scale
     return int((ext > tol).sum()), R
 
@@ -372,20 +400,22 @@ def grid_coreset(q: np.ndarray, R: np.ndarray, cells: int) -> np.ndarray:
     ``cells x cells`` grid on each of the three coordinate planes and keep, per occupied cell, the
     two extreme points along the third axis. The hull of this core set approximates the hull of
     all points (an eps-kernel with eps ~ 1/cells); indices into ``q`` are returned."""
-    loc = q @ R
-    lo = loc.min(axis=0)
-    span = np.maximum(loc.max(axis=0) - lo, 1e-300)
+    loc = R.T @ q.T  # (3, N)
+    lo = loc.min(axis=1, keepdims=True)
+    span = np.maximum(loc.max(axis=1, keepdims=True) - lo, 1e-300)
     cell = np.minimum((cells * (loc - lo) / span).astype(np.int64), cells - 1)
     keep = []
     for a, b, c in ((0, 1, 2), (1, 2, 0), (0, 2, 1)):
-        # one float sort: integer cell key + the third coordinate scaled into [0, 0.5]
-        key = (cell[:, a] * cells + cell[:, b]).astype(np.float64)
-        order = np.argsort(key + 0.5 * (loc[:, c] - lo[c]) / span[c])
+        key = (cell[a] * cells + cell[b]).astype(np.uint16 if cells <= 255 else np.int64)
+        order = np.argsort(key, kind="stable")  # radix sort for small keys: O(N)
         ks = key[order]
-        first = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
-        last = np.r_[first[1:] - 1, len(ks) - 1]
-        keep.append(order[first])
-        keep.append(order[last])
+        v = loc[c][order]
+        start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+        grp = np.repeat(np.arange(len(start)), np.diff(np.r_[start, len(ks)]))
+        vmax = np.maximum.reduceat(v, start)[grp]
+        vmin = np.minimum.reduceat(v, start)[grp]
+        keep.append(order[v == vmax])
+        keep.append(order[v == vmin])
     return np.unique(np.concatenate(keep))
 
 
@@ -421,8 +451,8 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
 
     ``grid`` and ``samples`` are the two approximation parameters of [15] (paper C §V: 3 and 200).
     ``face_candidates`` largest hull-face normals are tried too; ``optimise`` runs the local
-    axis-by-axis optimisation from the ``starts`` best candidate frames. Inputs larger than ``3 * coreset_cells**2`` points are first
-    reduced to the grid core set (:func:`grid_coreset`). Deterministic for a given ``seed``.
+    axis-by-axis optimisation from the ``starts`` best candidate frames. Inputs larger than
+    ``coreset_min_points`` are first reduced to the grid core set (:func:`grid_coreset`). Deterministic for a given ``seed``.
     """
     pts = _as_points(points)
     if not isinstance(grid, (int, np.integer)) or grid < 1:
@@ -437,11 +467,14 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
     if rank < 3:
         box = _degenerate_box(pts, q, rank, R_pca, st)
         return box
-    R_d = diameter_frame(q)
     if coreset_cells and len(q) > coreset_min_points:
+        # the diameter frame from a core set in the PCA frame (its farthest points are the
+        # input's), then the core set of [15] in the diameter box
+        R_d = diameter_frame(q[grid_coreset(q, R_pca, coreset_cells)])
         core = q[grid_coreset(q, R_d, coreset_cells)]
     else:
         core = q
+        R_d = diameter_frame(core)
     h, hull = _hull_vertices(core)
     st.num_hull_vertices = len(h)
     st.extra["coreset_size"] = len(core)
@@ -449,8 +482,8 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
     rng = np.random.default_rng(seed)
     if len(h) > samples:
         idx = rng.choice(len(h), size=samples, replace=False)
-        loc = h @ R_d
-        extremes = np.concatenate([np.argmin(loc, 0), np.argmax(loc, 0)])
+        loc = R_d.T @ h.T
+        extremes = np.concatenate([np.argmin(loc, 1), np.argmax(loc, 1)])
         s = h[np.unique(np.concatenate([idx, extremes]))]
     else:
         s = h
@@ -479,15 +512,26 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
                 R, vol = Rk, vk
         if core is not q:  # refine: add the points the core set missed, re-optimise
             for _ in range(3):
-                loc_h = h @ R
-                loc = q @ R
-                out = np.any((loc < loc_h.min(axis=0) - 1e-12) | (loc > loc_h.max(axis=0) + 1e-12),
-                             axis=1)
+                lo_h, hi_h = _lo_hi(h, R)
+                loc = R.T @ q.T
+                out = np.any((loc < lo_h[:, None] - 1e-12) | (loc > hi_h[:, None] + 1e-12),
+                             axis=0)
                 if not out.any():
                     break
-                h, _ = _hull_vertices(np.vstack([h, q[out]]))
+                h, hull = _hull_vertices(np.vstack([h, q[out]]))
                 R, vol, sw = _local_optimise(h, R, _frame_volume(h, R))
                 st.optimisation_sweeps += sw
+                # the refined hull may have new large faces: try them as axes too
+                normals = _largest_face_normals(hull, face_candidates)
+                if len(normals):
+                    fr = _frames_with_axes(h, normals)
+                    fv = _frame_volumes(h, fr)
+                    j = int(np.argmin(fv))
+                    if fv[j] < vol:
+                        Rj, vj, sw = _local_optimise(h, _proper(fr[j]), float(fv[j]))
+                        st.optimisation_sweeps += sw
+                        if vj < vol:
+                            R, vol = Rj, vj
             st.extra["refined_hull_vertices"] = len(h)
     box = box_from_frame(pts, R)
     st.volume_final = box.volume
