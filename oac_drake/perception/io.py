@@ -39,14 +39,14 @@ def draw_primitives_2d(image_rgb: np.ndarray, P: Primitives2D, scale: int = 2,
     sh = 1 << 4
     for k in range(len(P)):
         for side, sign in ((0, -1.0), (2, 1.0)):
-            a = c[k] - h[k] * t[k] + sign * 1.5 * n[k]
-            b = c[k] + h[k] * t[k] + sign * 1.5 * n[k]
+            a = c[k] - h[k] * t[k] + sign * 0.9 * s * n[k]
+            b = c[k] + h[k] * t[k] + sign * 0.9 * s * n[k]
             cv2.line(out, tuple(np.round(a * sh).astype(int)), tuple(np.round(b * sh).astype(int)),
-                     tuple(int(v) for v in col[k, side]), 2, cv2.LINE_AA, shift=4)
+                     tuple(int(v) for v in col[k, side]), max(1, s), cv2.LINE_AA, shift=4)
         dot = (255, 255, 255)
         if highlight is not None:
             dot = (60, 255, 60) if highlight[k] else (255, 60, 60)
-        cv2.circle(out, tuple(np.round(c[k] * sh).astype(int)), int(1.2 * sh), dot, -1,
+        cv2.circle(out, tuple(np.round(c[k] * sh).astype(int)), int(0.5 * s * sh), dot, -1,
                    cv2.LINE_AA, shift=4)
     return out
 
