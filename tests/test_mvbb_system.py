@@ -101,3 +101,30 @@ def test_grasp_boxes_command(tmp_path):
     h = d["hypotheses"]
     assert len(h) == 24 and any(x["valid"] for x in h)
     assert h[0]["valid"] and h[0]["epsilon"] > 0
+
+
+def test_mvbb_planner_on_the_station_rgbd_cloud():
+    """The station's RGBD point cloud of a can, cropped to a region of interest."""
+    from pydrake.common.value import AbstractValue
+
+    from oac_drake.grasping.mvbb_pipeline import MvbbParams
+    from oac_drake.scenario import scenario_from_string
+    from oac_drake.station import Station
+    from oac_drake.systems.mvbb_planner import MvbbPlanner
+
+    sc = scenario_from_string("seed: 0\nobjects:\n"
+                              "  - {name: can, model: can, position: [0.05, 0.0, 0.0]}\n")
+    st = Station(sc, cameras=True)
+    cloud = st.diagram.GetOutputPort("rgbd.point_cloud_W").Eval(st.context)
+    c = st.X_WO("can")[:3, 3]
+    planner = MvbbPlanner(MvbbParams(gain=0.9, min_points=20, samples=300,
+                                     roi_min=tuple(c - [0.08, 0.08, 0.01]),
+                                     roi_max=tuple(c + [0.08, 0.08, 0.3])))
+    ctx = planner.CreateDefaultContext()
+    planner.GetInputPort("point_cloud_W").FixValue(ctx, AbstractValue.Make(cloud))
+    tree = planner.GetOutputPort("box_tree_W").Eval(ctx)
+    hyps = planner.GetOutputPort("box_grasps_W").Eval(ctx)
+    assert max(tree.root.extent) == pytest.approx(0.10, abs=0.01)  # the can's height
+    assert np.linalg.norm(tree.root.center[:2] - c[:2]) < 0.03
+    assert hyps.valid.any() and hyps.epsilon[0] > 0
+    assert np.linalg.norm(hyps.X_WG[0][:2, 3] - c[:2]) < 0.04
