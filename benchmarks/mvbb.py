@@ -147,7 +147,8 @@ def physics(objects, baseline_trials, quick):
     from oac_drake.systems.grasp_physics import simulate_grasp
 
     rows = []
-    print("\nPhysics (Drake, PG 70 on a gantry, SAP 2 ms): best-ranked box grasp per object vs "
+    print("\nPhysics (Drake, PG 70 on a gantry, SAP 2 ms): best-ranked box grasp per object "
+          "(planned on the collision surface Drake simulates) vs "
           f"{baseline_trials} random antipodal grasps per object")
     for name in tqdm(objects, desc="objects", file=sys.stderr):
         pts = object_surface_points(name, 2000, seed=0, physical=True)
@@ -160,6 +161,12 @@ def physics(objects, baseline_trials, quick):
             r = simulate_grasp(name, X, opening)
             row.update(mvbb_success=bool(r.success), mvbb_reason=r.reason, mvbb_gain=t,
                        mvbb_epsilon=eps, mvbb_wall_seconds=r.wall_seconds)
+        vis = best_box_grasp(object_surface_points(name, 2000, seed=0, physical=False))
+        if vis is None:
+            row.update(visual_success=False, visual_reason="no valid box hypothesis")
+        else:
+            r = simulate_grasp(name, vis[1], vis[2])
+            row.update(visual_success=bool(r.success), visual_reason=r.reason)
         base = random_antipodal_grasps(pts, num=baseline_trials, seed=1)
         succ = []
         for X, opening in base:
@@ -167,13 +174,18 @@ def physics(objects, baseline_trials, quick):
         succ += [False] * (baseline_trials - len(base))  # no grasp found counts as a failure
         row.update(baseline_successes=int(sum(succ)), baseline_trials=baseline_trials)
         rows.append(row)
-    print(f"{'object':8s} {'MVBB best':>10s} {'box set':>8s} {'reason':28s} {'antipodal':>10s}")
+    print(f"{'object':8s} {'MVBB best':>10s} {'box set':>8s} {'reason':28s} {'antipodal':>10s} "
+          f"{'MVBB on visual surface':>24s}")
     for r in rows:
         g = r["mvbb_gain"]
         print(f"{r['object']:8s} {('yes' if r['mvbb_success'] else 'no'):>10s} "
               f"{('-' if g is None else ('root' if g == 0 else f'{g:.2f}')):>8s} "
-              f"{r['mvbb_reason'][:28]:28s} {r['baseline_successes']:>4d}/{r['baseline_trials']}")
+              f"{r['mvbb_reason'][:28]:28s} {r['baseline_successes']:>6d}/{r['baseline_trials']}   "
+              f"{('yes' if r['visual_success'] else 'no'):>5s} {r['visual_reason'][:18]}")
     rate = np.mean([r["mvbb_success"] for r in rows])
+    vrate = np.mean([r["visual_success"] for r in rows])
+    print(f"planned on the visual surface (what a camera sees; Drake simulates the collision "
+          f"geometry): {vrate * 100:.0f}%")
     base = sum(r["baseline_successes"] for r in rows) / max(1, sum(r["baseline_trials"]
                                                                  for r in rows))
     print(f"success rate: MVBB best box grasp {rate * 100:.0f}% (goal >= 90%), random antipodal "
@@ -207,6 +219,8 @@ def main(argv: list[str]) -> int:
         objs = list(BUILTIN_OBJECTS)
         rows, rate, base = physics(objs, 1 if args.quick else 3, args.quick)
         result["physics"] = {"rows": rows, "mvbb_success_rate": rate,
+                             "mvbb_visual_success_rate": float(np.mean(
+                                 [r["visual_success"] for r in rows])),
                              "antipodal_success_rate": base}
     if args.figure:
         from oac_drake.grasping.mvbb_plot import decomposition_figure

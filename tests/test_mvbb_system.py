@@ -128,3 +128,17 @@ def test_mvbb_planner_on_the_station_rgbd_cloud():
     assert np.linalg.norm(tree.root.center[:2] - c[:2]) < 0.03
     assert hyps.valid.any() and hyps.epsilon[0] > 0
     assert np.linalg.norm(hyps.X_WG[0][:2, 3] - c[:2]) < 0.04
+
+
+def test_grasp_boxes_simulate_and_mvbb_html(tmp_path):
+    out = tmp_path / "g.json"
+    assert main(["grasp-boxes", "--object", "block", "--simulate", "--max-sim", "1",
+                 "--json", str(out)]) == 0
+    h = json.loads(out.read_text())["hypotheses"]
+    assert h[0]["physics"]["success"] is True
+    assert "physics" not in h[1]
+    f = tmp_path / "b.npy"
+    np.save(f, box_points(n=200))
+    html = tmp_path / "b.html"
+    assert main(["mvbb", str(f), "--html", str(html)]) == 0
+    assert html.stat().st_size > 10000 and "meshcat" in html.read_text()[:5000].lower()

@@ -35,8 +35,10 @@ def register(subparsers) -> None:
                    help="height of the supporting table in the file's frame (default: none; "
                         "0 with --object or a mesh resting on z=0 when simulating)")
     g.add_argument("--simulate", action="store_true",
-                   help="execute the best valid hypotheses with the PG 70 in Drake")
-    g.add_argument("--max-sim", type=int, default=5, help="number of hypotheses to simulate")
+                   help="execute the valid hypotheses with the PG 70 in Drake (approach, close, "
+                        "lift, shake) and report each outcome")
+    g.add_argument("--max-sim", type=int, default=None,
+                   help="simulate only the N best valid hypotheses (default: every valid one)")
     g.add_argument("--top", type=int, default=10, help="hypotheses to print")
     g.set_defaults(func=_grasp_boxes)
 
@@ -174,7 +176,9 @@ def _grasp_boxes(args) -> int:
 
         from oac_drake.systems.grasp_physics import simulate_grasp
 
-        idx = np.flatnonzero(hyps.valid)[:args.max_sim]
+        idx = np.flatnonzero(hyps.valid)
+        if args.max_sim is not None:
+            idx = idx[:max(0, args.max_sim)]
         results = []
         for i in tqdm(idx, desc="physics", unit="grasp", file=sys.stderr):
             r = simulate_grasp(spec, hyps.X_WG[i], float(hyps.opening[i]), X_WO=X_WO)
