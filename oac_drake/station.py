@@ -485,8 +485,9 @@ class Station:
         obj = self._object(name)
         self.plant.SetFloatingBaseBodyPoseInWorldFrame(self.plant_context, self.plant.get_body(BodyIndex(obj.body_index)),
                                    RigidTransform(np.asarray(X_WO)))
-        self.plant.SetFreeBodySpatialVelocity(self.plant.get_body(BodyIndex(obj.body_index)),
-                                              _zero_spatial_velocity(), self.plant_context)
+        self.plant.SetFreeBodySpatialVelocity(self.plant_context,
+                                              self.plant.get_body(BodyIndex(obj.body_index)),
+                                              _zero_spatial_velocity())
 
     def object_mesh_W(self, name: str):
         """Ground-truth surface of object ``name`` (trimesh) at its current pose in W."""
@@ -494,6 +495,13 @@ class Station:
         m = object_mesh(obj.spec, obj.scale)
         m.apply_transform(self.X_WO(name))
         return m
+
+    def scene_meshes_W(self) -> list:
+        """Every perceived geometry (objects, table, robot) as a trimesh in W at the current
+        state (ground truth for perception accuracy)."""
+        from oac_drake.systems.stereo_primitives import scene_surface_meshes
+
+        return scene_surface_meshes(self.scene_graph, self.context)
 
     def object_spec(self, name: str) -> ObjectSpec:
         return self._object(name).spec
