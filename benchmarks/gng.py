@@ -64,10 +64,12 @@ def main(argv: list[str]) -> int:
         return float(v.mean()), float(v.min()), float(v.max())
 
     nodes = agg("nodes")
+    raw = agg("gng_nodes_before_pruning")
     res = {
         "benchmark": "gng", "objects": vs.objects, "views": int(len(vs.labels)),
         "views_per_object": n_views, "seeds": seeds,
         "nodes_mean": nodes[0], "nodes_min": nodes[1], "nodes_max": nodes[2],
+        "gng_nodes_mean": raw[0], "gng_nodes_min": raw[1], "gng_nodes_max": raw[2],
         "mean_labels_per_view": agg("mean_labels_per_view")[0],
         "unique_fraction": agg("unique_fraction")[0],
         "fraction_2_3": agg("fraction_2_3")[0],
@@ -96,7 +98,8 @@ def main(argv: list[str]) -> int:
           f"{len(seeds)} seeds; timings on a shared 2-core machine are pessimistic)")
     print(f"{'measure':<34}{'paper':>10}{'ours':>16}")
     rows = [
-        ("nodes", "19 (18-20)", f"{nodes[0]:.1f} ({nodes[1]:.0f}-{nodes[2]:.0f})"),
+        ("GNG nodes", "19 (18-20)", f"{raw[0]:.1f} ({raw[1]:.0f}-{raw[2]:.0f})"),
+        ("keyframes with labels (stored)", "-", f"{nodes[0]:.1f} ({nodes[1]:.0f}-{nodes[2]:.0f})"),
         ("candidate objects per view", "2.7", f"{res['mean_labels_per_view']:.2f}"),
         ("uniquely identified views", "6%", f"{100 * res['unique_fraction']:.0f}%"),
         ("views with 2-3 candidates", "80%", f"{100 * res['fraction_2_3']:.0f}%"),

@@ -623,3 +623,24 @@ def load_view_set(directory: str | Path) -> ViewSet:
         angles.append(float(e.get("angle_deg", e.get("yaw_deg", 0.0))))
     return ViewSet(np.stack(images), np.asarray(labels, int), objects, np.asarray(angles),
                    list(entries), str(index.get("protocol", "aloi")))
+
+
+def contact_sheet(directory: str | Path, out_png: str | Path, per_object: int = 13,
+                  thumb: int = 72, max_objects: int = 10) -> Path:
+    """PNG grid of a view set: one row per object, ``per_object`` evenly spaced views."""
+    import cv2
+
+    vs = load_view_set(directory)
+    rows = []
+    for c in range(min(len(vs.objects), max_objects)):
+        idx = np.flatnonzero(vs.labels == c)
+        if idx.size == 0:
+            continue
+        pick = idx[np.linspace(0, idx.size - 1, min(per_object, idx.size)).round().astype(int)]
+        tiles = [cv2.resize(vs.images[i], (thumb, thumb), interpolation=cv2.INTER_AREA)
+                 for i in pick]
+        tiles += [np.zeros((thumb, thumb, 3), np.uint8)] * (per_object - len(tiles))
+        rows.append(np.hstack(tiles))
+    out = Path(out_png)
+    _write_png(out, np.vstack(rows))
+    return out

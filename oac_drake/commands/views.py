@@ -36,6 +36,8 @@ def register(subparsers) -> None:
     p.add_argument("--elevation", type=float, default=None,
                    help="camera elevation in degrees (default 15 aloi, 8 ar13)")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--sheet", default=None,
+                   help="also write a contact sheet PNG (one row per object)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=handler)
 
@@ -43,7 +45,7 @@ def register(subparsers) -> None:
 def handler(args) -> int:
     from oac_drake.errors import InputError
     from oac_drake.objects import BUILTIN_OBJECTS
-    from oac_drake.views import render_aloi, render_ar13
+    from oac_drake.views import contact_sheet, render_aloi, render_ar13
 
     objects = args.objects
     if objects == "all":
@@ -63,4 +65,6 @@ def handler(args) -> int:
     dt = time.perf_counter() - t0
     print(f"{len(index['views'])} views of {len(index['objects'])} objects "
           f"({', '.join(index['objects'])}) -> {args.out}/index.json in {dt:.1f} s")
+    if args.sheet:
+        print(f"contact sheet -> {contact_sheet(args.out, args.sheet)}")
     return 0
