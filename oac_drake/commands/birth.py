@@ -4,7 +4,7 @@ Observe → propose EGAs → reduce (Table 1) → try EGAs until one succeeds (j
 object 5°/frame in front of the stereo head and accumulate its primitives → object model.
 Writes to ``--out``: ``birth.json`` (figures), ``reduction_table.txt``, ``attempts.json``,
 ``model.ply`` (primitives in the object frame O, colour = middle colour), ``egas.png``,
-``accumulation.png``, ``model.png``, and ``episode.html`` (Meshcat recording) unless
+``accumulation.png``, ``model.png``, ``summary.png`` and ``episode.html`` (Meshcat recording) unless
 ``--no-meshcat``.
 """
 
@@ -36,6 +36,26 @@ def _json_default(o):
     if isinstance(o, (np.floating, np.integer, np.bool_)):
         return o.item()
     return str(o)
+
+
+def _draw_in_meshcat(meshcat, res, X_WG) -> None:
+    """EGAs of the first observation (closing-axis segments) and the born model (primitives as
+    short segments in their colour, placed at the final gripper pose)."""
+    import numpy as np
+    from pydrake.geometry import Rgba
+
+    if res.observations:
+        e = res.observations[0].reduced
+        half = np.maximum(e.opening, 0.02)[:, None] / 2
+        p, y = e.position, e.X_WG[:, :3, 1]
+        if len(e):
+            meshcat.SetLineSegments("/birth/egas", (p - half * y).T, (p + half * y).T, 2.0,
+                                    Rgba(1.0, 0.5, 0.0, 1.0))
+    if res.object_born is not None and len(res.object_born.model):
+        m = res.object_born.model.transformed(X_WG, "W")
+        L = np.maximum(m.length, 0.004)[:, None] / 2
+        meshcat.SetLineSegments("/birth/model", (m.X - L * m.direction).T,
+                                (m.X + L * m.direction).T, 4.0, Rgba(0.1, 0.9, 0.2, 1.0))
 
 
 def handler(args) -> int:
@@ -86,7 +106,9 @@ def handler(args) -> int:
         if res.accumulation_images:
             figures.save_accumulation_png(out / "accumulation.png", res.accumulation_images,
                                           res.reports)
+    figures.save_summary_png(out / "summary.png", res, st.stereo_calibration.left)
     if meshcat is not None:
+        _draw_in_meshcat(meshcat, res, st.X_WG())
         st.save_html(out / "episode.html")
     text = json.dumps(summary, indent=1, default=_json_default)
     (out / "birth.json").write_text(text)

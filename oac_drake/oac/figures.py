@@ -115,3 +115,54 @@ def save_model_png(path, model, title="object model (frame O = G at the grasp)")
     fig.savefig(path)
     plt.close(fig)
     return Path(path)
+
+
+def save_summary_png(path, res, cam: CameraCalibration, crop=((170, 470), (350, 110))) -> Path:
+    """One figure of an episode: the EGAs of the first observation, a late accumulation frame
+    with its confirmed (green) / unconfirmed (red) predictions, the model growing, the model."""
+    plt = _plt()
+    fig = plt.figure(figsize=(13, 3.4), dpi=80)
+    (u0, u1), (v1, v0) = crop
+    if res.observations:
+        obs = res.observations[0]
+        ax = fig.add_subplot(1, 4, 1)
+        tried = [(int(i), a.success) for a, i in zip(
+            [a for a in res.attempts if a.observation == 0], obs.order)]
+        draw_egas(ax, obs.left_rgb, obs.reduced, cam, obs.order, tried=tried)
+        ax.set_xlim(u0, u1)
+        ax.set_ylim(v1, v0)
+        ax.set_title(f"{len(obs.egas)} EGAs → {len(obs.reduced)} reduced (★ tried)", fontsize=9)
+    if res.accumulation_images:
+        k, img, uv, mu = res.accumulation_images[-1]
+        ax = fig.add_subplot(1, 4, 2)
+        ax.imshow(img)
+        if len(uv):
+            ax.scatter(uv[~mu, 0], uv[~mu, 1], s=4, c="red")
+            ax.scatter(uv[mu, 0], uv[mu, 1], s=4, c="lime")
+        if len(uv):
+            c = np.median(uv, axis=0)
+            ax.set_xlim(c[0] - 110, c[0] + 110)
+            ax.set_ylim(c[1] + 85, c[1] - 85)
+        ax.set_title(f"frame {k}: predictions confirmed (green) or not", fontsize=9)
+        ax.set_axis_off()
+    if res.reports:
+        ax = fig.add_subplot(1, 4, 3)
+        f = [r.frame for r in res.reports]
+        ax.plot(f, [r.num_accumulated for r in res.reports], label="accumulated")
+        ax.plot(f, [r.num_model for r in res.reports], label="confidence fixed ≥ 0.5")
+        ax.set_xlabel("frame (5° each)")
+        ax.legend(fontsize=8)
+        ax.set_title("model growing", fontsize=9)
+    if res.object_born is not None and len(res.object_born.model):
+        m = res.object_born.model
+        ax = fig.add_subplot(1, 4, 4, projection="3d")
+        L = np.maximum(m.length, 0.004)[:, None] / 2
+        for a, b, c in zip(m.X - L * m.direction, m.X + L * m.direction,
+                           np.clip(m.color[:, 1], 0, 1)):
+            ax.plot(*np.stack([a, b]).T, color=c, lw=2)
+        ax.set_title(f"object model: {len(m)} primitives (frame O)", fontsize=9)
+        ax.tick_params(labelsize=6)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
