@@ -1,0 +1,59 @@
+"""3D multi-modal primitives (paper E) as observations of a hierarchical pose model (paper A §V).
+
+Paper A notes that the MoInS early-cognitive-vision system gives 3D primitives that can serve as
+observations (Fig. 8). A primitive has a position X, a tangent direction Θ (sign-free), a phase and
+side colours; a pose observation needs a full orientation. :func:`primitive_poses` builds it:
+
+* first axis x = ±Θ, the sign fixed by the side colours: the tangent is flipped if needed so that
+  the *left* side (sampled at −n, see :class:`~oac_drake.perception.types.Primitives2D`) is the
+  darker one. Flipping Θ swaps left and right, so this choice moves rigidly with the object
+  (ties of equal luminance keep the given sign);
+* second axis y = the horizontal direction z_W × x (normalised; x_W × x for vertical tangents),
+  third z = x × y. This is equivariant for rotations about the vertical — the motions of an object
+  on a table — and only approximately for tilts.
+
+Classes come from the appearance codebook of :mod:`oac_drake.pose.codebook` over (sorted side
+colours, middle colour, phase).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from oac_drake.errors import InputError
+from oac_drake.geometry import quaternion as qt
+from oac_drake.pose.codebook import primitive_appearance
+from oac_drake.pose.model import HierarchicalModel
+
+_LUM = np.array([0.299, 0.587, 0.114])
+
+
+def primitive_poses(primitives) -> tuple[np.ndarray, np.ndarray]:
+    """(positions (N, 3), quaternions (N, 4)) of :class:`Primitives3D` (see the module doc)."""
+    X = np.asarray(primitives.X, float)
+    d = np.asarray(primitives.direction, float)
+    if X.shape[0] == 0:
+        return np.zeros((0, 3)), np.zeros((0, 4))
+    col = np.asarray(primitives.color, float)
+    lum = col @ _LUM
+    flip = lum[:, 0] > lum[:, 2] + 1e-6
+    x = np.where(flip[:, None], -d, d)
+    ref = np.tile([0.0, 0.0, 1.0], (len(x), 1))
+    y = np.cross(ref, x)
+    bad = np.linalg.norm(y, axis=1) < 1e-6
+    y[bad] = np.cross(np.array([1.0, 0.0, 0.0]), x[bad])
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    z = np.cross(x, y)
+    R = np.stack([x, y, z], axis=2)
+    return X.copy(), qt.from_matrix(R)
+
+
+def fit_primitive_model(primitives, n_classes: int = 4, levels: int = 2, seed: int = 0,
+                        **kwargs) -> HierarchicalModel:
+    """Learn a :class:`HierarchicalModel` from reference-scene primitives (codebook classes)."""
+    if len(primitives) < 3 * n_classes:
+        raise InputError(f"fit_primitive_model: {len(primitives)} primitives are too few for "
+                         f"{n_classes} classes (need >= {3 * n_classes})")
+    p, q = primitive_poses(primitives)
+    model = HierarchicalModel(levels=levels, seed=seed, **kwargs)
+    return model.fit(p, q, appearance=primitive_appearance(primitives), n_classes=n_classes)
