@@ -358,7 +358,7 @@ def _degeneracy(q: np.ndarray) -> tuple[int, np.ndarray]:
 
 
 def _local_optimise(hull_pts: np.ndarray, R: np.ndarray, vol: float, max_sweeps: int = 20,
-                    exact: bool = False) -> tuple[np.ndarray, float, int]:
+                    exact: bool = False, rtol: float = 1e-7) -> tuple[np.ndarray, float, int]:
     """Coordinate descent: per axis, the min-area rectangle in the orthogonal plane (OpenCV's
     rotating calipers in float32 on normalised coordinates, or our float64 one if ``exact``)."""
     sweeps = 0
@@ -367,7 +367,7 @@ def _local_optimise(hull_pts: np.ndarray, R: np.ndarray, vol: float, max_sweeps:
         for k in range(3):
             Rk = _frame_with_axis(hull_pts, R[:, k], exact=exact)
             vk = _frame_volume(hull_pts, Rk)
-            if vk < vol * (1.0 - 1e-7):
+            if vk < vol * (1.0 - rtol):
                 R, vol, improved = _proper(Rk), vk, True
         if not improved:
             break
@@ -420,23 +420,22 @@ def grid_coreset(q: np.ndarray, R: np.ndarray, cells: int) -> np.ndarray:
 
 
 def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
-    """Normals of the (up to) ``k`` largest hull facets, near-duplicates (coplanar triangles of
-    one face) merged."""
+    """Normals of the ``k`` hull faces of largest area; coplanar triangles (same normal to
+    ~1e-3) are merged into one face first, so a flat side made of many small triangles counts
+    with its whole area."""
     if k <= 0 or hull is None:
         return np.zeros((0, 3))
     eq = hull.equations[:, :3]
     tri = hull.points[hull.simplices]
     c = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = np.einsum("ij,ij->i", c, c)
-    order = np.argsort(-area)[:4 * k]
-    out: list[np.ndarray] = []
-    for i in order:
-        n = eq[i]
-        if all(abs(float(n @ m)) < 1 - 1e-6 for m in out):
-            out.append(n)
-            if len(out) == k:
-                break
-    return np.array(out).reshape(-1, 3)
+    area = np.sqrt(np.einsum("ij,ij->i", c, c))
+    q = np.round(eq * 500.0).astype(np.int64) + 1024
+    key = (q[:, 0] * 4096 + q[:, 1]) * 4096 + q[:, 2]
+    uniq, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    tot = np.bincount(inv.ravel(), weights=area)
+    order = np.argsort(-tot)[:k]
+    n = eq[first[order]]
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -444,7 +443,7 @@ def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
 
 
 def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optimise: bool = True,
-         face_candidates: int = 16, coreset_cells: int = 16, coreset_min_points: int = 1500,
+         face_candidates: int = 32, coreset_cells: int = 16, coreset_min_points: int = 1500,
          starts: int = 3, seed: int = 0,
          stats: MvbbStats | None = None) -> OrientedBox:
     """Approximate minimum-volume bounding box of ``points`` (N, 3) after Barequet & Har-Peled.
@@ -533,6 +532,10 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
                         if vj < vol:
                             R, vol = Rj, vj
             st.extra["refined_hull_vertices"] = len(h)
+        # last polish with the float64 rotating calipers (OpenCV works in float32)
+        R, vol, sw = _local_optimise(h, R, _frame_volume(h, R), max_sweeps=3, exact=True,
+                                     rtol=1e-13)
+        st.optimisation_sweeps += sw
     box = box_from_frame(pts, R)
     st.volume_final = box.volume
     return box
