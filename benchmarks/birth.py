@@ -9,7 +9,7 @@ measure the model against the simulator's true surface:
 * α, β, γ measured over the rotation sequence (paper: 0.46, 0.83, 0.41), pooled over objects,
 * wall time of one whole episode (goal ≤ 120 s on 2 cores).
 
-    oac-drake bench birth [--quick] [--objects block,box,...] [--frames 24] [--json OUT]
+    oac-drake bench birth [--quick] [--objects block,box,...] [--frames 36] [--json OUT]
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="oac-drake bench birth", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--objects", default=",".join(ALL))
-    ap.add_argument("--frames", type=int, default=24)
+    ap.add_argument("--frames", type=int, default=36)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="block and box, 12 frames")
     ap.add_argument("--json", default=None)

@@ -55,7 +55,7 @@ class AccumulationParams:
     keep_confidence: float = 0.5
     match_radius_px: float = 2.5         # max distance across the edge (to the observed line)
     match_along_px: float | None = None  # max distance along the edge (None: the patch size ρ)
-    match_angle: float = np.deg2rad(20.0)
+    match_angle: float = np.deg2rad(30.0)
     match_color: float | None = 0.25     # max mean |ΔRGB| of the best side; None: no colour test
     merge_distance: float = 0.005
     merge_angle: float = np.deg2rad(25.0)

@@ -21,7 +21,7 @@ def register(subparsers) -> None:
     p.add_argument("--scenario", required=True, help="scenario YAML")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--json", default=None, help="also write the JSON figures here")
-    p.add_argument("--frames", type=int, default=24, help="accumulation frames (5°/frame)")
+    p.add_argument("--frames", type=int, default=36, help="accumulation frames (5°/frame)")
     p.add_argument("--max-attempts", type=int, default=6, help="EGAs tried at most")
     p.add_argument("--no-meshcat", action="store_true", help="no Meshcat recording")
     p.add_argument("--quiet", action="store_true")

@@ -45,10 +45,10 @@ class BirthConfig:
     lift_height: float = 0.12
     close_timeout: float = 1.5
     hold_squeeze: float | None = 0.012    # hold at measured width - this (None: keep closing)
-    frames: int = 24                      # accumulation frames (incl. the first)
+    frames: int = 36                      # accumulation frames (incl. the first)
     step_deg: float = 5.0
     frame_move_seconds: float | None = None   # None: the station picks the duration
-    yaw_fraction: float = 0.6             # part of the frames turning about the vertical axis
+    yaw_fraction: float = 0.67            # part of the frames turning about the vertical axis
     present_position: tuple = (0.0, 0.02, 0.26)
     scene_change_fraction: float = 0.002  # of pixels changed by > 25 grey levels → re-observe
     model_min_observations: int = 2       # not in the paper: also re-reconstructed by stereo
