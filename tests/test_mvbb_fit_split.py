@@ -99,3 +99,14 @@ def test_transformed_tree_moves_boxes():
     moved = pts @ X[:3, :3].T + X[:3, 3]
     for i in t2.leaves:
         assert t2.box(int(i)).contains(moved[tree.point_leaf == i]).all()
+
+
+def test_vertices_of_a_coarse_box_mesh_give_one_box():
+    """Slices of a regular vertex grid have zero volume; they must not count as a free split."""
+    import trimesh
+
+    m = trimesh.creation.box(extents=(0.04, 0.05, 0.08)).subdivide().subdivide()
+    pts = np.asarray(m.vertices)
+    assert fit_and_split(pts, gain=0.98).num_leaves == 1
+    # with no thickness floor the zero-volume slices are (wrongly) accepted
+    assert fit_and_split(pts, gain=0.98, min_thickness=0.0).num_leaves > 1

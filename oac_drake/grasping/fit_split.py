@@ -19,6 +19,8 @@ Paper C §IV-B ("Best Split Computation") and §IV-C ("Fit-and-Split Hierarchy B
 
   with A the current set of leaf boxes, P the parent and C1, C2 the children. The split is made
   only if ``Theta* < t`` (the gain threshold, paper: 0.90-0.98); so t = 0 returns the root box.
+  (Volumes count every side as at least the point spacing, so flat slices of sparse vertex
+  grids are not free.)
 * Accepted children are split again (breadth first) until no leaf can be split; all levels form
   a binary tree whose leaves are the decomposition.
 
@@ -185,14 +187,34 @@ def gain_eq2(v_c1: float, v_c2: float, v_parent: float, v_rest: float) -> float:
     return (v_c1 + v_c2 + v_rest) / den
 
 
+def point_spacing(points: np.ndarray, max_points: int = 4000, seed: int = 0) -> float:
+    """Median distance of a point to its nearest distinct neighbour (seeded subsample)."""
+    from scipy.spatial import cKDTree
+
+    p = np.unique(np.asarray(points, float), axis=0)  # duplicates (mesh seams) are not spacing
+    if len(p) < 2:
+        return 0.0
+    if len(p) > max_points:
+        sub = p[np.random.default_rng(seed).choice(len(p), max_points, replace=False)]
+    else:
+        sub = p
+    d, _ = cKDTree(p).query(sub, k=2)
+    return float(np.median(d[:, 1]))
+
+
 def fit_and_split(points, gain: float = 0.90, min_points: int = 5, grid: int = DEFAULT_GRID,
                   samples: int = DEFAULT_SAMPLES, split_grid: int = 32, max_boxes: int = 256,
-                  seed: int = 0, progress: bool = False) -> BoxTree:
+                  min_thickness: float | None = None, seed: int = 0,
+                  progress: bool = False) -> BoxTree:
     """Decompose ``points`` (N, 3) into a tree of MVBBs (paper C §IV).
 
     ``gain`` is the threshold t on Theta* (Eq. 2; paper 0.90-0.98), ``min_points`` the minimum
     number of points per box, ``grid``/``samples`` the MVBB parameters, ``split_grid`` the
     resolution of the projection grids, ``max_boxes`` a cap on the number of leaves.
+    The volumes in Eq. 2 are measured with every box side at least ``min_thickness`` (default:
+    twice the median nearest-neighbour spacing of the points, the finest thickness the sampling
+    resolves), so that a slice of a regular vertex grid (a flat set of zero volume) does not look
+    like a perfect split.
     """
     pts = _as_points(points)
     if not np.isfinite(gain) or gain < 0:
@@ -215,9 +237,17 @@ def fit_and_split(points, gain: float = 0.90, min_points: int = 5, grid: int = D
         gains.append(np.nan)
         return len(boxes) - 1
 
+    if min_thickness is None:
+        thick = 2.0 * point_spacing(pts, seed=seed)
+    else:
+        thick = float(min_thickness)
+
+    def vol(b: OrientedBox) -> float:
+        return float(np.prod(np.maximum(b.extent, thick)))
+
     root = mvbb(pts, grid=grid, samples=samples, seed=seed)
     add(root, np.arange(len(pts)), -1, 0)
-    leaf_volume = {0: root.volume}
+    leaf_volume = {0: vol(root)}
     queue = deque([0])
     bar = None
     if progress:
@@ -236,7 +266,7 @@ def fit_and_split(points, gain: float = 0.90, min_points: int = 5, grid: int = D
         c1 = mvbb(pts[lo_idx], grid=grid, samples=samples, seed=seed)
         c2 = mvbb(pts[hi_idx], grid=grid, samples=samples, seed=seed)
         v_rest = sum(leaf_volume.values()) - leaf_volume[node]
-        g = gain_eq2(c1.volume, c2.volume, boxes[node].volume, max(v_rest, 0.0))
+        g = gain_eq2(vol(c1), vol(c2), leaf_volume[node], max(v_rest, 0.0))
         gains[node] = g
         if bar is not None:
             bar.update(1)
@@ -246,7 +276,7 @@ def fit_and_split(points, gain: float = 0.90, min_points: int = 5, grid: int = D
         k2 = add(c2, hi_idx, node, depth[node] + 1)
         children[node] = [k1, k2]
         del leaf_volume[node]
-        leaf_volume[k1], leaf_volume[k2] = c1.volume, c2.volume
+        leaf_volume[k1], leaf_volume[k2] = vol(c1), vol(c2)
         queue.extend([k1, k2])
     if bar is not None:
         bar.close()
