@@ -263,8 +263,8 @@ def fit_and_split(points, gain: float = 0.90, min_points: int = 5, grid: int = D
         if cand is None:
             continue
         lo_idx, hi_idx = idx[cand.lower], idx[~cand.lower]
-        c1 = mvbb(pts[lo_idx], grid=grid, samples=samples, seed=seed)
-        c2 = mvbb(pts[hi_idx], grid=grid, samples=samples, seed=seed)
+        c1 = mvbb(pts[lo_idx], grid=grid, samples=samples, seed=seed, exact_polish=False)
+        c2 = mvbb(pts[hi_idx], grid=grid, samples=samples, seed=seed, exact_polish=False)
         v_rest = sum(leaf_volume.values()) - leaf_volume[node]
         g = gain_eq2(vol(c1), vol(c2), leaf_volume[node], max(v_rest, 0.0))
         gains[node] = g

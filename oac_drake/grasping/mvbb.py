@@ -444,14 +444,16 @@ def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
 
 def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optimise: bool = True,
          face_candidates: int = 32, coreset_cells: int = 16, coreset_min_points: int = 1500,
-         starts: int = 3, seed: int = 0,
+         starts: int = 3, exact_polish: bool = True, seed: int = 0,
          stats: MvbbStats | None = None) -> OrientedBox:
     """Approximate minimum-volume bounding box of ``points`` (N, 3) after Barequet & Har-Peled.
 
     ``grid`` and ``samples`` are the two approximation parameters of [15] (paper C §V: 3 and 200).
     ``face_candidates`` largest hull-face normals are tried too; ``optimise`` runs the local
-    axis-by-axis optimisation from the ``starts`` best candidate frames. Inputs larger than
-    ``coreset_min_points`` are first reduced to the grid core set (:func:`grid_coreset`). Deterministic for a given ``seed``.
+    axis-by-axis optimisation from the ``starts`` best candidate frames, ``exact_polish`` a last
+    float64 pass (gains ~1e-7 relative volume; fit-and-split skips it below the root). Inputs
+    larger than ``coreset_min_points`` are first reduced to the grid core set
+    (:func:`grid_coreset`). Deterministic for a given ``seed``.
     """
     pts = _as_points(points)
     if not isinstance(grid, (int, np.integer)) or grid < 1:
@@ -532,10 +534,10 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
                         if vj < vol:
                             R, vol = Rj, vj
             st.extra["refined_hull_vertices"] = len(h)
-        # last polish with the float64 rotating calipers (OpenCV works in float32)
-        R, vol, sw = _local_optimise(h, R, _frame_volume(h, R), max_sweeps=3, exact=True,
-                                     rtol=1e-13)
-        st.optimisation_sweeps += sw
+        if exact_polish:  # last polish with float64 rotating calipers (OpenCV is float32)
+            R, vol, sw = _local_optimise(h, R, _frame_volume(h, R), max_sweeps=3, exact=True,
+                                         rtol=1e-13)
+            st.optimisation_sweeps += sw
     box = box_from_frame(pts, R)
     st.volume_final = box.volume
     return box
