@@ -6,7 +6,8 @@ and prints the paper's figures beside ours (§IV: 19 nodes (18–20), 2.7 candid
 6% unique views, 80% with 2–3 candidates), then the held-out recognition (train on even
 angles, classify the odd ones).
 
-    oac-drake bench gng [--quick] [--seeds 5] [--views DIR] [--json OUT] [--plot OUT.png]
+    oac-drake bench gng [--quick] [--seeds 5] [--views DIR] [--color R,G,B] [--json OUT]
+                        [--plot OUT.png]
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--quick", action="store_true", help="36 views per object, 2 seeds")
     ap.add_argument("--seeds", type=int, default=5, help="GNG seeds (default 5)")
     ap.add_argument("--views", default=None, help="reuse a rendered view set instead")
+    ap.add_argument("--color", default=None,
+                    help="render every object in one colour R,G,B (0..1): a shape-only set, "
+                         "closer to the paper's similar-coloured ALOI objects")
     ap.add_argument("--json", default=None)
     ap.add_argument("--plot", default=None, help="PNG of the seed-0 network / error / Fig. 6")
     args = ap.parse_args(argv)
@@ -44,7 +48,8 @@ def main(argv: list[str]) -> int:
         vdir = Path(tempfile.mkdtemp(prefix="oac_gng_views_"))
         names = list(BUILTIN_OBJECTS)[:10]
         t0 = time.perf_counter()
-        render_aloi(names, vdir, n_views=n_views, progress=True)
+        color = None if args.color is None else tuple(float(v) for v in args.color.split(","))
+        render_aloi(names, vdir, n_views=n_views, progress=True, color=color)
         render_s = time.perf_counter() - t0
     vs = load_view_set(vdir)
 
@@ -83,7 +88,7 @@ def main(argv: list[str]) -> int:
         "holdout_accuracy": agg("accuracy", "holdout")[0],
         "holdout_accuracy_min": agg("accuracy", "holdout")[1],
         "holdout_mean_candidates": agg("mean_candidates", "holdout")[0],
-        "render_seconds": render_s,
+        "render_seconds": render_s, "color": args.color,
         "paper": PAPER,
         "runs": runs,
     }

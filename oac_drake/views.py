@@ -177,12 +177,20 @@ def _model_name(i: int, name: str) -> str:
     return f"view_obj_{i}_{safe}"
 
 
-def resolve_objects(items: list[str] | str) -> list[ViewObject]:
+def resolve_objects(items: list[str] | str, color=None) -> list[ViewObject]:
     """Built-in object names or ``.obj`` paths → normalised :class:`ViewObject` list.
 
     ``items`` may be a list or a comma-separated string. A path is recognised by its ``.obj``
     suffix (or an existing file). Names must be unique (a repeated mesh file name gets a suffix).
+    ``color`` (r, g, b in 0..1) paints every object in one colour (shape-only view sets).
     """
+    if color is not None:
+        try:
+            color = tuple(float(c) for c in color)
+        except (TypeError, ValueError):
+            raise InputError(f"color: expected (r, g, b) in 0..1, got {color!r}") from None
+        if len(color) != 3 or not all(0.0 <= c <= 1.0 for c in color):
+            raise InputError(f"color: expected (r, g, b) in 0..1, got {color!r}")
     import trimesh
 
     from oac_drake.objects import BUILTIN_OBJECTS, object_mesh, object_sdf
@@ -201,7 +209,7 @@ def resolve_objects(items: list[str] | str) -> list[ViewObject]:
             m = object_mesh(spec, 1.0)
             name = item
             mk_sdf = (lambda s, spec=spec, i=i, name=name:
-                      object_sdf(spec, _model_name(i, name), scale=s))
+                      object_sdf(spec, _model_name(i, name), scale=s, color=color))
         elif p.suffix.lower() == ".obj" or p.is_file():
             if not p.is_file():
                 raise ModelError(f"objects[{i}]: mesh file '{item}' does not exist")
@@ -215,9 +223,10 @@ def resolve_objects(items: list[str] | str) -> list[ViewObject]:
             if len(getattr(m, "vertices", [])) < 4:
                 raise ModelError(f"objects[{i}]: mesh '{item}' has no usable geometry")
             name = p.stem
-            color = None if _mesh_has_material(p) else _PALETTE[i % len(_PALETTE)]
-            mk_sdf = (lambda s, p=p, i=i, name=name, color=color:
-                      _user_mesh_sdf(_model_name(i, name), p, s, color))
+            mcol = color if color is not None else (
+                None if _mesh_has_material(p) else _PALETTE[i % len(_PALETTE)])
+            mk_sdf = (lambda s, p=p, i=i, name=name, mcol=mcol:
+                      _user_mesh_sdf(_model_name(i, name), p, s, mcol))
         else:
             raise ModelError(f"objects[{i}]: unknown object '{item}'; expected a built-in name "
                              f"({', '.join(sorted(BUILTIN_OBJECTS))}) or a path to an .obj mesh")
@@ -487,18 +496,20 @@ def _progress(iterable, total, desc, show):
 
 
 def render_aloi(objects: list[str] | str, out_dir: str | Path, n_views: int = 72,
-                image_size=192, elevation_deg: float = 15.0, progress: bool = True) -> dict:
+                image_size=192, elevation_deg: float = 15.0, progress: bool = True,
+                color=None) -> dict:
     """Render the ALOI protocol: ``n_views`` views per object at 360°/n_views steps.
 
     Each object is cropped to the union of its silhouettes over all its views (so its scale is
     constant while it turns), padded to a square and resized to ``image_size``. Returns the
     index (also written to ``out_dir/index.json``); PNGs go to ``out_dir/<object>/NNN.png``.
+    ``color`` (r, g, b in 0..1) paints every object in one colour (a shape-only view set).
     """
     if int(n_views) < 1:
         raise InputError(f"views: expected a positive number of views, got {n_views}")
     n_views = int(n_views)
     size = _check_size(image_size)
-    objs = resolve_objects(objects)
+    objs = resolve_objects(objects, color=color)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ren = ViewRenderer(objs, render_size=max(2 * max(size), 128), elevation_deg=elevation_deg)

@@ -93,3 +93,13 @@ def test_bad_inputs(tmp_path):
     (tmp_path / "index.json").write_text(json.dumps({"objects": [], "views": []}))
     with pytest.raises(DataError, match="empty"):
         load_view_set(tmp_path)
+
+
+def test_uniform_colour_option(tmp_path):
+    render_aloi("box", tmp_path, n_views=2, image_size=32, progress=False, color=(0.7, 0.7, 0.7))
+    im = load_view_set(tmp_path).images[0].astype(float)
+    fg = im.sum(-1) > 30
+    # Grey everywhere: channels equal up to shading (the box is red/white by default).
+    assert np.abs(im[fg][:, 0] - im[fg][:, 1]).max() <= 3
+    with pytest.raises(InputError, match="color"):
+        resolve_objects("box", color=(2, 0, 0))

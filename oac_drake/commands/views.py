@@ -19,6 +19,18 @@ def _size(text: str):
     raise argparse.ArgumentTypeError(f"expected N or WxH, got {text!r}")
 
 
+def _color(text):
+    if text is None:
+        return None
+    from oac_drake.errors import InputError
+
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--color: expected R,G,B in 0..1, got {text!r}") from None
+    return vals
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "views", help="render view sets of objects on black (ALOI protocol, or ar13)",
@@ -36,6 +48,8 @@ def register(subparsers) -> None:
     p.add_argument("--elevation", type=float, default=None,
                    help="camera elevation in degrees (default 15 aloi, 8 ar13)")
     p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--color", default=None,
+                   help="aloi: paint every object in one colour R,G,B (0..1), e.g. 0.7,0.7,0.7")
     p.add_argument("--sheet", default=None,
                    help="also write a contact sheet PNG (one row per object)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -57,7 +71,8 @@ def handler(args) -> int:
         index = render_aloi(objects, args.out, n_views=args.views,
                             image_size=args.size or 192,
                             elevation_deg=15.0 if args.elevation is None else args.elevation,
-                            progress=not args.no_progress)
+                            progress=not args.no_progress,
+                            color=_color(args.color))
     else:
         index = render_ar13(objects, args.out, image_size=args.size or 256,
                             elevation_deg=8.0 if args.elevation is None else args.elevation,
