@@ -122,26 +122,91 @@ def _mesh_has_material(path: Path) -> bool:
     return False
 
 
+def _add_obj_normals(text: str) -> str:
+    """OBJ text with smooth vertex normals added (area-weighted face normals per vertex).
+
+    Everything else (groups, ``usemtl``, texture coordinates) is kept; face corners ``a`` and
+    ``a/b`` become ``a//a`` and ``a/b/a`` (one normal per vertex).
+    """
+    lines = text.splitlines()
+    verts = []
+    faces = []
+    for ln in lines:
+        if ln.startswith("v "):
+            verts.append([float(x) for x in ln.split()[1:4]])
+        elif ln.startswith("f "):
+            idx = []
+            for tok in ln.split()[1:]:
+                k = int(tok.split("/")[0])
+                idx.append(k - 1 if k > 0 else len(verts) + k)
+            faces.append(idx)
+    V = np.asarray(verts, float).reshape(-1, 3)
+    N = np.zeros_like(V)
+    for f in faces:
+        for j in range(1, len(f) - 1):           # fan triangulation
+            a, b, c = f[0], f[j], f[j + 1]
+            n = np.cross(V[b] - V[a], V[c] - V[a])
+            N[[a, b, c]] += n
+    norm = np.linalg.norm(N, axis=1, keepdims=True)
+    N = np.divide(N, norm, out=np.tile([0.0, 0.0, 1.0], (len(N), 1)), where=norm > 0)
+    out = [f"vn {n[0]:.6f} {n[1]:.6f} {n[2]:.6f}" for n in N]
+    nv = 0
+    for ln in lines:
+        if ln.startswith("v "):
+            nv += 1
+        if ln.startswith("f "):
+            toks = []
+            for tok in ln.split()[1:]:
+                parts = tok.split("/")
+                k = int(parts[0])
+                vi = k if k > 0 else nv + k + 1
+                vt = parts[1] if len(parts) > 1 else ""
+                toks.append(f"{vi}/{vt}/{vi}")
+            ln = "f " + " ".join(toks)
+        out.append(ln)
+    return "\n".join(out) + "\n"
+
+
 def _obj_with_normals(path: Path) -> Path:
     """``path`` if the OBJ has vertex normals, else a cached copy with normals added
-    (RenderEngineVtk refuses an OBJ without normals)."""
+    (RenderEngineVtk refuses an OBJ without normals). The copy sits next to copies of the
+    OBJ's material files and the textures they name, so colours and textures are kept."""
     import hashlib
+    import shutil
     import tempfile
-
-    import trimesh
 
     data = path.read_bytes()
     if re.search(rb"^vn\s", data, re.M):
         return path
-    cache = Path(tempfile.gettempdir()) / "oac_drake_meshes"
+    cache = Path(tempfile.gettempdir()) / "oac_drake_meshes" / hashlib.sha1(data).hexdigest()[:16]
+    out = cache / path.name
+    if out.is_file():
+        return out
     cache.mkdir(parents=True, exist_ok=True)
-    out = cache / f"{hashlib.sha1(data).hexdigest()[:16]}_{path.stem}.obj"
-    if not out.is_file():
-        m = trimesh.load(path, force="mesh", process=False)
-        tmp = out.with_suffix(".tmp")
-        tmp.write_text(trimesh.exchange.obj.export_obj(m, include_normals=True,
-                                                       include_texture=False))
-        tmp.replace(out)
+    text = data.decode("utf-8", errors="replace")
+    try:
+        new = _add_obj_normals(text)
+    except (ValueError, IndexError) as e:
+        raise ModelError(f"mesh file '{path}': cannot parse OBJ ({e})") from None
+    for ln in text.splitlines():                 # materials and their textures, same layout
+        if ln.startswith("mtllib"):
+            for name in ln.split()[1:]:
+                mtl = path.parent / name
+                if not mtl.is_file():
+                    continue
+                (cache / name).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(mtl, cache / name)
+                for ml in mtl.read_text(errors="replace").splitlines():
+                    if ml.strip().startswith("map_"):
+                        tex = ml.split()[-1]
+                        src = mtl.parent / tex
+                        if src.is_file():
+                            dst = (cache / name).parent / tex
+                            dst.parent.mkdir(parents=True, exist_ok=True)
+                            shutil.copyfile(src, dst)
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(new)
+    tmp.replace(out)
     return out
 
 

@@ -103,3 +103,25 @@ def test_uniform_colour_option(tmp_path):
     assert np.abs(im[fg][:, 0] - im[fg][:, 1]).max() <= 3
     with pytest.raises(InputError, match="color"):
         resolve_objects("box", color=(2, 0, 0))
+
+
+def test_textured_mesh_without_normals_keeps_its_texture(tmp_path):
+    import cv2
+
+    tex = np.zeros((64, 64, 3), np.uint8)
+    tex[:, :32] = (0, 0, 255)      # BGR: red left half
+    tex[:, 32:] = (255, 0, 0)      # blue right half
+    cv2.imwrite(str(tmp_path / "tex.png"), tex)
+    (tmp_path / "cube.mtl").write_text("newmtl m\nKd 1 1 1\nmap_Kd tex.png\n")
+    v = [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]
+    quads = [(1, 3, 4, 2), (5, 6, 8, 7), (1, 2, 6, 5), (3, 7, 8, 4), (1, 5, 7, 3), (2, 4, 8, 6)]
+    lines = ["mtllib cube.mtl"] + [f"v {a} {b} {c}" for a, b, c in v]
+    lines += ["vt 0 0", "vt 1 0", "vt 1 1", "vt 0 1", "usemtl m"]
+    lines += [f"f {q[0]}/1 {q[1]}/2 {q[2]}/3 {q[3]}/4" for q in quads]
+    (tmp_path / "cube.obj").write_text("\n".join(lines) + "\n")
+    render_aloi(str(tmp_path / "cube.obj"), tmp_path / "out", n_views=1, image_size=48,
+                progress=False)
+    im = load_view_set(tmp_path / "out").images[0].astype(int)
+    red = (im[..., 0] > 80) & (im[..., 2] < 40)
+    blue = (im[..., 2] > 80) & (im[..., 0] < 40)
+    assert red.sum() > 30 and blue.sum() > 30
