@@ -113,7 +113,7 @@ def main(argv: list[str]) -> int:
         ("held-out: true object in cands", ">=95% goal", f"{100 * res['holdout_accuracy']:.1f}%"),
         ("held-out: candidates per view", "-", f"{res['holdout_mean_candidates']:.2f}"),
         ("GNG + labelling seconds", "<=2 s goal", f"{res['gng_seconds_mean']:.2f}"),
-        ("CCH (k-means + 720 CCHs) seconds", "-", f"{res['cch_seconds_mean']:.2f}"),
+        (f"CCH (k-means + {len(vs.labels)} CCHs) s", "-", f"{res['cch_seconds_mean']:.2f}"),
     ]
     for name, p, o in rows:
         print(f"{name:<34}{p:>10}{o:>16}")
