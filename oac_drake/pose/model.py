@@ -119,8 +119,9 @@ class Instantiation:
     """Posterior beliefs of every feature in one scene (None: no information reached it)."""
 
     beliefs: list
-    means: list  # aggregate (mean) pose of each belief, (p, q) or None
+    means: list  # aggregate poses of each belief: [(p, q) of the main mode, 2nd mode...] or None
     evidence: dict
+    evidence_means: dict  # the same for the evidence φ_i of each primitive feature
     messages: dict
     min_ess: float
 
@@ -181,6 +182,11 @@ def _consistent_midpoint(qa, qb) -> np.ndarray:
     m = a + s * b
     n = np.linalg.norm(m, axis=1, keepdims=True)
     return np.where(n > 1e-9, m / np.maximum(n, 1e-12), a)
+
+
+def _close(A, B, c, dt: float, dr_deg: float) -> bool:
+    te, re = se3.pose_error(A, B, center=c)
+    return te < dt and re < dr_deg
 
 
 def _spread(p, q) -> tuple[float, float]:
@@ -351,27 +357,48 @@ class HierarchicalModel:
             beliefs.append(b)
             # aggregate pose: exact mean of a two-factor product (no sampling noise), else the
             # mean of the belief particles
-            means.append(self._aggregate(fac, b, 2 if f.level == self.built_levels else 1))
-        return Instantiation(beliefs, means, evidence, msgs, float(stats["min_ess"]))
+            means.append(self._aggregate(fac, b, 2))
+        ev_means = {i: self._aggregate([d], d, 2) for i, d in evidence.items()}
+        return Instantiation(beliefs, means, evidence, ev_means, msgs, float(stats["min_ess"]))
 
     def estimate_pose(self, positions, quaternions, classes=None, *, appearance=None) -> PoseEstimate:
         """Rigid motion of the object from the reference scene to this scene (§IV).
 
         The §IV estimate (mean transform of the top features) is then verified and refined unless
         ``refine_iterations`` is 0 (an extension, not in the paper): the §IV transform and the
-        transforms given by each of the two main modes of every top-feature belief are hypotheses;
-        each is refined by :meth:`refine` and the one explaining the most scene observations wins.
+        transforms given by each of the two main modes of every feature's belief (top features
+        first), then of the two main modes of each primitive feature's evidence (which keeps every
+        candidate object when the loopy BP has let the beliefs collapse onto the wrong one) are
+        hypotheses; each is refined by :meth:`refine` and the one
+        explaining the most scene observations wins.
         """
         classes = self._classes_for_scene(classes, appearance)
         inst = self.instantiate(positions, quaternions, classes)
         est = self.pose_from_instantiation(inst)
         if self.refine_iterations <= 0:
             return est
-        # hypotheses: the §IV mean transform and the transform of every mode of every top belief
+        # hypotheses: the §IV mean transform, then the transform of each of the two main modes
+        # of every feature's belief (top features first), near-duplicates dropped
         hyps = [est.transform]
-        for i in est.top_features:
+        order = sorted(range(len(self.features)), key=lambda i: -self.features[i].level)
+        for i in order:
+            ref = self.reference.means[i]
+            if inst.means[i] is None or ref is None:
+                continue
+            Ti = se3.invert_matrix(se3.to_matrix(*ref[0]))
             for pm, qm in inst.means[i]:
-                hyps.append(se3.to_matrix(pm, qm) @ se3.invert_matrix(self.reference_poses[i]))
+                H = se3.to_matrix(pm, qm) @ Ti
+                if not any(_close(H, G, self.center, 0.1 * self.size, 5.0) for G in hyps):
+                    hyps.append(H)
+        for i, modes in inst.evidence_means.items():  # and of the evidence's modes
+            ref = self.reference.evidence_means.get(i)
+            if ref is None:
+                continue
+            Ti = se3.invert_matrix(se3.to_matrix(*ref[0]))
+            for pm, qm in modes:
+                H = se3.to_matrix(pm, qm) @ Ti
+                if not any(_close(H, G, self.center, 0.1 * self.size, 5.0) for G in hyps):
+                    hyps.append(H)
         best = None
         for H in hyps:
             T, frac = self.refine(H, positions, quaternions, classes)
@@ -413,11 +440,13 @@ class HierarchicalModel:
                 pred_q = qt.multiply(qt_, rq[mr])
                 tree = cKDTree(pred_p)
                 ys, yq = p[ms], q[ms]
-                nb = tree.query_ball_point(ys, r)
-                keep = np.zeros(ys.shape[0], bool)
-                for j, lst in enumerate(nb):
-                    if lst and np.max(np.abs(pred_q[lst] @ yq[j])) >= cos_gate:
-                        keep[j] = True
+                kk = min(8, pred_p.shape[0])
+                dist, idx = tree.query(ys, k=kk, distance_upper_bound=r)
+                dist, idx = dist.reshape(len(ys), kk), idx.reshape(len(ys), kk)
+                ok = np.isfinite(dist)
+                idx = np.where(ok, idx, 0)
+                align = np.abs(np.einsum("nkj,nj->nk", pred_q[idx], yq))
+                keep = np.any(ok & (align >= cos_gate), axis=1)
                 if keep.sum() < 3:
                     continue
                 kept_total += int(keep.sum())
