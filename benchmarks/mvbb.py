@@ -139,7 +139,17 @@ def best_box_grasp(pts):
     return best
 
 
-def physics(objects, baseline_trials, quick):
+def _pose(yaw_deg: float, xy=(0.0, 0.0)) -> np.ndarray:
+    a = np.deg2rad(yaw_deg)
+    X = np.eye(4)
+    X[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+    X[:2, 3] = xy
+    return X
+
+
+def physics(objects, poses):
+    """Per object and pose (yaw about z): the best box grasp planned on the collision surface,
+    the best planned on the visual surface, and one random antipodal grasp; each simulated."""
     from tqdm import tqdm
 
     from oac_drake.grasping.antipodal import random_antipodal_grasps
@@ -147,50 +157,53 @@ def physics(objects, baseline_trials, quick):
     from oac_drake.systems.grasp_physics import simulate_grasp
 
     rows = []
-    print("\nPhysics (Drake, PG 70 on a gantry, SAP 2 ms): best-ranked box grasp per object "
-          "(planned on the collision surface Drake simulates) vs "
-          f"{baseline_trials} random antipodal grasps per object")
+    print("\nPhysics (Drake, PG 70 on a gantry, SAP 2 ms, approach-close-lift 10 cm-shake): per "
+          f"object {len(poses)} poses (yaw {', '.join(str(int(y)) for y in poses)} deg); best-"
+          "ranked box grasp planned on the collision surface Drake simulates / on the visual "
+          "surface a camera sees, vs one random antipodal grasp per pose")
     for name in tqdm(objects, desc="objects", file=sys.stderr):
-        pts = object_surface_points(name, 2000, seed=0, physical=True)
-        best = best_box_grasp(pts)
-        row = {"object": name}
-        if best is None:
-            row.update(mvbb_success=False, mvbb_reason="no valid box hypothesis", mvbb_gain=None)
-        else:
-            _, X, opening, t, eps = best
-            r = simulate_grasp(name, X, opening)
-            row.update(mvbb_success=bool(r.success), mvbb_reason=r.reason, mvbb_gain=t,
-                       mvbb_epsilon=eps, mvbb_wall_seconds=r.wall_seconds)
-        vis = best_box_grasp(object_surface_points(name, 2000, seed=0, physical=False))
-        if vis is None:
-            row.update(visual_success=False, visual_reason="no valid box hypothesis")
-        else:
-            r = simulate_grasp(name, vis[1], vis[2])
-            row.update(visual_success=bool(r.success), visual_reason=r.reason)
-        base = random_antipodal_grasps(pts, num=baseline_trials, seed=1)
-        succ = []
-        for X, opening in base:
-            succ.append(bool(simulate_grasp(name, X, opening).success))
-        succ += [False] * (baseline_trials - len(base))  # no grasp found counts as a failure
-        row.update(baseline_successes=int(sum(succ)), baseline_trials=baseline_trials)
+        phys_O = object_surface_points(name, 2000, seed=0, physical=True)
+        vis_O = object_surface_points(name, 2000, seed=0, physical=False)
+        row = {"object": name, "trials": []}
+        for k, yaw in enumerate(poses):
+            X_WO = _pose(yaw)
+            tr = {"yaw_deg": float(yaw)}
+            for key, pts_O in (("mvbb", phys_O), ("visual", vis_O)):
+                pts = pts_O @ X_WO[:3, :3].T + X_WO[:3, 3]
+                best = best_box_grasp(pts)
+                if best is None:
+                    tr[key] = {"success": False, "reason": "no valid box hypothesis",
+                               "gain": None}
+                else:
+                    _, X, opening, t, eps = best
+                    r = simulate_grasp(name, X, opening, X_WO=X_WO)
+                    tr[key] = {"success": bool(r.success), "reason": r.reason, "gain": t,
+                               "epsilon": eps, "wall_seconds": r.wall_seconds}
+            pts = phys_O @ X_WO[:3, :3].T + X_WO[:3, 3]
+            base = random_antipodal_grasps(pts, num=1, seed=1 + k)
+            if base:
+                r = simulate_grasp(name, base[0][0], base[0][1], X_WO=X_WO)
+                tr["antipodal"] = {"success": bool(r.success), "reason": r.reason}
+            else:
+                tr["antipodal"] = {"success": False, "reason": "no antipodal grasp found"}
+            row["trials"].append(tr)
+        for key in ("mvbb", "visual", "antipodal"):
+            row[key + "_successes"] = int(sum(t[key]["success"] for t in row["trials"]))
         rows.append(row)
-    print(f"{'object':8s} {'MVBB best':>10s} {'box set':>8s} {'reason':28s} {'antipodal':>10s} "
-          f"{'MVBB on visual surface':>24s}")
+    n = len(poses)
+    print(f"{'object':8s} {'MVBB (collision pts)':>21s} {'MVBB (visual pts)':>18s} "
+          f"{'random antipodal':>17s}  first failure reason")
     for r in rows:
-        g = r["mvbb_gain"]
-        print(f"{r['object']:8s} {('yes' if r['mvbb_success'] else 'no'):>10s} "
-              f"{('-' if g is None else ('root' if g == 0 else f'{g:.2f}')):>8s} "
-              f"{r['mvbb_reason'][:28]:28s} {r['baseline_successes']:>6d}/{r['baseline_trials']}   "
-              f"{('yes' if r['visual_success'] else 'no'):>5s} {r['visual_reason'][:18]}")
-    rate = np.mean([r["mvbb_success"] for r in rows])
-    vrate = np.mean([r["visual_success"] for r in rows])
-    print(f"planned on the visual surface (what a camera sees; Drake simulates the collision "
-          f"geometry): {vrate * 100:.0f}%")
-    base = sum(r["baseline_successes"] for r in rows) / max(1, sum(r["baseline_trials"]
-                                                                 for r in rows))
-    print(f"success rate: MVBB best box grasp {rate * 100:.0f}% (goal >= 90%), random antipodal "
-          f"{base * 100:.0f}%")
-    return rows, float(rate), float(base)
+        fails = [t[k]["reason"] for t in r["trials"] for k in ("mvbb",) if not t[k]["success"]]
+        print(f"{r['object']:8s} {r['mvbb_successes']:>17d}/{n}  {r['visual_successes']:>14d}/{n}"
+              f"  {r['antipodal_successes']:>13d}/{n}   {fails[0] if fails else ''}")
+    tot = n * len(rows)
+    rate = sum(r["mvbb_successes"] for r in rows) / tot
+    vrate = sum(r["visual_successes"] for r in rows) / tot
+    base = sum(r["antipodal_successes"] for r in rows) / tot
+    print(f"success rate over {tot} trials: MVBB best box grasp {rate * 100:.0f}% (goal >= 90%), "
+          f"planned on the visual surface {vrate * 100:.0f}%, random antipodal {base * 100:.0f}%")
+    return rows, float(rate), float(vrate), float(base)
 
 
 def main(argv: list[str]) -> int:
@@ -216,12 +229,10 @@ def main(argv: list[str]) -> int:
           "the machine is shared, wall time is inflated by the load)")
     result["table_iii"] = table_iii(shapes)
     if not args.no_physics:
-        objs = list(BUILTIN_OBJECTS)
-        rows, rate, base = physics(objs, 1 if args.quick else 3, args.quick)
+        poses = (0.0,) if args.quick else (0.0, 120.0, 240.0)
+        rows, rate, vrate, base = physics(list(BUILTIN_OBJECTS), poses)
         result["physics"] = {"rows": rows, "mvbb_success_rate": rate,
-                             "mvbb_visual_success_rate": float(np.mean(
-                                 [r["visual_success"] for r in rows])),
-                             "antipodal_success_rate": base}
+                             "mvbb_visual_success_rate": vrate, "antipodal_success_rate": base}
     if args.figure:
         from oac_drake.grasping.mvbb_plot import decomposition_figure
 
