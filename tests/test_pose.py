@@ -173,6 +173,13 @@ def test_bad_input_is_reported_clearly():
         m.estimate_pose(p, q, c + 10)
     with pytest.raises(InputError, match="levels"):
         HierarchicalModel(levels=-1)
+    # fewer observations than particles is fine: messages sample the kernel density of the
+    # observations (with replacement + kernel jitter); here 2 observations of class 1
+    sp, sq, sc = exp.clean.as_tuple()
+    few = np.flatnonzero(sc == 1)[2:]
+    keep2 = np.setdiff1d(np.arange(len(sc)), few)
+    est = m.estimate_pose(sp[keep2], sq[keep2], sc[keep2])
+    assert np.all(np.isfinite(est.transform))
     # a class missing from the scene (occluded part) is fine: it is inferred from the others
     keep = c != 0
     est = m.estimate_pose(*[a[keep] for a in exp.clean.transformed(np.eye(4)).as_tuple()])
