@@ -78,7 +78,7 @@ def _plots(out: Path, s_values, t_values, bu, td, fig3) -> list[str]:
     for ax, data, title, cmap, lim in (
             (axes[0], B, "NIM-CLASS (Table 1)", "viridis", (0, 100)),
             (axes[1], T, "NIM-CLASS$^{TD}$ (Table 2)", "viridis", (0, 100)),
-            (axes[2], T - B, "TD − bottom-up", "RdBu", (-30, 30))):
+            (axes[2], T - B, "TD − bottom-up (points)", "RdBu", (-10, 10))):
         im = ax.imshow(data, origin="lower", cmap=cmap, vmin=lim[0], vmax=lim[1], aspect="auto")
         ax.set_xticks(range(len(t_values)), t_values, fontsize=7)
         ax.set_yticks(range(len(s_values)), s_values, fontsize=7)
@@ -87,7 +87,8 @@ def _plots(out: Path, s_values, t_values, bu, td, fig3) -> list[str]:
         ax.set_title(title, fontsize=10)
         for i in range(data.shape[0]):
             for j in range(data.shape[1]):
-                ax.text(j, i, f"{data[i, j]:.0f}", ha="center", va="center", fontsize=6,
+                txt = f"{data[i, j]:.0f}" if cmap == "viridis" else f"{data[i, j]:+.1f}"
+                ax.text(j, i, txt, ha="center", va="center", fontsize=5.5,
                         color="w" if cmap == "viridis" and data[i, j] < 60 else "k")
         fig.colorbar(im, ax=ax, shrink=0.8)
     fig.tight_layout()
@@ -104,7 +105,7 @@ def _plots(out: Path, s_values, t_values, bu, td, fig3) -> list[str]:
     ax.set_xlabel("t")
     ax.set_ylabel("s")
     ax.set_zlabel("% correct")
-    ax.set_zlim(0, 100)
+    ax.set_zlim(max(0.0, 10 * np.floor(min(B.min(), T.min()) / 10) - 10), 100)
     ax.set_title("Fig. 4: NIM-CLASS (grey) and NIM-CLASS$^{TD}$ (orange)", fontsize=9)
     p = out / "nim_surface.png"
     fig.savefig(p, dpi=80)

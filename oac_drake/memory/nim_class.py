@@ -60,7 +60,7 @@ class NimParams:
     pca_dim: int = 50
     gist_pca_dim: int = 50
     rule: str = "histogram"     # "histogram" (§2.2) or "bayes" (the Bayes-update variant)
-    inhibition_radius: float = 12.0  # contour locations this close to a fixation count as visited
+    inhibition_radius: float = 16.0  # contour locations this close to a fixation count as visited
 
     def __post_init__(self):
         if self.rule not in RULES:
