@@ -241,8 +241,8 @@ def rotation_schedule(cfg: BirthConfig, R0: np.ndarray) -> list[np.ndarray]:
                 yaw += cfg.step_deg
             else:
                 tilt += cfg.step_deg
-        # tilt about the gripper's own x axis (perpendicular to the closing axis): gravity then
-        # loads the two pads, it does not pivot the object about the closing axis
+        # tilt about the gripper's own x axis, kept horizontal: gravity's torque about the
+        # closing axis y_G is ∝ g·x_G = 0, so the object does not pivot between the pads
         out.append(_rot([0, 0, 1], yaw) @ R0 @ _rot([1, 0, 0], tilt))
     return out
 
