@@ -34,6 +34,10 @@ def test_mvbb_planner_from_point_cloud_port():
     assert hyps.valid.sum() > 0 and hyps.epsilon[0] > 0
     # the best grasp closes on the block: grasp centre inside the box footprint
     assert np.linalg.norm(hyps.X_WG[0][:2, 3] - [0.1, 0.0]) < 0.03
+    X = planner.GetOutputPort("best_grasp_X_WG").Eval(ctx)
+    assert np.allclose(X.GetAsMatrix4(), hyps.X_WG[0])
+    assert planner.GetOutputPort("best_grasp_opening").Eval(ctx)[0] == pytest.approx(
+        hyps.opening[0])
 
 
 def test_mvbb_planner_empty_cloud_gives_empty_outputs():

@@ -8,6 +8,8 @@ Ports:
     output ``box_tree_W`` (abstract :class:`~oac_drake.grasping.fit_split.BoxTree`)
     output ``box_grasps_W`` (abstract :class:`~oac_drake.grasping.box_grasps.GraspHypotheses`,
     best first)
+    output ``best_grasp_X_WG`` (abstract ``RigidTransform``; identity if no valid hypothesis)
+    output ``best_grasp_opening`` (vector of size 1, m; 0 if no valid hypothesis)
 
 With a ``meshcat``, a forced publish draws the leaf boxes (transparent) and the best grasps
 (:func:`draw_box_tree`, :func:`draw_grasps`).
@@ -85,6 +87,11 @@ class MvbbPlanner(LeafSystem):
                                        self._calc_tree)
         self.DeclareAbstractOutputPort("box_grasps_W", lambda: AbstractValue.Make(_empty_hyps()),
                                        self._calc_hyps)
+        from pydrake.math import RigidTransform
+
+        self.DeclareAbstractOutputPort("best_grasp_X_WG", lambda: AbstractValue.Make(
+            RigidTransform()), self._calc_best)
+        self.DeclareVectorOutputPort("best_grasp_opening", 1, self._calc_best_opening)
         if meshcat is not None:
             self.DeclareForcedPublishEvent(self._publish)
 
@@ -110,6 +117,18 @@ class MvbbPlanner(LeafSystem):
 
     def _calc_hyps(self, context, output):
         output.set_value(self.plan(context).hyps)
+
+    def _calc_best(self, context, output):
+        from pydrake.math import RigidTransform
+
+        h = self.plan(context).hyps
+        ok = np.flatnonzero(h.valid)
+        output.set_value(RigidTransform(h.X_WG[ok[0]]) if len(ok) else RigidTransform())
+
+    def _calc_best_opening(self, context, output):
+        h = self.plan(context).hyps
+        ok = np.flatnonzero(h.valid)
+        output.SetAtIndex(0, float(h.opening[ok[0]]) if len(ok) else 0.0)
 
     def _publish(self, context):
         r = self.plan(context)
