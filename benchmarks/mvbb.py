@@ -124,7 +124,7 @@ def table_iii(shapes):
 
 def best_box_grasp(pts):
     """The best hypothesis over the box sets root / 0.90 / 0.94 / 0.98 and both strategies,
-    ranked by (force closure, epsilon, volume), as the paper picks its best grasps."""
+    ranked by (force closure, epsilon, squeeze angle, volume), as the paper picks its best."""
     from oac_drake.grasping.box_grasps import box_grasp_hypotheses
     from oac_drake.grasping.fit_split import fit_and_split
 
@@ -133,7 +133,8 @@ def best_box_grasp(pts):
         H = box_grasp_hypotheses(pts, fit_and_split(pts, gain=t), table_z=0.0)
         if not H.valid.any():
             continue
-        key = (H.epsilon[0] > 0, H.epsilon[0], H.volume[0])
+        sq = H.squeeze_angle[0] if np.isfinite(H.squeeze_angle[0]) else np.pi
+        key = (H.epsilon[0] > 0, H.epsilon[0], -sq, H.volume[0])
         if best is None or key > best[0]:
             best = (key, H.X_WG[0], float(H.opening[0]), t, float(H.epsilon[0]))
     return best

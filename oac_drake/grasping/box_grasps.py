@@ -56,6 +56,7 @@ class GraspHypotheses:
     ``width`` (H,) box extent along the closing axis; ``opening`` (H,) pre-grasp jaw width;
     ``strategy`` (H,) 0 backup / 1 pinch; ``reason`` (H,) 0 if valid else the REASONS index;
     ``epsilon``, ``volume`` (H,) grasp quality (0 if invalid or not force closure);
+    ``squeeze_angle`` (H,) largest pad-normal angle to the closing axis (rad, NaN if invalid);
     ``score`` (H,) the ranking key.
     """
 
@@ -69,6 +70,7 @@ class GraspHypotheses:
     reason: np.ndarray
     epsilon: np.ndarray
     volume: np.ndarray
+    squeeze_angle: np.ndarray
     score: np.ndarray
 
     def __len__(self) -> int:
@@ -94,6 +96,8 @@ class GraspHypotheses:
                         "width": float(self.width[i]), "opening": float(self.opening[i]),
                         "valid": bool(self.reason[i] == OK), "reason": REASONS[int(self.reason[i])],
                         "epsilon": float(self.epsilon[i]), "volume": float(self.volume[i]),
+                        "squeeze_angle_deg": (None if not np.isfinite(self.squeeze_angle[i])
+                                              else float(np.degrees(self.squeeze_angle[i]))),
                         "X_WG": [[float(v) for v in row] for row in self.X_WG[i]]})
         return out
 
@@ -164,7 +168,7 @@ def box_grasp_hypotheses(points_W, tree: BoxTree, table_z: float | None = 0.0,
     node_ids = tree.leaves if nodes is None else np.asarray(nodes, dtype=np.int64)
     pad_hx, pad_hz = 0.5 * pg70.FINGER_SIZE[0], 0.5 * pg70.PAD_DEPTH
     rows = {k: [] for k in ("X_WG", "box", "face", "closing_axis", "width", "opening",
-                            "strategy", "reason", "epsilon", "volume")}
+                            "strategy", "reason", "epsilon", "volume", "squeeze_angle")}
     for b in node_ids:
         c, R, e = tree.centers[b], tree.rotations[b], tree.extents[b]
         for axis in range(3):
@@ -220,13 +224,14 @@ def box_grasp_hypotheses(points_W, tree: BoxTree, table_z: float | None = 0.0,
                         X[:3, :3] = R_WG
                         X[:3, 3] = p0 + (s if np.isfinite(s) else standoff) * z_G
                         eps = vol = 0.0
+                        squeeze = np.nan
                         if reason == OK:
                             q = grasp_quality(pts, X, opening, pad_hx, pad_hz, mu=mu,
                                               center_W=center, torque_radius=radius,
                                               normals_W=normals)
                             if q.num_contacts == 0:
                                 reason = NO_CONTACT
-                            eps, vol = q.epsilon, q.volume
+                            eps, vol, squeeze = q.epsilon, q.volume, q.squeeze_angle
                         rows["X_WG"].append(X)
                         rows["box"].append(int(b))
                         rows["face"].append(2 * axis + side)
@@ -237,13 +242,17 @@ def box_grasp_hypotheses(points_W, tree: BoxTree, table_z: float | None = 0.0,
                         rows["reason"].append(reason)
                         rows["epsilon"].append(eps)
                         rows["volume"].append(vol)
+                        rows["squeeze_angle"].append(squeeze)
     H = {k: np.asarray(v) for k, v in rows.items()}
     if len(H["box"]) == 0:
         H["X_WG"] = np.zeros((0, 4, 4))
     valid = H["reason"] == OK
-    # rank: valid first, then force closure, then epsilon, then volume
+    # a scalar summary of the ranking (valid, force closure, epsilon)
     score = np.where(valid, 1.0 + (H["epsilon"] > 0) + H["epsilon"] + 1e-3 * H["volume"], 0.0)
-    order = np.lexsort((-H["volume"], -H["epsilon"], -(H["epsilon"] > 0).astype(int),
+    # rank: valid first, then force closure, then epsilon, then (for grasps without force
+    # closure) the smaller squeeze angle, then volume
+    sq = np.where(np.isfinite(H["squeeze_angle"]), H["squeeze_angle"], np.pi)
+    order = np.lexsort((-H["volume"], sq, -H["epsilon"], -(H["epsilon"] > 0).astype(int),
                         -valid.astype(int)))
     H["score"] = score
     return GraspHypotheses(**{k: np.asarray(v)[order] for k, v in H.items()})

@@ -38,10 +38,15 @@ CONE_EDGES = 4
 
 @dataclass(frozen=True)
 class GraspQuality:
+    """epsilon and volume of the L1 GWS, the number of contacts, whether the grasp is force
+    closure, and the squeeze angle: the largest angle (rad) between a pad's contact normal and
+    the closing axis; above atan(mu) the squeeze itself pushes the object out of that pad."""
+
     epsilon: float
     volume: float
     num_contacts: int
     force_closure: bool
+    squeeze_angle: float = float("nan")
 
 
 def _tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -163,9 +168,10 @@ def grasp_quality(points_W: np.ndarray, X_WG: np.ndarray, opening: float, pad_ha
     cont = parallel_jaw_contacts(p_G, opening, pad_half_x, pad_half_z, patch_tol,
                                  normals_G=n_G)
     if cont is None:
-        return GraspQuality(0.0, 0.0, 0, False)
+        return GraspQuality(0.0, 0.0, 0, False, float("nan"))
     pc_G, n_G = cont
     pc_W = pc_G @ X[:3, :3].T + X[:3, 3]
     n_W = n_G @ X[:3, :3].T
     eps, vol = l1_gws_quality(contact_wrenches(pc_W, n_W, c, r, mu, torsion=torsion))
-    return GraspQuality(eps, vol, len(pc_W), eps > 0.0)
+    squeeze = float(np.arccos(np.clip(np.abs(n_G[:, 1]), 0.0, 1.0)).max())
+    return GraspQuality(eps, vol, len(pc_W), eps > 0.0, squeeze)

@@ -40,7 +40,7 @@ def _empty_tree() -> BoxTree:
 def _empty_hyps() -> GraspHypotheses:
     z = np.zeros((0,), np.int64)
     f = np.zeros(0)
-    return GraspHypotheses(np.zeros((0, 4, 4)), z, z, z, f, f, z, z, f, f, f)
+    return GraspHypotheses(np.zeros((0, 4, 4)), z, z, z, f, f, z, z, f, f, f, f)
 
 
 class _Result:
