@@ -122,24 +122,6 @@ def table_iii(shapes):
     return rows
 
 
-def best_box_grasp(pts):
-    """The best hypothesis over the box sets root / 0.90 / 0.94 / 0.98 and both strategies,
-    ranked by (force closure, epsilon, squeeze angle, volume), as the paper picks its best."""
-    from oac_drake.grasping.box_grasps import box_grasp_hypotheses
-    from oac_drake.grasping.fit_split import fit_and_split
-
-    best = None
-    for t in (0.0,) + GAINS:
-        H = box_grasp_hypotheses(pts, fit_and_split(pts, gain=t), table_z=0.0)
-        if not H.valid.any():
-            continue
-        sq = H.squeeze_angle[0] if np.isfinite(H.squeeze_angle[0]) else np.pi
-        key = (H.epsilon[0] > 0, H.epsilon[0], -sq, H.volume[0])
-        if best is None or key > best[0]:
-            best = (key, H.X_WG[0], float(H.opening[0]), t, float(H.epsilon[0]))
-    return best
-
-
 def _pose(yaw_deg: float, xy=(0.0, 0.0)) -> np.ndarray:
     a = np.deg2rad(yaw_deg)
     X = np.eye(4)
@@ -154,6 +136,7 @@ def physics(objects, poses):
     from tqdm import tqdm
 
     from oac_drake.grasping.antipodal import random_antipodal_grasps
+    from oac_drake.grasping.mvbb_pipeline import best_box_grasp
     from oac_drake.grasping.shapes import object_surface_points
     from oac_drake.systems.grasp_physics import simulate_grasp
 
@@ -176,10 +159,10 @@ def physics(objects, poses):
                     tr[key] = {"success": False, "reason": "no valid box hypothesis",
                                "gain": None}
                 else:
-                    _, X, opening, t, eps = best
-                    r = simulate_grasp(name, X, opening, X_WO=X_WO)
-                    tr[key] = {"success": bool(r.success), "reason": r.reason, "gain": t,
-                               "epsilon": eps, "wall_seconds": r.wall_seconds}
+                    r = simulate_grasp(name, best.X_WG, best.opening, X_WO=X_WO)
+                    tr[key] = {"success": bool(r.success), "reason": r.reason, "gain": best.gain,
+                               "strategy": best.strategy, "epsilon": best.epsilon,
+                               "wall_seconds": r.wall_seconds}
             pts = phys_O @ X_WO[:3, :3].T + X_WO[:3, 3]
             base = random_antipodal_grasps(pts, num=1, seed=1 + k)
             if base:

@@ -133,3 +133,14 @@ def test_bad_strategy():
     with pytest.raises(InputError):
         box_grasp_hypotheses(pts, fit_and_split(pts), strategies=("grab",))
     assert OK == 0
+
+
+def test_best_box_grasp_over_box_sets():
+    from oac_drake.grasping.mvbb_pipeline import best_box_grasp
+    from oac_drake.grasping.shapes import object_surface_points
+
+    pts = object_surface_points("mug", 800, seed=0, physical=True)
+    best = best_box_grasp(pts)
+    assert best is not None and best.epsilon > 0 and best.gain > 0  # the mug root is too wide
+    assert best.opening <= pg70.MAX_OPENING
+    assert best_box_grasp(_block((0.12, 0.12, 0.12))) is None  # too wide at every level

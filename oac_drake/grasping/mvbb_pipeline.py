@@ -72,3 +72,42 @@ def plan_box_grasps(points_W, params: MvbbParams = MvbbParams(), prepared: bool 
     hyps = box_grasp_hypotheses(pts, tree, table_z=params.table_z, strategies=params.strategies,
                                 mu=params.mu, seed=params.seed)
     return tree, hyps, pts
+
+
+@dataclass(frozen=True)
+class BestBoxGrasp:
+    """The best box grasp over several box sets (paper C §VI-B protocol)."""
+
+    X_WG: np.ndarray
+    opening: float
+    gain: float          # the box set it came from (0 = the root box alone)
+    strategy: str
+    epsilon: float
+    volume: float
+    squeeze_angle: float
+    tree: BoxTree
+
+
+def best_box_grasp(points_W, gains=(0.0, 0.90, 0.94, 0.98), table_z: float | None = 0.0,
+                   min_points: int = 5, seed: int = 0) -> BestBoxGrasp | None:
+    """Decompose at every threshold in ``gains`` (0: root only), generate the box grasps of each
+    box set with both strategies and return the best one ranked by (force closure, epsilon,
+    smaller squeeze angle, volume) — "the one grasp that is best rated" of §VI-B — or None if no
+    box set has a valid hypothesis."""
+    from oac_drake.grasping.box_grasps import STRATEGY_NAMES
+
+    pts = np.asarray(points_W, float)
+    best, best_key = None, None
+    for t in gains:
+        tree = fit_and_split(pts, gain=t, min_points=min_points, seed=seed)
+        H = box_grasp_hypotheses(pts, tree, table_z=table_z, seed=seed)
+        if not H.valid.any():
+            continue
+        sq = float(H.squeeze_angle[0]) if np.isfinite(H.squeeze_angle[0]) else np.pi
+        key = (bool(H.epsilon[0] > 0), float(H.epsilon[0]), -sq, float(H.volume[0]))
+        if best_key is None or key > best_key:
+            best_key = key
+            best = BestBoxGrasp(H.X_WG[0].copy(), float(H.opening[0]), float(t),
+                                STRATEGY_NAMES[int(H.strategy[0])], float(H.epsilon[0]),
+                                float(H.volume[0]), float(H.squeeze_angle[0]), tree)
+    return best
