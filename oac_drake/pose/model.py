@@ -218,6 +218,8 @@ class HierarchicalModel:
             when beliefs are unimodal).
         refine_iterations: rounds of :meth:`refine` after the §IV estimate (0: the paper's
             estimate only).
+        final_down: end BP with a downward sweep after the last upward one (top beliefs are
+            unchanged; lower beliefs then include the top's knowledge).
         seed: seed of every random draw (construction and instantiation): reproducible.
 
     Observations are positions (N, 3) in metres, unit quaternions (N, 4) in (w, x, y, z) order and
@@ -229,7 +231,7 @@ class HierarchicalModel:
                  n_relations: int = 400, bandwidth: float = 0.6, min_sigma: float = 0.02,
                  min_rotation_deg: float = 2.0, n_iterations: int = 1,
                  min_observations: int = 3, mode_radius: float | None = 0.5,
-                 refine_iterations: int = 4, seed: int = 0):
+                 refine_iterations: int = 4, final_down: bool = False, seed: int = 0):
         if int(levels) < 0:
             raise InputError(f"HierarchicalModel: levels must be >= 0, got {levels}")
         if k is not None and int(k) < 1:
@@ -249,6 +251,7 @@ class HierarchicalModel:
         self.min_observations = max(2, int(min_observations))
         self.mode_radius = None if mode_radius is None else float(mode_radius)
         self.refine_iterations = int(refine_iterations)
+        self.final_down = bool(final_down)
         self.seed = int(seed)
         self.features: list[Feature] = []
         self.potentials: dict[tuple[int, int], Potential] = {}
@@ -344,6 +347,8 @@ class HierarchicalModel:
             self._sweep_up(by_level, evidence, msgs, rng, stats)
             self._sweep_down(by_level, evidence, msgs, rng, stats)
         self._sweep_up(by_level, evidence, msgs, rng, stats)
+        if self.final_down:  # back down: lower beliefs get the top's global knowledge
+            self._sweep_down(by_level, evidence, msgs, rng, stats)
         beliefs, means = [], []
         for f in self.features:
             fac = self._factors(f.index, None, evidence, msgs)
