@@ -136,6 +136,7 @@ def plot(summary, path):
             a = ax[i, j]
             g = lambda key: np.maximum([per[L][key] for L in Ls], 1e-4)  # noqa: E731
             a.plot(Ls, g(f"coarse_{k}"), "k-", label="noisy, §IV estimate (mean)")
+            a.plot(Ls, g(f"median_coarse_{k}"), "k:", lw=0.9, label="noisy, §IV estimate (median)")
             a.plot(Ls, g(f"coarse_{k}_3sd"), "g--", lw=0.8, label="mean + 3 sd across runs")
             a.plot(Ls, g(f"coarse_{k}") + 3 * g(f"spread_{k}"), "b--", lw=0.8,
                    label="mean + 3 mean δt (top features)")
@@ -167,7 +168,16 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--quick", action="store_true", help="levels 0,1,2,3,4,6 and 2 seeds")
     ap.add_argument("--json", default=None, help="write the results here")
     ap.add_argument("--plot", default=None, help="write the Fig. 6-like PNG here")
+    ap.add_argument("--replot", default=None, metavar="JSON",
+                    help="only redraw --plot from the JSON of an earlier run")
     args = ap.parse_args(argv)
+    if args.replot:
+        d = json.loads(Path(args.replot).read_text())
+        summary = {k: {**v, "per_level": {int(L): x for L, x in v["per_level"].items()}}
+                   for k, v in d["summary"].items()}
+        plot(summary, args.plot or "pose_fig6.png")
+        print(f"plot: {args.plot or 'pose_fig6.png'}")
+        return 0
     levels = _levels(args.levels)
     seeds = list(range(args.seeds))
     if args.quick:
