@@ -73,7 +73,8 @@ def mvbb_vs_trimesh(shapes, repeat, reference_max_points=4000):
         if len(pts) <= reference_max_points:
             ref = mvbb_reference(pts).volume
         r = {"shape": name, "points": int(len(pts)), "seconds": t_ours, "trimesh_seconds": t_tm,
-             "volume": box.volume, "trimesh_volume": v_tm, "volume_ratio_trimesh": box.volume / v_tm,
+             "volume": box.volume, "trimesh_volume": v_tm,
+             "volume_ratio_trimesh": box.volume / v_tm,
              "reference_volume": ref, "volume_ratio_reference": None if ref is None else
              box.volume / ref, "volume_ratio_aabb": box.volume / aabb(pts).volume,
              "volume_ratio_pca": box.volume / pca_box(pts).volume}

@@ -41,7 +41,8 @@ def _load_mesh_vertices(path: Path) -> np.ndarray:
     try:
         loaded = trimesh.load(str(path), process=False, force=None)
     except Exception as e:  # trimesh raises many types on bad files
-        raise ModelError(f"{path}: cannot read as a mesh/point file ({type(e).__name__}: {e})") from e
+        raise ModelError(f"{path}: cannot read as a mesh/point file "
+                         f"({type(e).__name__}: {e})") from e
     if isinstance(loaded, trimesh.Scene):
         geoms = [g for g in loaded.dump() if hasattr(g, "vertices")]
         if not geoms:

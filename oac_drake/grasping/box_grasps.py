@@ -217,7 +217,8 @@ def box_grasp_hypotheses(points_W, tree: BoxTree, table_z: float | None = 0.0,
                         else:
                             s = min(s_center, s_contact)
                         s = min(s, s_table)
-                        if reason == OK and (not np.isfinite(s) or s < standoff - 0.5 * pg70.PAD_DEPTH):
+                        reach = standoff - 0.5 * pg70.PAD_DEPTH  # pad front at the face
+                        if reason == OK and (not np.isfinite(s) or s < reach):
                             # the pads cannot even reach the face without entering the table
                             reason = TABLE_COLLISION
                         X = np.eye(4)

@@ -79,9 +79,8 @@ def contact_wrenches(p: np.ndarray, n: np.ndarray, center: np.ndarray, torque_ra
     w = np.concatenate([f, tau], axis=-1)
     if torsion > 0:
         t_n = (torsion / rr) * n[:, None, :]
-        w = np.concatenate([w + np.concatenate([np.zeros_like(f), np.broadcast_to(t_n, f.shape)], -1),
-                            w - np.concatenate([np.zeros_like(f), np.broadcast_to(t_n, f.shape)], -1)],
-                           axis=1)
+        dt = np.concatenate([np.zeros_like(f), np.broadcast_to(t_n, f.shape)], -1)
+        w = np.concatenate([w + dt, w - dt], axis=1)
     return w.reshape(-1, 6)
 
 

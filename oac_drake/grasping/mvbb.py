@@ -50,7 +50,8 @@ from scipy.spatial import ConvexHull, QhullError
 
 from oac_drake.errors import InputError
 
-#: Paper C §V: "The grid parameter ... we keep it small at 3. We decide to sample sets of 200 points".
+#: Paper C §V: "The grid parameter ... we keep it small at 3. We decide to sample sets of 200
+#: points".
 DEFAULT_GRID = 3
 DEFAULT_SAMPLES = 200
 
@@ -86,7 +87,8 @@ class OrientedBox:
 
     def corners(self) -> np.ndarray:
         """The eight corners (8, 3) in the input frame."""
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1)
+                          for sz in (-1, 1)], float)
         return self.center + (signs * self.half_extent) @ self.rotation.T
 
     def as_dict(self) -> dict:

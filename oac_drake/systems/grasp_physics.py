@@ -68,8 +68,10 @@ def _table_sdf(size=(0.8, 0.8, 0.05), mu=0.5) -> str:
 <sdf version="1.9" xmlns:drake="http://drake.mit.edu"><model name="table"><static>true</static>
 <link name="top"><pose>0 0 {-size[2] / 2} 0 0 0</pose>
 <collision name="c"><geometry><box><size>{size[0]} {size[1]} {size[2]}</size></box></geometry>
-<drake:proximity_properties><drake:mu_dynamic>{mu}</drake:mu_dynamic><drake:mu_static>{mu}</drake:mu_static>
-<drake:point_contact_stiffness>2e5</drake:point_contact_stiffness><drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
+<drake:proximity_properties>
+<drake:mu_dynamic>{mu}</drake:mu_dynamic><drake:mu_static>{mu}</drake:mu_static>
+<drake:point_contact_stiffness>2e5</drake:point_contact_stiffness>
+<drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
 </drake:proximity_properties></collision>
 <visual name="v"><geometry><box><size>{size[0]} {size[1]} {size[2]}</size></box></geometry>
 <material><diffuse>0.6 0.5 0.4 1</diffuse></material></visual></link></model></sdf>"""
@@ -85,8 +87,7 @@ def _object_spec(obj):
     raise InputError(f"object: expected a built-in object name or an ObjectSpec, got {type(obj)}")
 
 
-def build_trial_diagram(obj, X_WO: np.ndarray, R_WG: np.ndarray, params: TrialParams,
-                        meshcat=None):
+def build_trial_diagram(obj, R_WG: np.ndarray, params: TrialParams, meshcat=None):
     """Diagram with table, object and gantry-carried PG 70 welded at orientation ``R_WG``.
 
     Returns ``(diagram, plant, handles)``; ``handles`` has the model instances, the object body,
@@ -176,7 +177,7 @@ def simulate_grasp(obj, X_WG: np.ndarray, opening: float = pg70.MAX_OPENING,
     X_WO = np.eye(4) if X_WO is None else np.asarray(X_WO, dtype=np.float64)
     half_open = float(np.clip(opening, 0.0, pg70.MAX_OPENING)) / 2
     t_wall = time.perf_counter()
-    diagram, plant, h = build_trial_diagram(obj, X_WO, R_WG, p, meshcat)
+    diagram, plant, h = build_trial_diagram(obj, R_WG, p, meshcat)
 
     # flange position p_WB = p_WG - R_WG @ p_BG
     p_WB = X[:3, 3] - R_WG @ np.array([0.0, 0.0, pg70.FLANGE_TO_GRASP])
