@@ -110,3 +110,22 @@ def test_vertices_of_a_coarse_box_mesh_give_one_box():
     assert fit_and_split(pts, gain=0.98).num_leaves == 1
     # with no thickness floor the zero-volume slices are (wrongly) accepted
     assert fit_and_split(pts, gain=0.98, min_thickness=0.0).num_leaves > 1
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=12, deadline=None)
+@given(n=st.integers(1, 300), seed=st.integers(0, 10_000),
+       t=st.sampled_from([0.0, 0.9, 0.98]), m=st.integers(1, 20))
+def test_property_tree_partitions_random_clouds(n, seed, t, m):
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(size=(n, 3)) * rng.uniform(0.01, 1.0, size=3)
+    if n > 10:
+        pts[: n // 2] += rng.normal(size=3) * 3  # two clusters now and then
+    tree = fit_and_split(pts, gain=t, min_points=m)
+    assert tree.num_points[tree.leaves].sum() == n
+    for i in tree.leaves:
+        assert tree.box(int(i)).contains(pts[tree.point_leaf == i]).all()
+        assert tree.num_points[i] >= min(m, n)
