@@ -299,3 +299,14 @@ def test_ar13_layout_and_errors(synth, tmp_path):
     (tmp_path / "nojson" / "index.json").write_text("{not json")
     with pytest.raises(DataError, match="not valid JSON"):
         load_ar13(tmp_path / "nojson")
+
+
+def test_min_spatial_distance_makes_ratios_finite():
+    a, b, c = _td_case()
+    exact = store([a, b, c], [0, 1, 2], 3, picks=[np.arange(3)] * 3,
+                  params=NimParams(pca_dim=3))
+    floored = store([a, b, c], [0, 1, 2], 3, picks=[np.arange(3)] * 3,
+                    params=NimParams(pca_dim=3, min_spatial_distance=2.0))
+    # (30,30)-(31,30) is 1 px apart: ratio d/1 exactly, d/2 with the 2 px floor
+    r1, r2 = exact.pair_plan(0, 1).ratio[0], floored.pair_plan(0, 1).ratio[0]
+    assert np.isfinite(r1) and np.isclose(r2, r1 / 2)

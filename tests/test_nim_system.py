@@ -116,3 +116,26 @@ def test_nim_command(tmp_path, capsys):
     assert main(["nim", "--dataset", str(ds_dir), "--s", "100000", "--patch-size", "32",
                  "--scales", "3", "--no-progress"]) == 1
     assert "contour locations" in capsys.readouterr().err
+
+
+def test_nim_benchmark_runs_on_a_small_set(tmp_path, capsys):
+    import runpy
+
+    from oac_drake.cli import REPO_ROOT
+
+    ds_dir = tmp_path / "ds"
+    make_synthetic_ar13(ds_dir, n_classes=3, size=128, seed=4)
+    bench = runpy.run_path(str(REPO_ROOT / "benchmarks" / "nim.py"))
+    out = tmp_path / "b.json"
+    rc = bench["main"](["--dataset", str(ds_dir), "--s-values", "10,20", "--t-values", "5,10",
+                        "--repeats", "1", "--patch-size", "32", "--scales", "3",
+                        "--json", str(out), "--plots", str(tmp_path / "plots"),
+                        "--no-progress"])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert np.array(res["table1_bottom_up"]).shape == (2, 2)
+    assert np.array(res["table2_top_down"]).shape == (2, 2)
+    assert set(res["goals"]) == {"td_at_s100_t100_ge_92", "td_ahead_all_cells_s_ge_20_t_le_40",
+                                 "sweep_le_600_s"}
+    assert len(list((tmp_path / "plots").glob("nim_*.png"))) == 3
+    assert "Table 2, NIM-CLASS^TD" in capsys.readouterr().out

@@ -32,6 +32,10 @@ def add_model_arguments(p) -> None:
     g.add_argument("--inhibition-radius", type=float, default=nd.inhibition_radius,
                    help="contour locations within this many pixels of a fixation count as "
                         f"visited (default {nd.inhibition_radius:g}; 0 = exact location only)")
+    g.add_argument("--min-spatial-distance", type=float, default=nd.min_spatial_distance,
+                   help="step (ii): spatial distances below this many pixels count as this "
+                        f"(default {nd.min_spatial_distance:g}; 0 = a coincident pair has an "
+                        "infinite ratio)")
     g.add_argument("--bayes", action="store_true",
                    help="Bayes-update rule instead of the nearest-neighbour label histogram")
 
@@ -43,6 +47,7 @@ def model_params(args):
     fp = FeatureParams(patch_size=args.patch_size, n_scales=args.scales,
                        n_orientations=args.orientations)
     npar = NimParams(pca_dim=args.pca_dim, inhibition_radius=args.inhibition_radius,
+                     min_spatial_distance=args.min_spatial_distance,
                      rule="bayes" if args.bayes else "histogram")
     return fp, npar
 

@@ -61,6 +61,7 @@ class NimParams:
     gist_pca_dim: int = 50
     rule: str = "histogram"     # "histogram" (§2.2) or "bayes" (the Bayes-update variant)
     inhibition_radius: float = 16.0  # contour locations this close to a fixation count as visited
+    min_spatial_distance: float = 0.0  # step (ii): d(xy_p, xy_q) floored at this (pixels)
 
     def __post_init__(self):
         if self.rule not in RULES:
@@ -115,6 +116,7 @@ class NimMemory:
     sigma: float
     rule: str = "histogram"
     inhibition_radius: float = 0.0
+    min_spatial_distance: float = 0.0
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -174,6 +176,8 @@ class NimMemory:
             df = np.linalg.norm(self.vectors[ia][:, None, :] - self.vectors[ib][None, :, :],
                                 axis=2)
             dxy = np.linalg.norm(self.xy[ia][:, None, :] - self.xy[ib][None, :, :], axis=2)
+            if self.min_spatial_distance > 0:
+                dxy = np.maximum(dxy, self.min_spatial_distance)
             with np.errstate(divide="ignore", invalid="ignore"):
                 ratio = df / dxy
             # zero spatial distance: infinite ratio; among those, larger d(p, q) first
@@ -294,7 +298,8 @@ def store(study: Sequence[ImageFeatures], labels: Sequence[int], s: int,
                      pca_components=comps, gists=(gist_raw - gmean) @ gcomps.T,
                      gist_labels=lab.copy(), gist_mean=gmean, gist_components=gcomps,
                      contours=tuple(contours), n_classes=n_classes, sigma=sigma,
-                     rule=params.rule, inhibition_radius=float(params.inhibition_radius))
+                     rule=params.rule, inhibition_radius=float(params.inhibition_radius),
+                     min_spatial_distance=float(params.min_spatial_distance))
 
 
 class NimSession:
