@@ -329,7 +329,9 @@ class NimSession:
         self.blocked = np.zeros(len(test), bool)    # visited or inside the inhibition radius
         self._bu_pos = 0
         self.fixations: list[int] = []
-        self.pairs: list[tuple[int, int] | None] = []   # stored (p, q) behind each TD fixation
+        # stored-vector indices (of the lower, the higher class of P, Q) behind each TD fixation;
+        # None where the random fallback chose
+        self.pairs: list[tuple[int, int] | None] = []
         self._bu_order = (np.asarray(bu_order) if bu_order is not None
                           else rng.permutation(len(test)))
         self._cursor: dict = {}
