@@ -146,3 +146,21 @@ def test_grasp_boxes_simulate_and_mvbb_html(tmp_path):
     html = tmp_path / "b.html"
     assert main(["mvbb", str(f), "--html", str(html)]) == 0
     assert html.stat().st_size > 10000 and "meshcat" in html.read_text()[:5000].lower()
+
+
+def test_mvbb_planner_from_primitives():
+    from pydrake.common.value import AbstractValue
+
+    from oac_drake.perception.types import Primitives3D
+    from oac_drake.systems.mvbb_planner import MvbbPlanner
+
+    X = two_boxes_points(400) + [0.0, 0.0, 0.05]
+    n = len(X)
+    P = Primitives3D(X=X, direction=np.tile([1.0, 0, 0], (n, 1)), phase=np.zeros(n),
+                     color=np.zeros((n, 3, 3)), confidence=np.ones(n), length=np.full(n, 0.005))
+    planner = MvbbPlanner(source="primitives")
+    ctx = planner.CreateDefaultContext()
+    planner.GetInputPort("primitives_3d_W").FixValue(ctx, AbstractValue.Make(P))
+    assert planner.GetOutputPort("box_tree_W").Eval(ctx).num_leaves == 2
+    with pytest.raises(ValueError):
+        MvbbPlanner(source="stereo")
