@@ -40,6 +40,8 @@ def register(subparsers) -> None:
     g.add_argument("--max-sim", type=int, default=None,
                    help="simulate only the N best valid hypotheses (default: every valid one)")
     g.add_argument("--top", type=int, default=10, help="hypotheses to print")
+    g.add_argument("--html", metavar="OUT", help="write a Meshcat HTML page of the points, the "
+                   "boxes and the three best grasps")
     g.set_defaults(func=_grasp_boxes)
 
 
@@ -116,6 +118,10 @@ def write_html(path, points, tree, hyps=None) -> Path:
     draw_box_tree(meshcat, tree)
     if hyps is not None:
         draw_grasps(meshcat, hyps)
+    c = np.asarray(points).mean(axis=0)
+    r = max(float(np.ptp(points, axis=0).max()), 1e-3)
+    meshcat.SetProperty("/Grid", "visible", False)
+    meshcat.SetCameraPose(c + r * np.array([2.2, -2.2, 1.6]), c)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(meshcat.StaticHtml())
@@ -191,4 +197,6 @@ def _grasp_boxes(args) -> int:
             print(f"physics: {sum(r.success for r in results)}/{len(results)} succeeded")
     if args.json:
         _write_json(args.json, data)
+    if args.html:
+        write_html(args.html, points, tree, hyps)
     return 0
