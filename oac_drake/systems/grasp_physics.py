@@ -40,8 +40,13 @@ class GraspTrialResult:
     reason: str
 
     def as_dict(self) -> dict:
-        return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
-                for k, v in self.__dict__.items()}
+        """JSON-ready (NaN -> None)."""
+        out = {}
+        for k, v in self.__dict__.items():
+            if isinstance(v, (float, np.floating)):
+                v = float(v) if np.isfinite(v) else None
+            out[k] = v
+        return out
 
 
 @dataclass(frozen=True)
