@@ -18,7 +18,7 @@ grasp, O ≡ G: once held, the object moves with the hand, so X_WO(t) = X_WG(t))
    ``keep_confidence``.
 4. **New primitives.** The 3D primitives reconstructed at frame t near the hand
    (``crop_radius``), minus those inside the gripper's bounding boxes (gripper elimination,
-   Fig. 7), are expressed in O. One that coincides with an accumulated primitive (position within
+   Fig. 7) and those behind the flange (the arm), are expressed in O. One that coincides with an accumulated primitive (position within
    ``merge_distance``, direction within ``merge_angle``) refines it (running mean of the
    positions seen, which averages stereo noise over views); the others enter with n = m = 0 and
    confidence α.
@@ -38,6 +38,7 @@ from scipy.spatial import cKDTree
 
 from oac_drake.accumulation.confidence import (PAPER_ALPHA, PAPER_BETA, PAPER_GAMMA,
                                                bayes_confidence, check_rates)
+from oac_drake import gripper as pg70
 from oac_drake.accumulation.gripper_elimination import gripper_mask_W
 from oac_drake.errors import InputError
 from oac_drake.perception.types import (CameraCalibration, Primitives2D, Primitives3D,
@@ -61,6 +62,7 @@ class AccumulationParams:
     merge_angle: float = np.deg2rad(25.0)
     crop_radius: float = 0.20            # only primitives within this of the gripper centre enter
     gripper_margin: float = 0.006
+    eliminate_behind_flange: bool = True  # the arm behind the flange moves with the hand too
     image_margin_px: float = 4.0
     require_both_cameras: bool = True
 
@@ -273,7 +275,13 @@ def accumulate_frame(state: AccumulationState, X_WO: np.ndarray, primitives_3d_W
     # ---- 4: new primitives: crop near the hand, gripper elimination, into O ----------
     P = primitives_3d_W
     near = np.linalg.norm(P.X - X_WG[:3, 3], axis=1) <= params.crop_radius
-    in_grip = near & gripper_mask_W(P.X, X_WG, opening, params.gripper_margin, jaw_offset)
+    grip = gripper_mask_W(P.X, X_WG, opening, params.gripper_margin, jaw_offset)
+    if params.eliminate_behind_flange:
+        # Fig. 7 removes the gripper's boxes; the wrist and forearm behind the flange follow the
+        # same motion, so everything on the arm side of the flange plane is removed as well
+        z_G = (P.X - X_WG[:3, 3]) @ X_WG[:3, 2]
+        grip |= z_G < -pg70.FLANGE_TO_GRASP + params.gripper_margin
+    in_grip = near & grip
     keep = near & ~in_grip
     Xo = (P.X[keep] - t) @ R
     do = P.direction[keep] @ R

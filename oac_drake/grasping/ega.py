@@ -573,16 +573,20 @@ def plane_support(egas: Egas, P: Primitives3D, radius: float = 0.05, tol: float 
 
 
 def rank_egas(egas: Egas, type_priority: Sequence[int] = (4, 1, 2, 3),
-              support: np.ndarray | None = None, view_point_W=None) -> np.ndarray:
-    """Order in which to try EGAs: by type priority, then plane support (if given, see
-    :func:`plane_support`), then co-planarity score, then (if given) distance from the view point
-    (closer first). Returns an index permutation."""
+              support: np.ndarray | None = None, view_point_W=None,
+              top_down_cos: float | None = 0.8) -> np.ndarray:
+    """Order in which to try EGAs: by type priority, then top-down approaches first (approach
+    within acos(``top_down_cos``) of straight down; None: no preference), then plane support (if
+    given, see :func:`plane_support`), then co-planarity score, then (if given) distance from
+    the view point (closer first). Returns an index permutation."""
     pri = {t: i for i, t in enumerate(type_priority)}
     p = np.array([pri.get(int(t), len(pri)) for t in egas.ega_type])
     d = (np.zeros(len(egas)) if view_point_W is None
          else np.linalg.norm(egas.position - np.asarray(view_point_W, float), axis=1))
     sup = np.zeros(len(egas)) if support is None else -np.asarray(support, float)
-    return np.lexsort((d, -egas.score, sup, p))
+    td = (np.zeros(len(egas)) if top_down_cos is None
+          else (egas.approach[:, 2] > -top_down_cos).astype(float))
+    return np.lexsort((d, -egas.score, sup, td, p))
 
 
 # --------------------------------------------------------------------------------------------

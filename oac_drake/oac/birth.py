@@ -47,10 +47,14 @@ class BirthConfig:
     hold_squeeze: float | None = 0.012    # hold at measured width - this (None: keep closing)
     frames: int = 36                      # accumulation frames (incl. the first)
     step_deg: float = 5.0
+    # frame motion: shorter moves leave the object swinging in the hand at the image; longer
+    # ones let the simulated grip creep (regularised friction, ~1 mm/s)
     frame_move_seconds: float | None = None   # None: the station picks the duration
+    frame_settle_seconds: float = 0.25
     yaw_fraction: float = 0.67            # part of the frames turning about the vertical axis
     present_position: tuple = (0.0, 0.02, 0.26)
     scene_change_fraction: float = 0.002  # of pixels changed by > 25 grey levels → re-observe
+    min_model_primitives: int = 5         # fewer confirmed features: nothing was born
     model_min_observations: int = 2       # not in the paper: also re-reconstructed by stereo
     proposal: E.ProposalParams = E.ProposalParams()
     rules: E.SuccessRules = E.SuccessRules()
@@ -191,9 +195,10 @@ def execute_ega(st, egas: E.Egas, i: int, cfg: BirthConfig, index: int, obs_inde
         if success:
             st.lift(cfg.lift_height)
             w = st.gripper_width()
-            # the paper's rule again after the lift (the object may pivot in a pinch: the width
-            # may change, but fully closed / fully open means it is gone)
-            if not E.still_holding(t, width, w, cfg.rules, slip_tolerance=np.inf):
+            # the paper's rule again after the lift; when holding at "width - squeeze" a lost
+            # object shows as the jaws moving on by the squeeze, not as fully closed
+            tol = np.inf if cfg.hold_squeeze is None else 0.5 * cfg.hold_squeeze
+            if not E.still_holding(t, width, w, cfg.rules, slip_tolerance=tol):
                 success, reason = False, f"lost during the lift (width {w * 1000:.1f} mm)"
     except IkError as e:
         success, reason, width = False, f"motion failed: {e}", st.gripper_width()
@@ -273,7 +278,7 @@ def accumulate_object(st, attempt: AttemptRecord, X_WG_grasp: np.ndarray, cfg: B
         T[:3, 3] = cfg.present_position
         ts = time.perf_counter()
         try:
-            st.move_to(T, duration=cfg.frame_move_seconds)
+            st.move_to(T, duration=cfg.frame_move_seconds, settle=cfg.frame_settle_seconds)
         except IkError as e:
             stop = f"rotation stopped at frame {k}: pose unreachable ({str(e)[:80]})"
             break
@@ -295,6 +300,7 @@ def accumulate_object(st, attempt: AttemptRecord, X_WG_grasp: np.ndarray, cfg: B
         X_GW = np.linalg.inv(X_WG)
         truth = {n: X_GW @ st.X_WO(n) for n in st.object_names}
         result.frames.append(dict(frame=k, X_WG=X_WG, width=w, num_3d=len(P), X_GO_true=truth,
+                                  jaw_offset=jaw_offset(st),
                                   num_accumulated=rep.num_accumulated, num_model=rep.num_model,
                                   eliminated_gripper=rep.eliminated_gripper))
         if k in keep_at:
@@ -351,7 +357,8 @@ def run_birth_episode(st, cfg: BirthConfig = BirthConfig(), progress=None,
                     return res
                 born = accumulate_object(st, att, obs.reduced.X_WG[int(i)], cfg, res, progress)
                 res.object_born = born
-                res.born = born.frames_used >= max(2, cfg.accumulation.n_fix + 1) and len(born.model) > 0
+                res.born = (born.frames_used >= max(2, cfg.accumulation.n_fix + 1)
+                            and len(born.model) >= cfg.min_model_primitives)
                 res.outcome = ("object born: " if res.born else "grasped but no object: ") + born.stop_reason
                 res.oac_records.append(OacRecord(
                     "accumulation", "grasp reflex succeeded",
