@@ -30,6 +30,9 @@ def register(subparsers) -> None:
     g.add_argument("file", nargs="?", help="points/mesh file (optional with --object)")
     g.add_argument("--object", metavar="NAME", help="a built-in object (oac_drake.objects); its "
                    "surface is sampled if FILE is not given, and it is the body simulated")
+    g.add_argument("--surface", choices=("visual", "collision"), default="visual",
+                   help="with --object and no FILE: sample the visual surface (what a camera "
+                        "sees) or the collision surface Drake simulates")
     _common(g)
     g.add_argument("--table-z", type=float, default=None,
                    help="height of the supporting table in the file's frame (default: none; "
@@ -157,7 +160,8 @@ def _grasp_boxes(args) -> int:
     elif spec is not None:
         from oac_drake.grasping.shapes import object_surface_points
 
-        points = object_surface_points(args.object, 2000, seed=args.seed)
+        points = object_surface_points(args.object, 2000, seed=args.seed,
+                                       physical=args.surface == "collision")
     else:
         raise InputError("grasp-boxes: give a FILE or --object NAME")
     if table_z is None and (spec is not None):
