@@ -25,7 +25,7 @@ def find_chromium() -> str | None:
 
 
 def screenshot(url_or_path: str | Path, out_png: str | Path, *, width: int = 1024,
-               height: int = 768, virtual_time_ms: int = 8000, timeout_s: float = 300.0, retries: int = 1) -> Path:
+               height: int = 768, virtual_time_ms: int = 5000, timeout_s: float = 90.0, retries: int = 2) -> Path:
     """Render a page headless and write a PNG screenshot; raises OacError if chromium is missing
     or fails."""
     exe = find_chromium()

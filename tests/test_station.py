@@ -221,7 +221,7 @@ def test_station_command_writes_outputs(tmp_path):
 
     if find_chromium() is None:
         pytest.fail("chromium is not installed (.ci/run installs it)")
-    png = screenshot(out / "meshcat.html", tmp_path / "shot.png")
+    png = screenshot(out / "meshcat.html", tmp_path / "shot.png", width=800, height=600)
     import cv2
 
     img = cv2.imread(str(png))
