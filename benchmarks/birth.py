@@ -65,6 +65,8 @@ def main(argv: list[str]) -> int:
                              "paper_rule_within_5mm_fraction"),
                          paper_rule_coverage=ev.get("paper_rule_coverage"),
                          rate_counts=counts, wall_seconds=round(wall, 1),
+                         attempt_reasons=[f"EGA{a['ega_type']}: {a['reason'][:70]}"
+                                          for a in s["attempts"]],
                          timings=s["timings"]))
 
     def fmt(v, p=2):

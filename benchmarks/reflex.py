@@ -10,6 +10,9 @@ and yaw: the paper's "simple plane" had one object on a plane), ``clutter`` =
 ``scenarios/complex_clutter.yaml`` with every object's position jittered and yaw randomised, or
 any scenario file (jittered the same way).
 
+Success is judged by the robot from the jaw width (the paper's rule); the column "truly lifted"
+checks it against ground truth (the object in the hand rose >= 5 cm).
+
     oac-drake bench reflex [--quick] [--episodes N] [--scenes simple,clutter] [--json OUT]
 """
 
@@ -57,14 +60,16 @@ def run_episode(text: str, max_attempts: int):
     from oac_drake.station import Station
 
     st = Station(scenario_from_string(text, "<reflex benchmark>"), cameras=True)
+    z0 = {n: st.X_WO(n)[2, 3] for n in st.object_names}
     res = run_birth_episode(st, BirthConfig(max_attempts=max_attempts), accumulate=False)
     held = [a for a in res.attempts if a.success]
-    obj = None
-    if held:
+    obj, lifted = None, False
+    if held:   # ground truth (evaluation only): which object is in the hand, lifted >= 5 cm
         X = st.X_WG()[:3, 3]
         d = {n: np.linalg.norm(st.X_WO(n)[:3, 3] - X) for n in st.object_names}
         obj = min(d, key=d.get) if min(d.values()) < 0.15 else None
-    return res, obj
+        lifted = obj is not None and st.X_WO(obj)[2, 3] - z0[obj] > 0.05
+    return res, obj, lifted
 
 
 def main(argv: list[str]) -> int:
@@ -90,9 +95,10 @@ def main(argv: list[str]) -> int:
         for k in tqdm(range(n), desc=f"reflex {scene}"):
             text = scene_text(scene, k, rng, objects)
             t0 = time.perf_counter()
-            res, obj = run_episode(text, args.max_attempts)
+            res, obj, lifted = run_episode(text, args.max_attempts)
             eps.append(dict(
                 episode=k, success=any(a.success for a in res.attempts), grasped=obj,
+                truly_lifted=bool(lifted),
                 attempts=len(res.attempts), successes=sum(a.success for a in res.attempts),
                 ega_types=[a.ega_type for a in res.attempts],
                 reasons=[a.reason[:80] for a in res.attempts], outcome=res.outcome,
@@ -104,17 +110,18 @@ def main(argv: list[str]) -> int:
         n_att = sum(e["attempts"] for e in eps)
         results[scene] = dict(
             episodes=len(eps), success_rate=float(np.mean([e["success"] for e in eps])),
+            truly_lifted_rate=float(np.mean([e["truly_lifted"] for e in eps])),
             per_attempt_success=(sum(e["successes"] for e in eps) / n_att) if n_att else None,
             mean_attempts=float(np.mean([e["attempts"] for e in eps])),
             mean_seconds=float(np.mean([e["seconds"] for e in eps])),
             paper=PAPER.get(scene), goal=GOAL.get(scene), runs=eps)
     print(f"{'scene':10s} {'episodes':>8s} {'success':>8s} {'paper':>6s} {'goal':>6s} "
-          f"{'per-attempt':>11s} {'s/episode':>9s}")
+          f"{'per-attempt':>11s} {'truly lifted':>12s} {'s/episode':>9s}")
     for s, r in results.items():
         pa = "-" if r["per_attempt_success"] is None else f"{r['per_attempt_success']:.2f}"
         print(f"{s:10s} {r['episodes']:8d} {r['success_rate']:8.2f} "
               f"{(r['paper'] or float('nan')):6.2f} {(r['goal'] or float('nan')):6.2f} "
-              f"{pa:>11s} {r['mean_seconds']:9.1f}")
+              f"{pa:>11s} {r['truly_lifted_rate']:12.2f} {r['mean_seconds']:9.1f}")
     if "simple" in results:
         per = {}
         for e in results["simple"]["runs"]:

@@ -185,20 +185,24 @@ def execute_ega(st, egas: E.Egas, i: int, cfg: BirthConfig, index: int, obs_inde
                                 cfg.rules)
         out = E.judge_grasp(t, trace, cfg.rules)
         success, reason, width = out.success, out.reason, out.final_width
+        target = None
         if success and cfg.hold_squeeze is not None:
             # hold: command a width just below the measured one instead of "closed": each jaw's
             # PD then also centres the object (independent jaws would otherwise let the jaw pair
             # and the object drift along the closing axis), still squeezing ~kp·squeeze/2
-            st.set_gripper(max(0.0, width - cfg.hold_squeeze) if t != 2
-                           else min(pg70.MAX_OPENING, width + cfg.hold_squeeze))
+            target = (max(0.0, width - cfg.hold_squeeze) if t != 2
+                      else min(pg70.MAX_OPENING, width + cfg.hold_squeeze))
+            st.set_gripper(target)
             st.advance(0.2)
         if success:
             st.lift(cfg.lift_height)
             w = st.gripper_width()
-            # the paper's rule again after the lift; when holding at "width - squeeze" a lost
-            # object shows as the jaws moving on by the squeeze, not as fully closed
-            tol = np.inf if cfg.hold_squeeze is None else 0.5 * cfg.hold_squeeze
-            if not E.still_holding(t, width, w, cfg.rules, slip_tolerance=tol):
+            # the paper's rule again after the lift: nothing between the jaws means they reached
+            # their command (fully closed / fully open, or the hold target)
+            gone = not E.still_holding(t, width, w, cfg.rules, slip_tolerance=np.inf)
+            if target is not None:
+                gone |= abs(w - target) < cfg.rules.settle_tolerance + 0.0005
+            if gone:
                 success, reason = False, f"lost during the lift (width {w * 1000:.1f} mm)"
     except IkError as e:
         success, reason, width = False, f"motion failed: {e}", st.gripper_width()
