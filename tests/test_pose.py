@@ -5,7 +5,6 @@ import pytest
 
 from oac_drake.errors import InputError
 from oac_drake.geometry import quaternion as qt
-from oac_drake.geometry import se3
 from oac_drake.pose.density import SE3Density, product_pair_mean, sample_product
 from oac_drake.pose.model import Feature, HierarchicalModel, Potential
 from oac_drake.pose.synthetic import make_experiment, pose_errors

@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.systems.framework import DiagramBuilder  # noqa: F401
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource
 
 from oac_drake.errors import InputError
 from oac_drake.geometry import quaternion as qt
@@ -80,6 +82,15 @@ def test_pose_estimator_recovers_moved_object():
     assert err_t < 0.005 and err_r < 3.0
     spread = sys_.GetOutputPort("spread").Eval(ctx)
     assert spread.shape == (3,) and 0 < spread[2] < 1.0
+    # in a diagram, fed by a source of primitives
+    builder = DiagramBuilder()
+    src = builder.AddSystem(ConstantValueSource(AbstractValue.Make(scene)))
+    est = builder.AddSystem(PoseEstimator(model, X_WO_reference=X_ref))
+    builder.Connect(src.get_output_port(), est.GetInputPort("primitives_3d_W"))
+    builder.ExportOutput(est.GetOutputPort("X_WO"), "X_WO")
+    diagram = builder.Build()
+    X2 = diagram.GetOutputPort("X_WO").Eval(diagram.CreateDefaultContext())
+    assert np.allclose(X2.GetAsMatrix4(), X_WO.GetAsMatrix4())
 
 
 def test_pose_estimator_empty_input_and_bad_model():

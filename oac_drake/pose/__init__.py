@@ -6,5 +6,7 @@ Main entry points: :class:`~oac_drake.pose.model.HierarchicalModel` (``fit`` / `
 :mod:`oac_drake.pose.baseline`. See ``docs/pose.md``.
 """
 
-from oac_drake.pose.density import SE3Density, sample_product  # noqa: F401
-from oac_drake.pose.model import HierarchicalModel, PoseEstimate  # noqa: F401
+from oac_drake.pose.density import SE3Density, sample_product
+from oac_drake.pose.model import HierarchicalModel, PoseEstimate
+
+__all__ = ["HierarchicalModel", "PoseEstimate", "SE3Density", "sample_product"]
