@@ -42,7 +42,9 @@ def test_rbm_prediction_of_a_primitive_under_known_rotation():
     T = np.eye(4)
     T[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
     T[:3, 3] = [0, 0, 0.2]
-    Q = P.transformed(T, "W")
+    from oac_drake.perception.relations import rbm_predict
+
+    Q = rbm_predict(P, T, "W")        # the prediction the accumulator uses
     np.testing.assert_allclose(Q.X, [[0, 0.1, 0.2]], atol=1e-12)
     np.testing.assert_allclose(Q.direction, [[-1, 0, 0]], atol=1e-12)
     assert Q.phase[0] == 0.3 and np.all(Q.color == P.color)   # phase and colour constant

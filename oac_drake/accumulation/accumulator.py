@@ -41,6 +41,7 @@ from oac_drake.accumulation.confidence import (PAPER_ALPHA, PAPER_BETA, PAPER_GA
 from oac_drake import gripper as pg70
 from oac_drake.accumulation.gripper_elimination import gripper_mask_W
 from oac_drake.errors import InputError
+from oac_drake.perception.relations import project_primitives, rbm_predict
 from oac_drake.perception.types import (CameraCalibration, Primitives2D, Primitives3D,
                                         StereoCalibration)
 
@@ -151,14 +152,17 @@ class FrameReport:
     predicted_mu_left: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
 
 
-def project_directions(cam: CameraCalibration, X_W: np.ndarray, d_W: np.ndarray,
-                       step: float = 0.005):
-    """Project 3D points with tangents: pixels (N, 2), tangent angle θ in [0, π) (N,), depth (N,)."""
-    uv, z = cam.project(X_W)
-    uv2, z2 = cam.project(X_W + step * d_W)
-    duv = uv2 - uv
-    theta = np.mod(np.arctan2(duv[:, 1], duv[:, 0]), np.pi)
-    ok = (z > 1e-6) & (z2 > 1e-6) & np.all(np.isfinite(uv), axis=1)
+def project_directions(cam: CameraCalibration, X_W: np.ndarray, d_W: np.ndarray):
+    """Project 3D points with tangents (via :func:`oac_drake.perception.relations.project_primitives`):
+    pixels (N, 2) (-1e9 where not projectable), tangent angle θ in [0, π) (N,), depth (N,)."""
+    n = len(X_W)
+    P = Primitives3D(X_W, d_W, np.zeros(n), np.zeros((n, 3, 3)), np.ones(n), np.ones(n), "W")
+    return _project(P, cam)
+
+
+def _project(P: Primitives3D, cam: CameraCalibration):
+    uv, theta, z = project_primitives(P, cam)
+    ok = (z > 1e-6) & np.all(np.isfinite(uv), axis=1)
     return np.where(ok[:, None], uv, -1e9), theta, np.where(ok, z, -1.0)
 
 
@@ -234,12 +238,12 @@ def accumulate_frame(state: AccumulationState, X_WO: np.ndarray, primitives_3d_W
     s = state
     # ---- 1-2: predict, project, verify -------------------------------------------------
     if len(s):
-        XW = s.X @ R.T + t
-        dW = s.direction @ R.T
+        # Π^t = RBM(Π): the accumulated primitives (in O) moved by the hand's pose X_WO(t)
+        pred = rbm_predict(s.primitives(), X_WO, "W")
         mus, vis = [], []
         uvL = None
         for cam, obs in ((stereo.left, primitives_2d_left), (stereo.right, primitives_2d_right)):
-            uv, th, z = project_directions(cam, XW, dW)
+            uv, th, z = _project(pred, cam)
             v = _visible(uv, z, cam, params.image_margin_px)
             mu = np.zeros(len(s), bool)
             if v.any():
