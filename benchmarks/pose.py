@@ -43,7 +43,7 @@ def _levels(text: str) -> list[int]:
     return sorted(set(out))
 
 
-def run(experiments, levels, seeds, n_particles, progress=True):
+def run(experiments, levels, seeds, n_particles, progress=True, n_restarts=1):
     from tqdm import tqdm
 
     from oac_drake.pose.baseline import fpfh_ransac_icp
@@ -68,7 +68,8 @@ def run(experiments, levels, seeds, n_particles, progress=True):
                     te, re = pose_errors(r.transform, exp)
                     base.append(dict(experiment=name, seed=seed, scene=scene, t_err=te, r_err=re,
                                      seconds=r.seconds))
-            full = HierarchicalModel(levels=max(levels), seed=seed, n_particles=n_particles)
+            full = HierarchicalModel(levels=max(levels), seed=seed, n_particles=n_particles,
+                                     n_restarts=n_restarts)
             full.fit(*exp.reference.as_tuple())
             for L in levels:
                 m = full.truncated(L)
@@ -164,7 +165,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--levels", default="0-20", help="levels to test, e.g. 0-20 or 0,1,2,4,8")
     ap.add_argument("--seeds", type=int, default=5, help="number of random seeds (runs)")
     ap.add_argument("--experiments", default="blobs,square,triangle")
-    ap.add_argument("--particles", type=int, default=150)
+    ap.add_argument("--particles", type=int, default=300)
+    ap.add_argument("--restarts", type=int, default=1, help="BP runs averaged per estimate")
     ap.add_argument("--quick", action="store_true", help="levels 0,1,2,3,4,6 and 2 seeds")
     ap.add_argument("--json", default=None, help="write the results here")
     ap.add_argument("--plot", default=None, help="write the Fig. 6-like PNG here")
@@ -183,7 +185,7 @@ def main(argv: list[str]) -> int:
     if args.quick:
         levels, seeds = [0, 1, 2, 3, 4, 6], [0, 1]
     experiments = [e.strip() for e in args.experiments.split(",") if e.strip()]
-    rows, base = run(experiments, levels, seeds, args.particles)
+    rows, base = run(experiments, levels, seeds, args.particles, n_restarts=args.restarts)
     summary = summarise(rows, base, experiments, levels)
     for name in experiments:
         s = summary[name]

@@ -10,6 +10,7 @@ from oac_drake.pose.model import Feature, HierarchicalModel, Potential
 from oac_drake.pose.synthetic import make_experiment, pose_errors
 
 STIFF = 1e6  # κ of (almost) fixed orientations: the position part is then purely Gaussian
+FAST = 150  # particles per message in the tests (the default, 300, is twice as accurate, 4x slower)
 
 
 def _gauss_density(rng, mean, sd, n, sigma):
@@ -78,7 +79,8 @@ def test_bp_message_on_two_node_model_matches_analytic_gaussian():
 
 def test_one_level_model_recovers_known_rigid_motion():
     exp = make_experiment("blobs", seed=3)
-    m = HierarchicalModel(levels=1, seed=0, refine_iterations=0).fit(*exp.reference.as_tuple())
+    m = HierarchicalModel(n_particles=FAST, levels=1, seed=0, refine_iterations=0)
+    m.fit(*exp.reference.as_tuple())
     assert len(m.top_features) == 3
     est = m.estimate_pose(*exp.clean.as_tuple())
     te, re = pose_errors(est.transform, exp)
@@ -94,21 +96,21 @@ def test_one_level_model_recovers_known_rigid_motion():
 
 def test_seeded_runs_are_reproducible():
     exp = make_experiment("blobs", seed=1)
-    a = HierarchicalModel(levels=2, seed=5).fit(*exp.reference.as_tuple())
-    b = HierarchicalModel(levels=2, seed=5).fit(*exp.reference.as_tuple())
+    a = HierarchicalModel(n_particles=FAST, levels=2, seed=5).fit(*exp.reference.as_tuple())
+    b = HierarchicalModel(n_particles=FAST, levels=2, seed=5).fit(*exp.reference.as_tuple())
     ea, eb = a.estimate_pose(*exp.noisy.as_tuple()), b.estimate_pose(*exp.noisy.as_tuple())
     assert np.array_equal(ea.transform, eb.transform)
     assert np.array_equal(ea.coarse_transform, eb.coarse_transform)
     assert np.array_equal(a.estimate_pose(*exp.noisy.as_tuple()).transform, ea.transform)
-    c = HierarchicalModel(levels=2, seed=6).fit(*exp.reference.as_tuple())
+    c = HierarchicalModel(n_particles=FAST, levels=2, seed=6).fit(*exp.reference.as_tuple())
     assert not np.array_equal(c.estimate_pose(*exp.noisy.as_tuple()).coarse_transform,
                               ea.coarse_transform)
 
 
 def test_truncated_model_equals_model_fit_with_fewer_levels():
     exp = make_experiment("blobs", seed=2)
-    full = HierarchicalModel(levels=3, seed=1).fit(*exp.reference.as_tuple())
-    small = HierarchicalModel(levels=1, seed=1).fit(*exp.reference.as_tuple())
+    full = HierarchicalModel(n_particles=FAST, levels=3, seed=1).fit(*exp.reference.as_tuple())
+    small = HierarchicalModel(n_particles=FAST, levels=1, seed=1).fit(*exp.reference.as_tuple())
     t = full.truncated(1)
     assert [f.children for f in t.features] == [f.children for f in small.features]
     assert np.array_equal(t.estimate_pose(*exp.clean.as_tuple()).transform,
@@ -118,7 +120,7 @@ def test_truncated_model_equals_model_fit_with_fewer_levels():
 @pytest.mark.parametrize("name", ["square", "triangle"])
 def test_noisy_scene_pose_within_goal(name):
     exp = make_experiment(name, seed=0)
-    m = HierarchicalModel(levels=2, seed=0).fit(*exp.reference.as_tuple())
+    m = HierarchicalModel(n_particles=FAST, levels=2, seed=0).fit(*exp.reference.as_tuple())
     est = m.estimate_pose(*exp.noisy.as_tuple())
     te, re = pose_errors(est.transform, exp)
     assert te <= 0.05 and re <= 5.0
@@ -127,7 +129,7 @@ def test_noisy_scene_pose_within_goal(name):
 
 def test_meta_features_sit_between_children():
     exp = make_experiment("square", seed=0)
-    m = HierarchicalModel(levels=1, seed=0).fit(*exp.reference.as_tuple())
+    m = HierarchicalModel(n_particles=FAST, levels=1, seed=0).fit(*exp.reference.as_tuple())
     for f in m.features:
         if f.level == 1:
             a, b = (m.features[c] for c in f.children)
@@ -143,7 +145,7 @@ def test_appearance_codebook_replaces_labels():
     centers = np.array([[0.9, 0.1, 0.1], [0.1, 0.9, 0.1], [0.1, 0.1, 0.9]])
     app_ref = centers[exp.reference.classes] + rng.normal(0, 0.03, (len(exp.reference), 3))
     app_scene = centers[exp.clean.classes] + rng.normal(0, 0.03, (len(exp.clean), 3))
-    m = HierarchicalModel(levels=1, seed=0)
+    m = HierarchicalModel(n_particles=FAST, levels=1, seed=0)
     m.fit(exp.reference.positions, exp.reference.quaternions, appearance=app_ref, n_classes=3)
     assert m.codebook is not None and m.codebook.n_classes == 3
     est = m.estimate_pose(exp.clean.positions, exp.clean.quaternions, appearance=app_scene)
@@ -154,7 +156,7 @@ def test_appearance_codebook_replaces_labels():
 def test_bad_input_is_reported_clearly():
     exp = make_experiment("blobs", seed=0)
     p, q, c = exp.reference.as_tuple()
-    m = HierarchicalModel(levels=1)
+    m = HierarchicalModel(n_particles=FAST, levels=1)
     with pytest.raises(InputError, match="unit quaternions"):
         m.fit(p, q * 2.0, c)
     with pytest.raises(InputError, match="class 7 has 1 observation"):
@@ -191,7 +193,8 @@ def test_cli_pose_writes_json(tmp_path):
     from oac_drake.cli import main
 
     out = tmp_path / "pose.json"
-    assert main(["pose", "--experiment", "blobs", "--levels", "1", "--json", str(out)]) == 0
+    assert main(["pose", "--experiment", "blobs", "--levels", "1", "--particles", "150",
+                 "--json", str(out)]) == 0
     d = json.loads(out.read_text())
     assert d["translation_error"] < 0.05 and len(d["transform"]) == 4
 

@@ -69,7 +69,8 @@ def test_primitive_poses_are_rigid_under_yaw_and_sign_free():
 def test_pose_estimator_recovers_moved_object():
     rng = np.random.default_rng(1)
     X_ref = RigidTransform([0.5, 0.0, 0.02]).GetAsMatrix4()
-    model = fit_primitive_model(_square_primitives(rng, X_ref), n_classes=4, levels=2, seed=0)
+    model = fit_primitive_model(_square_primitives(rng, X_ref), n_classes=4, levels=2, seed=0,
+                                n_particles=150)
     X_true = RigidTransform(RollPitchYaw(0, 0, 0.9), [0.35, 0.15, 0.02])
     scene = _square_primitives(rng, X_true.GetAsMatrix4(), clutter=60)
     sys_ = PoseEstimator(model, X_WO_reference=RigidTransform(X_ref))
@@ -95,7 +96,8 @@ def test_pose_estimator_recovers_moved_object():
 
 def test_pose_estimator_empty_input_and_bad_model():
     rng = np.random.default_rng(2)
-    model = fit_primitive_model(_square_primitives(rng, np.eye(4)), n_classes=4, levels=1)
+    model = fit_primitive_model(_square_primitives(rng, np.eye(4)), n_classes=4, levels=1,
+                                n_particles=150)
     sys_ = PoseEstimator(model)
     ctx = sys_.CreateDefaultContext()
     sys_.get_input_port().FixValue(ctx, Primitives3D.empty())

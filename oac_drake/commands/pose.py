@@ -12,7 +12,7 @@ def register(subparsers) -> None:
     p.add_argument("--experiment", default="triangle", help="blobs | square | triangle")
     p.add_argument("--levels", type=int, default=2, help="meta-feature levels (0-20)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--particles", type=int, default=150)
+    p.add_argument("--particles", type=int, default=300)
     p.add_argument("--clean", action="store_true", help="use the noise-free scene")
     p.add_argument("--json", default=None, help="write the estimate and errors here")
     p.set_defaults(func=handler)

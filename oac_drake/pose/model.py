@@ -220,6 +220,8 @@ class HierarchicalModel:
             estimate only).
         final_down: end BP with a downward sweep after the last upward one (top beliefs are
             unchanged; lower beliefs then include the top's knowledge).
+        n_restarts: independent BP runs (random streams) whose top-feature aggregate poses are
+            averaged, in the reference and in the scene (Monte-Carlo variance ÷ n_restarts).
         seed: seed of every random draw (construction and instantiation): reproducible.
 
     Observations are positions (N, 3) in metres, unit quaternions (N, 4) in (w, x, y, z) order and
@@ -227,11 +229,12 @@ class HierarchicalModel:
     ``n_classes`` by an :class:`AppearanceCodebook` (§II-C).
     """
 
-    def __init__(self, levels: int = 2, k: int | None = None, n_particles: int = 150,
+    def __init__(self, levels: int = 2, k: int | None = None, n_particles: int = 300,
                  n_relations: int = 400, bandwidth: float = 0.6, min_sigma: float = 0.02,
                  min_rotation_deg: float = 2.0, n_iterations: int = 1,
                  min_observations: int = 3, mode_radius: float | None = 0.5,
-                 refine_iterations: int = 4, final_down: bool = False, seed: int = 0):
+                 refine_iterations: int = 4, final_down: bool = False, n_restarts: int = 1,
+                 seed: int = 0):
         if int(levels) < 0:
             raise InputError(f"HierarchicalModel: levels must be >= 0, got {levels}")
         if k is not None and int(k) < 1:
@@ -252,6 +255,9 @@ class HierarchicalModel:
         self.mode_radius = None if mode_radius is None else float(mode_radius)
         self.refine_iterations = int(refine_iterations)
         self.final_down = bool(final_down)
+        if int(n_restarts) < 1:
+            raise InputError(f"HierarchicalModel: n_restarts must be >= 1, got {n_restarts}")
+        self.n_restarts = int(n_restarts)
         self.seed = int(seed)
         self.features: list[Feature] = []
         self.potentials: dict[tuple[int, int], Potential] = {}
@@ -322,12 +328,17 @@ class HierarchicalModel:
         return m
 
     def instantiate(self, positions, quaternions, classes=None, *, appearance=None,
-                    rng: np.random.Generator | None = None) -> Instantiation:
-        """Beliefs of every feature in a scene: NBP up, down, …, up (Eqs. 1–2)."""
+                    rng: np.random.Generator | None = None, restart: int = 0) -> Instantiation:
+        """Beliefs of every feature in a scene: NBP up, down, …, up (Eqs. 1–2).
+
+        The random stream is ``default_rng([seed, 1])`` for ``restart=0`` (the same in the
+        reference and in every scene: common random numbers) and ``[seed, 1, restart]`` else."""
         self._check_fitted()
         classes = self._classes_for_scene(classes, appearance)
         p, q, c = check_observations(positions, quaternions, classes, "scene")
-        rng = rng or np.random.default_rng([self.seed, 1])
+        if rng is None:
+            rng = np.random.default_rng([self.seed, 1] if restart == 0 else
+                                        [self.seed, 1, int(restart)])
         evidence = {}
         for f in self.features:
             if f.level:
@@ -378,8 +389,10 @@ class HierarchicalModel:
         explaining the most scene observations wins.
         """
         classes = self._classes_for_scene(classes, appearance)
-        inst = self.instantiate(positions, quaternions, classes)
-        est = self.pose_from_instantiation(inst)
+        insts = [self.instantiate(positions, quaternions, classes, restart=r)
+                 for r in range(self.n_restarts)]
+        inst = insts[0]
+        est = self._pose_from_top_poses(self._top_poses(insts))
         if self.refine_iterations <= 0:
             return est
         # hypotheses: the §IV mean transform, then the transform of each of the two main modes
@@ -484,13 +497,26 @@ class HierarchicalModel:
         return T, float(kept_total / max(len(p), 1))
 
     def pose_from_instantiation(self, inst: Instantiation) -> PoseEstimate:
+        """§IV estimate from one instantiation (the aggregate poses of its top features)."""
+        return self._pose_from_top_poses(self._top_poses([inst]))
+
+    def _top_poses(self, insts) -> dict:
+        """Aggregate pose (4×4) of each top feature, averaged over the instantiations given."""
+        out = {}
+        for i in self.top_features:
+            ms = [inst.means[i][0] for inst in insts if inst.means[i] is not None]
+            if ms:
+                p = np.mean([m[0] for m in ms], axis=0)
+                q = qt.average(np.array([m[1] for m in ms]))
+                out[i] = se3.to_matrix(p, q)
+        return out
+
+    def _pose_from_top_poses(self, poses: dict) -> PoseEstimate:
         Ts, tops = [], []
         for i in self.top_features:
-            if inst.means[i] is None or i not in self.reference_poses:
+            if i not in poses or i not in self.reference_poses:
                 continue
-            p2, q2 = inst.means[i][0]
-            T2 = se3.to_matrix(p2, q2)
-            Ts.append(T2 @ se3.invert_matrix(self.reference_poses[i]))
+            Ts.append(poses[i] @ se3.invert_matrix(self.reference_poses[i]))
             tops.append(i)
         if not Ts:
             raise InputError("estimate_pose: no top-level feature received any evidence; the "
@@ -586,11 +612,9 @@ class HierarchicalModel:
 
     def _fit_reference(self, p, q, c) -> None:
         self._ref_obs = (p, q, c)
-        self.reference = self.instantiate(p, q, c)
-        self.reference_poses = {}
-        for i in self.top_features:
-            if self.reference.means[i] is not None:
-                self.reference_poses[i] = se3.to_matrix(*self.reference.means[i][0])
+        insts = [self.instantiate(p, q, c, restart=r) for r in range(self.n_restarts)]
+        self.reference = insts[0]
+        self.reference_poses = self._top_poses(insts)
 
     # -- belief propagation -------------------------------------------------------------------
     def _neighbors(self, i: int) -> list[int]:
