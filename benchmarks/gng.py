@@ -36,7 +36,7 @@ def main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
 
     from oac_drake.commands.gng import plot_report, train_and_report
-    from oac_drake.objects import BUILTIN_OBJECTS
+    from oac_drake.objects import EVERYDAY_OBJECTS
     from oac_drake.views import load_view_set, render_aloi
 
     n_views = 36 if args.quick else 72
@@ -46,7 +46,7 @@ def main(argv: list[str]) -> int:
         vdir = Path(args.views)
     else:
         vdir = Path(tempfile.mkdtemp(prefix="oac_gng_views_"))
-        names = list(BUILTIN_OBJECTS)[:10]
+        names = list(EVERYDAY_OBJECTS)
         t0 = time.perf_counter()
         color = None if args.color is None else tuple(float(v) for v in args.color.split(","))
         render_aloi(names, vdir, n_views=n_views, progress=True, color=color)

@@ -200,7 +200,7 @@ def main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
 
     from oac_drake.grasping.shapes import shape_points
-    from oac_drake.objects import BUILTIN_OBJECTS
+    from oac_drake.objects import EVERYDAY_OBJECTS
 
     shapes = {n: shape_points(n, seed=0) for n in ("mug", "duck", "bunny")}
     repeat = 1 if args.quick else 3
@@ -215,7 +215,7 @@ def main(argv: list[str]) -> int:
     result["table_iii"] = table_iii(shapes)
     if not args.no_physics:
         poses = (0.0,) if args.quick else (0.0, 120.0, 240.0)
-        rows, rate, vrate, base = physics(list(BUILTIN_OBJECTS), poses)
+        rows, rate, vrate, base = physics(list(EVERYDAY_OBJECTS), poses)
         result["physics"] = {"rows": rows, "mvbb_success_rate": rate,
                              "mvbb_visual_success_rate": vrate, "antipodal_success_rate": base}
     if args.figure:

@@ -35,6 +35,7 @@ GRIP_FORCE_N = 40.0           # N, effort limit per jaw (force-limited closing)
 HOUSING_SIZE = np.array([0.060, 0.100, 0.095])   # x, y, z (m)
 FINGER_SIZE = np.array([0.020, 0.012, 0.060])    # x, y (thickness), z (length)
 PAD_DEPTH = 0.030            # m, the finger pad is the last 30 mm of the finger
+PAD_SPHERE_RADIUS = 0.001   # m, contact points at the pad corners (see pg70_sdf_string)
 FLANGE_TO_GRASP = float(HOUSING_SIZE[2] + FINGER_SIZE[2] - PAD_DEPTH / 2)  # B→G along z
 HOUSING_MASS = 1.2
 FINGER_MASS = 0.05
@@ -99,6 +100,23 @@ def pg70_sdf_string() -> str:
     finger_z = hz + fz / 2
     pad_z = hz + fz - PAD_DEPTH / 2
 
+    def pad_points(sign):
+        # Small spheres flush with the pad's inner face at its four corners: point contact between
+        # the pad box and a box object is one point, about which a held object would pivot; the
+        # corner points give the pad a contact area (torsional friction), as a real pad has.
+        r = PAD_SPHERE_RADIUS
+        out = []
+        for k, (sx, sz) in enumerate([(-1, -1), (-1, 1), (1, -1), (1, 1)]):
+            x = sx * (fx / 2 - r)
+            z = pad_z + sz * (PAD_DEPTH / 2 - r)
+            out.append(f"""
+      <collision name="pad_point_{k}">
+        <pose>{x:.4f} {sign * r:.4f} {z:.4f} 0 0 0</pose>
+        <geometry><sphere><radius>{r}</radius></sphere></geometry>
+{proximity_xml(1.0)}
+      </collision>""")
+        return "".join(out)
+
     def finger(name, sign):
         # link frame coincides with B at q = 0; the finger's inner face sits at y = 0 when closed
         cy = sign * fy / 2
@@ -124,7 +142,7 @@ def pg70_sdf_string() -> str:
         <pose>0 {cy:.4f} {pad_z:.4f} 0 0 0</pose>
         <geometry><box><size>{fx} {fy} {PAD_DEPTH}</size></box></geometry>
 {proximity_xml(1.0)}
-      </collision>
+      </collision>{pad_points(sign)}
     </link>
     <joint name="{name}_joint" type="prismatic">
       <parent>pg70_body</parent>

@@ -119,11 +119,20 @@ def _builtin() -> dict[str, ObjectSpec]:
             Part("mesh", (1.0,), mesh=str(O / "cone.obj"), color=brown),
             Part("cylinder", (0.046, 0.012), (0, 0, 0.006), color=white, collision=False),
         ), 0.15, "wooden cone, brown with a white base ring"),
+        # paper E's "simple plane": a flat board whose edges are free to be pinched, held up by
+        # a stem so that a finger fits under it
+        ObjectSpec("plate", (
+            Part("box", (0.16, 0.12, 0.008), (0, 0, 0.074), color=(0.55, 0.80, 0.35)),
+            Part("cylinder", (0.018, 0.066), (0, 0, 0.037), color=(0.35, 0.35, 0.38)),
+            Part("cylinder", (0.05, 0.008), (0, 0, 0.004), color=(0.35, 0.35, 0.38)),
+        ), 0.25, "flat green board (160 x 120 x 8 mm) on a stem: paper E's simple plane"),
     ]
     return {o.name: o for o in objs}
 
 
 BUILTIN_OBJECTS: dict[str, ObjectSpec] = _builtin()
+#: the ten everyday objects (view sets, MVBB tables); ``plate`` is the simple-plane prop
+EVERYDAY_OBJECTS: tuple[str, ...] = tuple(list(BUILTIN_OBJECTS)[:10])
 
 
 def get_object(name: str) -> ObjectSpec:

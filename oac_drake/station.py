@@ -234,10 +234,12 @@ class Station:
         cameras: add the stereo head and the RGBD camera (rendering happens only when an image
             port is evaluated, or at ``render_rate_hz`` if that is > 0).
         render_rate_hz: if > 0, a periodic event evaluates all camera images at this rate.
+        coupled_jaws: couple the two jaws (q_left = q_right, a SAP coupler constraint) as the
+            real PG 70's single drive does; a closing gripper then centres what it grasps.
     """
 
     def __init__(self, scenario: Scenario, meshcat: Meshcat | None = None, cameras: bool = True,
-                 render_rate_hz: float = 0.0):
+                 render_rate_hz: float = 0.0, coupled_jaws: bool = True):
         self.scenario = scenario
         self.meshcat = meshcat
         self._rng = np.random.default_rng(scenario.seed)
@@ -254,6 +256,12 @@ class Station:
         self.objects: dict[str, PlacedObject] = {}
         self._add_objects(parser, plant)
         self._set_gains(plant)
+        if coupled_jaws:
+            # The PG 70's jaws are driven by one motor through a rack and pinion: q_l = q_r.
+            plant.AddCouplerConstraint(
+                plant.GetJointByName("left_jaw_joint", self.gripper_instance),
+                plant.GetJointByName("right_jaw_joint", self.gripper_instance), 1.0, 0.0)
+        self.coupled_jaws = coupled_jaws
         plant.Finalize()
         self._filter_arm_collisions(plant, scene_graph)
         self.q_home = np.deg2rad(np.asarray(scenario.arm_home_deg, float))
@@ -474,6 +482,17 @@ class Station:
 
     def gripper_width(self) -> float:
         return float(self.diagram.GetOutputPort("gripper.width_measured").Eval(self.context)[0])
+
+    def jaw_positions(self) -> np.ndarray:
+        """(q_left, q_right) in metres: each jaw's travel from closed (proprioception)."""
+        return self.plant.GetPositions(self.plant_context, self.gripper_instance).copy()
+
+    def collisions(self, q_arm: np.ndarray, jaw_opening: float | None = None,
+                   margin: float = 0.0) -> list[tuple[str, str]]:
+        """Body pairs of the robot in collision with the table, the floor or itself at arm joints
+        ``q_arm`` (objects are not included), or closer than ``margin``; empty if free."""
+        w = self.gripper_width() if jaw_opening is None else float(jaw_opening)
+        return self._ik.collisions(np.asarray(q_arm, float), w, margin)
 
     def X_WO(self, name: str) -> np.ndarray:
         obj = self._object(name)

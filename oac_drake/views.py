@@ -608,10 +608,10 @@ def render_ar13(objects: list[str] | str | None, out_dir: str | Path, image_size
     Views 1 and 5–13 share the study pose and its crop; views 2–4 are cropped to their own
     silhouette. PNGs go to ``out_dir/<object>/vNN_<condition>.png``.
     """
-    from oac_drake.objects import BUILTIN_OBJECTS
+    from oac_drake.objects import EVERYDAY_OBJECTS
 
     if objects is None:
-        names = list(BUILTIN_OBJECTS)
+        names = list(EVERYDAY_OBJECTS)
         if len(names) < 10:
             raise DataError(f"ar13: need 10 built-in objects, only {len(names)} exist; "
                             f"pass --objects")

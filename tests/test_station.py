@@ -53,7 +53,7 @@ def test_objects_rest_stably_on_the_table():
     from oac_drake.station import Station
 
     y = "objects:\n" + "".join(
-        f"  - {{name: {n}, model: {n}, position: [{-0.5 + 0.11 * i:.2f}, {0.1 if i % 2 else -0.1}, 0.0]}}\n"
+        f"  - {{name: {n}, model: {n}, position: [{-0.5 + 0.095 * i:.3f}, {0.1 if i % 2 else -0.1}, 0.0]}}\n"
         for i, n in enumerate(BUILTIN_OBJECTS))
     st = Station(scenario_from_string(y), cameras=False)
     X0 = {n: st.X_WO(n) for n in st.object_names}

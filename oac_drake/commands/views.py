@@ -58,12 +58,12 @@ def register(subparsers) -> None:
 
 def handler(args) -> int:
     from oac_drake.errors import InputError
-    from oac_drake.objects import BUILTIN_OBJECTS
+    from oac_drake.objects import EVERYDAY_OBJECTS
     from oac_drake.views import contact_sheet, render_aloi, render_ar13
 
     objects = args.objects
     if objects == "all":
-        objects = ",".join(BUILTIN_OBJECTS)
+        objects = ",".join(EVERYDAY_OBJECTS)
     t0 = time.perf_counter()
     if args.protocol == "aloi":
         if not objects:
