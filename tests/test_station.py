@@ -267,3 +267,16 @@ def test_station_leaf_systems_with_fixed_inputs():
     X = look_at([0, 1, 1], [0, 0, 0])
     assert np.allclose(X[:3, 2], np.array([0, -1, -1]) / np.sqrt(2))   # +z looks at the target
     assert X[:3, 1] @ [0, 0, 1] < 0                                      # +y points down
+
+
+def test_run_command_runs_the_birth_pipeline(tmp_path, capsys):
+    """The README's main job: `oac-drake run` on the default scenario, and it says what it ran."""
+    from oac_drake.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "--out", str(out), "--quiet"]) == 0
+    said = capsys.readouterr().out
+    assert "birth-of-the-object" in said and "default.yaml" in said
+    r = json.loads((out / "birth.json").read_text())
+    assert isinstance(r["born"], bool) and r["attempts"] >= 1
+    assert (out / "model.ply").is_file()
