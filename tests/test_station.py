@@ -278,5 +278,5 @@ def test_run_command_runs_the_birth_pipeline(tmp_path, capsys):
     said = capsys.readouterr().out
     assert "birth-of-the-object" in said and "default.yaml" in said
     r = json.loads((out / "birth.json").read_text())
-    assert isinstance(r["born"], bool) and r["attempts"] >= 1
+    assert isinstance(r["born"], bool) and len(r["attempts"]) >= 1
     assert (out / "model.ply").is_file()
