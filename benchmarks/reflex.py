@@ -5,15 +5,17 @@ Each episode builds the station with the objects at random poses (fixed seeds), 
 the EGAs and tries up to six of them (re-observing when a failure changed the scene), judging
 each by the jaw width and by holding the object through the lift. No accumulation.
 
-Scenes: ``simple`` = one object alone on the table (cycling over --objects, at a random position
-and yaw: the paper's "simple plane" had one object on a plane), ``clutter`` =
-``scenarios/complex_clutter.yaml`` with every object's position jittered and yaw randomised, or
-any scenario file (jittered the same way).
+Scenes: ``simple`` = paper E's simple plane, ``scenarios/simple_plane.yaml`` (one board on a
+stem whose edges can be pinched) with the board's position jittered (±4 cm) and its yaw
+randomised per episode; ``single`` (extra, not in the paper) = one everyday object alone on the
+table (cycling over --objects) at a random position and yaw; ``clutter`` =
+``scenarios/complex_clutter.yaml`` with every object's position jittered (±2 cm) and yaw
+randomised; or any scenario file (jittered like the clutter).
 
 Success is judged by the robot from the jaw width (the paper's rule); the column "truly lifted"
 checks it against ground truth (the object in the hand rose >= 5 cm).
 
-    oac-drake bench reflex [--quick] [--episodes N] [--scenes simple,clutter] [--json OUT]
+    oac-drake bench reflex [--quick] [--episodes N] [--scenes simple,clutter,single] [--json OUT]
 """
 
 from __future__ import annotations
@@ -32,22 +34,25 @@ REPO = Path(__file__).resolve().parents[1]
 SIMPLE_OBJECTS = ("block", "box", "bottle", "duck", "cone")
 PAPER = {"simple": 0.90, "clutter": 0.25}
 GOAL = {"simple": 0.90, "clutter": 0.40}
+JITTER = {"simple": 0.04}
 
 
 def scene_text(scene: str, k: int, rng: np.random.Generator, objects) -> str:
     import yaml
 
-    if scene == "simple":
+    if scene == "single":
         name = objects[k % len(objects)]
         x, y = rng.uniform([-0.08, -0.06], [0.08, 0.10])
         return (f"seed: {k}\nobjects:\n  - {{name: {name}, model: {name}, position: "
                 f"[{x:.4f}, {y:.4f}, 0.0], rpy_deg: [0, 0, {rng.uniform(0, 360):.1f}]}}\n")
-    path = REPO / "scenarios" / "complex_clutter.yaml" if scene == "clutter" else Path(scene)
+    files = {"clutter": "complex_clutter.yaml", "simple": "simple_plane.yaml"}
+    path = REPO / "scenarios" / files[scene] if scene in files else Path(scene)
     data = yaml.safe_load(path.read_text())
+    jitter = JITTER.get(scene, 0.02)
     for o in data.get("objects", []):
         if o.get("position") is not None:
             p = np.asarray(o["position"], float)
-            p[:2] += rng.uniform(-0.02, 0.02, 2)
+            p[:2] += rng.uniform(-jitter, jitter, 2)
             o["position"] = [round(float(v), 4) for v in p]
         o["rpy_deg"] = [0, 0, round(float(rng.uniform(0, 360)), 1)]
     data["seed"] = int(k)
@@ -103,8 +108,9 @@ def main(argv: list[str]) -> int:
                 ega_types=[a.ega_type for a in res.attempts],
                 reasons=[a.reason[:80] for a in res.attempts], outcome=res.outcome,
                 observations=len(res.observations),
-                first_object=(text.split("model: ")[1].split(",")[0] if scene == "simple"
+                first_object=(text.split("model: ")[1].split(",")[0] if scene == "single"
                               else None),
+                scene_yaml=text,
                 reduction_table=res.observations[0].table.as_dicts() if res.observations else [],
                 seconds=round(time.perf_counter() - t0, 2)))
         n_att = sum(e["attempts"] for e in eps)
@@ -122,11 +128,11 @@ def main(argv: list[str]) -> int:
         print(f"{s:10s} {r['episodes']:8d} {r['success_rate']:8.2f} "
               f"{(r['paper'] or float('nan')):6.2f} {(r['goal'] or float('nan')):6.2f} "
               f"{pa:>11s} {r['truly_lifted_rate']:12.2f} {r['mean_seconds']:9.1f}")
-    if "simple" in results:
+    if "single" in results:
         per = {}
-        for e in results["simple"]["runs"]:
+        for e in results["single"]["runs"]:
             per.setdefault(e["first_object"], []).append(e["success"])
-        print("simple scene per object: " + ", ".join(f"{k} {np.mean(v):.2f} ({len(v)})"
+        print("single-object scene per object: " + ", ".join(f"{k} {np.mean(v):.2f} ({len(v)})"
                                                      for k, v in per.items()))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

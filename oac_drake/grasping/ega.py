@@ -163,7 +163,12 @@ class EgaParams:
         (inside the plane). None: close along the line joining the two primitives.
     up: the plane normal is flipped to point to this side (approach from above)…
     view_point_W: …unless the plane is near vertical (|n·up| < 0.3), then it is oriented towards
-        this point (the stereo head), i.e. the visible side of the surface.
+        this point (the stereo head), i.e. the visible side of the surface…
+    outward_radius: …or, when set (not in the paper), away from the centroid of the primitives
+        within this distance of the pair when that centroid lies ≥ ``outward_min_offset`` off
+        the plane: the bulk of the thing is behind a surface seen from outside. The view point
+        alone is a coin toss for faces seen at a grazing angle (a board's 8 mm rim), and an
+        approach from the wrong side sweeps the gripper through the object.
     """
 
     grasp_depth: float = 0.012
@@ -176,6 +181,8 @@ class EgaParams:
     max_edge_angle_deg: float | None = 25.0
     up: tuple = (0.0, 0.0, 1.0)
     view_point_W: tuple | None = (0.0, 0.55, 0.55)
+    outward_radius: float | None = 0.10
+    outward_min_offset: float = 0.005
     types: tuple = (1, 2, 3, 4)
 
 
@@ -185,17 +192,45 @@ def _unit(v, eps=1e-9):
     return np.where(n > eps, v / np.maximum(n, eps), 0.0), ok
 
 
-def orient_normals(normals: np.ndarray, midpoints: np.ndarray, params: EgaParams) -> np.ndarray:
-    """Flip plane normals up (or towards the view point for near-vertical planes)."""
+def orient_normals(normals: np.ndarray, midpoints: np.ndarray, params: EgaParams,
+                   points: np.ndarray | None = None) -> np.ndarray:
+    """Flip plane normals up; near-vertical planes towards the view point or, with
+    ``points`` (all 3D primitive positions) and ``params.outward_radius``, away from the local
+    centroid of the primitives (see :class:`EgaParams`)."""
     n, ok = _unit(np.asarray(normals, float))
     up = np.asarray(params.up, float)
     s = n @ up
     flip = s < 0
+    vertical = np.abs(s) < 0.3
     if params.view_point_W is not None:
-        vertical = np.abs(s) < 0.3
         to_view = np.asarray(params.view_point_W, float) - midpoints
         flip = np.where(vertical, np.sum(n * to_view, axis=1) < 0, flip)
+    if params.outward_radius is not None and points is not None and len(points) and vertical.any():
+        from scipy.spatial import cKDTree
+
+        pts = np.asarray(points, float).reshape(-1, 3)
+        tree = cKDTree(pts)
+        for k in np.flatnonzero(vertical):
+            nb = tree.query_ball_point(midpoints[k], params.outward_radius)
+            if not nb:
+                continue
+            off = float((pts[nb].mean(axis=0) - midpoints[k]) @ n[k])
+            if abs(off) >= params.outward_min_offset:
+                flip[k] = off > 0
     return np.where(flip[:, None], -n, n)
+
+
+def _local_offsets(points, centres, dirs, radius):
+    """(M,) offset along ``dirs`` of the centroid of ``points`` within ``radius`` of each
+    centre (0 where there are none)."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(points)
+    out = np.zeros(len(centres))
+    for k, nb in enumerate(tree.query_ball_point(centres, radius)):
+        if nb:
+            out[k] = float((points[nb].mean(axis=0) - centres[k]) @ dirs[k])
+    return out
 
 
 def _frames(x, y, z, p):
@@ -233,7 +268,7 @@ def generate_egas(P: Primitives3D, pairs, normals, scores=None,
     if K == 0:
         return Egas.empty()
     Xi, Xj = P.X[pairs[:, 0]], P.X[pairs[:, 1]]
-    n = orient_normals(normals, 0.5 * (Xi + Xj), params)
+    n = orient_normals(normals, 0.5 * (Xi + Xj), params, P.X)
     depth = params.grasp_depth
     out: list[Egas] = []
 
@@ -256,7 +291,15 @@ def generate_egas(P: Primitives3D, pairs, normals, scores=None,
             add(T[sel], np.full(len(sel), params.pinch_opening), 1, pr[sel], ids_all[sel])
         if 3 in params.types:
             side = np.cross(n, a)                       # in the plane, perpendicular to the edge
-            s = np.sign(np.sum((Xo - Xk) * side, axis=1))
+            off = np.sum((Xo - Xk) * side, axis=1)
+            if params.outward_radius is not None:
+                # partner (nearly) on the edge's own line: its side is noise; take the side of
+                # the primitives around the edge instead (the thing's bulk, see EgaParams)
+                amb = np.abs(off) < params.outward_min_offset
+                if amb.any():
+                    off = off.copy()
+                    off[amb] = _local_offsets(P.X, Xk[amb], side[amb], params.outward_radius)
+            s = np.sign(off)
             s[s == 0] = 1.0
             z = side * s[:, None]
             y = n
@@ -364,6 +407,46 @@ def refine_plane_normals(P: Primitives3D, pairs, normals, radius: float = 0.05,
             k = a + r
             out[k] = nn if nn @ n0[k] >= 0 else -nn
     return out
+
+
+def line_pair_normals(P: Primitives3D, pairs, normals, max_deg: float = 10.0,
+                      up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Not in the paper: a pair whose two primitives lie on one straight line (both tangents and
+    the joining line within ``max_deg`` of each other) does not determine a plane — the normal
+    from the pair is stereo noise. Such pairs get the *vertical* plane through the line (normal
+    horizontal, ⟂ the line): its EGA1 is then the side pinch (horizontal approach, jaws closing
+    vertically across the edge) and its EGA3 the pinch from above. Lines within ``max_deg`` of
+    vertical keep their normal. Returns (K, 3) normals."""
+    pairs = np.asarray(pairs, int).reshape(-1, 2)
+    out = np.asarray(normals, float).reshape(-1, 3).copy()
+    if len(pairs) == 0:
+        return out
+    ti, tj = P.direction[pairs[:, 0]], P.direction[pairs[:, 1]]
+    d, ok = _unit(P.X[pairs[:, 1]] - P.X[pairs[:, 0]])
+    c = np.cos(np.deg2rad(max_deg))
+    line = ok & (np.abs(np.sum(ti * tj, axis=1)) >= c) & (np.abs(np.sum(ti * d, axis=1)) >= c) \
+        & (np.abs(np.sum(tj * d, axis=1)) >= c)
+    u = np.asarray(up, float)
+    n, nok = _unit(np.cross(d, u))
+    sel = line & nok & (np.abs(d @ u) < c)
+    out[sel] = n[sel]
+    return out
+
+
+def snap_vertical_planes(normals, max_deg: float = 15.0, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Not in the paper: planes within ``max_deg`` of vertical are made exactly vertical (their
+    normal loses its vertical component). Stereo tilts the short vertical faces (a board's rim)
+    by 10–15°; a side approach along such a normal dips the gripper's housing into the table."""
+    n = np.asarray(normals, float).reshape(-1, 3).copy()
+    u = np.asarray(up, float)
+    u = u / np.linalg.norm(u)
+    nu, _ = _unit(n)
+    s = nu @ u
+    sel = np.abs(s) < np.sin(np.deg2rad(max_deg))
+    h, ok = _unit(nu - s[:, None] * u)
+    sel &= ok
+    n[sel] = h[sel]
+    return n
 
 
 # --------------------------------------------------------------------------------------------
@@ -576,7 +659,8 @@ def rank_egas(egas: Egas, type_priority: Sequence[int] = (4, 1, 2, 3),
               support: np.ndarray | None = None, view_point_W=None,
               top_down_cos: float | None = 0.8) -> np.ndarray:
     """Order in which to try EGAs: by type priority, then top-down approaches first (approach
-    within acos(``top_down_cos``) of straight down; None: no preference), then plane support (if
+    within acos(``top_down_cos``) of straight down; for the pinches EGA1/EGA3: jaws closing
+    within that of vertical; None: no preference), then plane support (if
     given, see :func:`plane_support`), then co-planarity score, then (if given) distance from
     the view point (closer first). Returns an index permutation."""
     pri = {t: i for i, t in enumerate(type_priority)}
@@ -586,6 +670,11 @@ def rank_egas(egas: Egas, type_priority: Sequence[int] = (4, 1, 2, 3),
     sup = np.zeros(len(egas)) if support is None else -np.asarray(support, float)
     td = (np.zeros(len(egas)) if top_down_cos is None
           else (egas.approach[:, 2] > -top_down_cos).astype(float))
+    if top_down_cos is not None:
+        # pinches: jaws closing vertically (across a horizontal rim, the board of paper E's
+        # simple plane) first; a pinch from above on a solid's edge lands a finger on its face
+        pinch = np.isin(egas.ega_type, PINCH_TYPES)
+        td = np.where(pinch, (np.abs(egas.X_WG[:, 2, 1]) < top_down_cos).astype(float), td)
     return np.lexsort((d, -egas.score, sup, td, p))
 
 
@@ -664,7 +753,9 @@ class ProposalParams:
     coplanar_max_distance: float = 0.08
     max_pairs: int = 4000
     refine_geometry: bool = True
-    type_priority: tuple = (4, 2, 1, 3)
+    type_priority: tuple = (4, 1, 3, 2)
+    line_pair_max_deg: float | None = 20.0     # see line_pair_normals (None: off)
+    snap_vertical_deg: float | None = 15.0     # see snap_vertical_planes (None: off)
     ega: EgaParams = EgaParams()
     table: dict = field(default_factory=dict)     # kwargs of filter_table_collision
 
@@ -703,6 +794,11 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
                                                 max_pairs=params.max_pairs)
     if params.refine_geometry:
         normals = refine_plane_normals(P, pairs, normals)
+    if params.line_pair_max_deg is not None and len(pairs):
+        normals = line_pair_normals(P, pairs, normals, params.line_pair_max_deg,
+                                    params.ega.up)
+    if params.snap_vertical_deg is not None and len(pairs):
+        normals = snap_vertical_planes(normals, params.snap_vertical_deg, params.ega.up)
     egas = generate_egas(P, pairs, normals, scores, params.ega)
     cocolor = rel.cocolority(P, pairs, cams[0]) if len(pairs) else np.zeros(0, bool)
     cur, table = reduce_egas(egas, groups=groups, pair_cocolor=cocolor,

@@ -41,6 +41,11 @@ class BirthConfig:
     max_observations: int = 6            # a failure that changed the scene → observe again
     max_ik_checks: int = 100              # EGAs (best ranked first) sent to the IK stage
     pregrasp_distance: float = 0.08
+    side_pregrasp_distance: float = 0.04  # side approaches: the arm's reach is short there
+    # not in the paper: a side approach (not from above) first goes to a point this high above
+    # the grasp, over the pre-grasp, and descends to it in a straight line; a joint-space move
+    # straight to a low pre-grasp beside the object sweeps the fingers through it
+    side_approach_height: float | None = 0.10
     approach_speed: float = 0.10
     lift_height: float = 0.12
     close_timeout: float = 1.5
@@ -116,8 +121,7 @@ def observe(st, cfg: BirthConfig, index: int = 0, progress=None) -> Observation:
 
     def reachable(X, d):
         try:
-            pre = X.copy()
-            pre[:3, 3] -= cfg.pregrasp_distance * X[:3, 2]
+            pre = pregrasp_pose(X, cfg)
             q_pre = st.solve_ik(pre, st.q_home, jaw_opening=max(d, 0.0), check_collision=False)
             q = st.solve_ik(X, q_pre, jaw_opening=max(d, 0.0), check_collision=False)
         except IkError:
@@ -127,7 +131,7 @@ def observe(st, cfg: BirthConfig, index: int = 0, progress=None) -> Observation:
 
     def self_free(X, d):
         q_pre, q = ik_cache[X.tobytes()]
-        return not st._ik.collisions(q, d) and not st._ik.collisions(q_pre, d)
+        return not st.collisions(q, d) and not st.collisions(q_pre, d)
 
     prop = E.propose_egas(P, [stereo.left, stereo.right], cfg.proposal, reachable, self_free,
                           cfg.max_ik_checks)
@@ -153,17 +157,42 @@ def _record_gripper(st, target: float, timeout: float, rules: E.SuccessRules) ->
 
 
 def jaw_offset(st) -> float:
-    """(q_left - q_right)/2: where the finger pair's centre is along y of G (proprioception;
-    the jaws are driven independently, a grasped object may sit off-centre)."""
-    try:
-        q = st.plant.GetPositions(st.plant_context, st.gripper_instance)
-        return float(q[0] - q[1]) / 2.0
-    except (AttributeError, IndexError):
-        return 0.0
+    """(q_left - q_right)/2: where the finger pair's centre is along y of G (proprioception,
+    :meth:`Station.jaw_positions`). ~0 with the station's coupled jaws (the real PG 70); it
+    matters only for ``Station(coupled_jaws=False)``, where a held object may sit off-centre."""
+    q = np.asarray(st.jaw_positions(), float)
+    return float(q[0] - q[1]) / 2.0 if q.size >= 2 else 0.0
 
 
 def _object_positions(st) -> dict:
     return {n: st.X_WO(n)[:3, 3].copy() for n in st.object_names}
+
+
+def _is_side_approach(X_WG: np.ndarray) -> bool:
+    return bool(X_WG[2, 2] >= -np.cos(np.deg2rad(45.0)))
+
+
+def pregrasp_pose(X_WG: np.ndarray, cfg: BirthConfig) -> np.ndarray:
+    """The pre-grasp: back along the approach by ``pregrasp_distance`` (from above) or
+    ``side_pregrasp_distance`` (side approaches)."""
+    d = cfg.side_pregrasp_distance if _is_side_approach(X_WG) else cfg.pregrasp_distance
+    pre = np.array(X_WG, float, copy=True)
+    pre[:3, 3] -= d * pre[:3, 2]
+    return pre
+
+
+def approach_waypoint(X_WG: np.ndarray, X_pre: np.ndarray, cfg: BirthConfig) -> np.ndarray | None:
+    """For a side approach (+z of G not pointing down within 45°), the pose over the pre-grasp
+    at ``side_approach_height`` above the grasp (same orientation); None for approaches from
+    above or when the pre-grasp is already that high."""
+    if cfg.side_approach_height is None or not _is_side_approach(X_WG):
+        return None
+    z = X_WG[2, 3] + cfg.side_approach_height
+    if X_pre[2, 3] >= z - 1e-3:
+        return None
+    above = X_pre.copy()
+    above[2, 3] = z
+    return above
 
 
 def execute_ega(st, egas: E.Egas, i: int, cfg: BirthConfig, index: int, obs_index: int
@@ -174,12 +203,16 @@ def execute_ega(st, egas: E.Egas, i: int, cfg: BirthConfig, index: int, obs_inde
     X = egas.X_WG[i]
     delta = float(egas.opening[i])
     before = _object_positions(st)
-    pre = X.copy()
-    pre[:3, 3] -= cfg.pregrasp_distance * X[:3, 2]
+    pre = pregrasp_pose(X, cfg)
     trace: list[float] = []
     try:
         st.open_gripper(delta if t != 2 else 0.0, duration=0.4)
-        st.move_to(pre)
+        above = approach_waypoint(X, pre, cfg)
+        if above is not None:
+            st.move_to(above)
+            st.move_linear(pre, speed=2 * cfg.approach_speed)
+        else:
+            st.move_to(pre)
         st.move_linear(X, speed=cfg.approach_speed)
         trace = _record_gripper(st, pg70.MAX_OPENING if t == 2 else 0.0, cfg.close_timeout,
                                 cfg.rules)
