@@ -59,14 +59,15 @@ def scene_text(scene: str, k: int, rng: np.random.Generator, objects) -> str:
     return yaml.safe_dump(data)
 
 
-def run_episode(text: str, max_attempts: int):
+def run_episode(text: str, max_attempts: int, hold_squeeze=None):
     from oac_drake.oac.birth import BirthConfig, run_birth_episode
     from oac_drake.scenario import scenario_from_string
     from oac_drake.station import Station
 
     st = Station(scenario_from_string(text, "<reflex benchmark>"), cameras=True)
     z0 = {n: st.X_WO(n)[2, 3] for n in st.object_names}
-    res = run_birth_episode(st, BirthConfig(max_attempts=max_attempts), accumulate=False)
+    res = run_birth_episode(st, BirthConfig(max_attempts=max_attempts, hold_squeeze=hold_squeeze),
+                            accumulate=False)
     held = [a for a in res.attempts if a.success]
     obj, lifted = None, False
     if held:   # ground truth (evaluation only): which object is in the hand, lifted >= 5 cm
@@ -86,6 +87,9 @@ def main(argv: list[str]) -> int:
                     help="objects cycled through in the simple scene")
     ap.add_argument("--max-attempts", type=int, default=6)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--hold-squeeze", type=float, default=None,
+                    help="after a successful close hold at measured width - this (mm); default: "
+                         "keep closing (the coupled PG 70 jaws centre the object themselves)")
     ap.add_argument("--quick", action="store_true", help="4 episodes per scene")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
@@ -100,7 +104,9 @@ def main(argv: list[str]) -> int:
         for k in tqdm(range(n), desc=f"reflex {scene}"):
             text = scene_text(scene, k, rng, objects)
             t0 = time.perf_counter()
-            res, obj, lifted = run_episode(text, args.max_attempts)
+            res, obj, lifted = run_episode(
+                text, args.max_attempts,
+                None if args.hold_squeeze is None else args.hold_squeeze / 1000.0)
             eps.append(dict(
                 episode=k, success=any(a.success for a in res.attempts), grasped=obj,
                 truly_lifted=bool(lifted),

@@ -49,7 +49,10 @@ class BirthConfig:
     approach_speed: float = 0.10
     lift_height: float = 0.12
     close_timeout: float = 1.5
-    hold_squeeze: float | None = 0.012    # hold at measured width - this (None: keep closing)
+    # hold at measured width - this; None: keep commanding "closed" (force-limited). The
+    # squeeze centred the object between the formerly independent jaws; with the coupled PG 70
+    # jaws it only adds false "lost" verdicts (bench reflex --quick: simple 0.50 vs 0.75)
+    hold_squeeze: float | None = None
     frames: int = 36                      # accumulation frames (incl. the first)
     step_deg: float = 5.0
     # frame motion: shorter moves leave the object swinging in the hand at the image; longer
