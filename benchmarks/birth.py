@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-ALL = ("block", "box", "bottle", "duck", "cone", "can", "mug", "ball", "bowl", "book")
+ALL = ("block", "box", "bottle", "duck", "cone", "can", "mug", "ball", "bowl", "book", "plate")
 PAPER = dict(alpha=0.46, beta=0.83, gamma=0.41)
 
 

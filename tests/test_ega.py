@@ -227,3 +227,41 @@ def test_refine_directions_and_normals():
     np.testing.assert_allclose(n[0], [0, 0, 1], atol=1e-9)
     with pytest.raises(InputError):
         E.refine_directions_by_groups(P, groups[:3])
+
+
+def test_line_pairs_get_the_vertical_plane_and_side_pinch():
+    # two primitives on one straight horizontal edge (a board's rim along x at y = 0.06): the
+    # pair's own normal is noise (here 40° off); it is replaced by the vertical plane through
+    # the line, so EGA1 is the side pinch: horizontal approach, jaws closing vertically
+    P = prims([[0.0, 0.06, 0.078], [0.03, 0.06, 0.078], [0.015, 0.11, 0.03]],
+              [[1, 0, 0], [1, 0, 0], [1, 0, 0]])
+    n0 = np.array([[0.0, np.sin(0.7), np.cos(0.7)]])
+    n = E.line_pair_normals(P, [[0, 1]], n0)
+    np.testing.assert_allclose(np.abs(n[0]), [0, 1, 0], atol=1e-12)
+    # a non-collinear pair keeps its normal
+    np.testing.assert_allclose(E.line_pair_normals(P, [[0, 2]], n0), n0)
+    e = E.generate_egas(P, [[0, 1]], n, params=E.EgaParams(types=(1,)))
+    # approach towards the bulk of the thing (the primitive beyond the rim, +y), from outside
+    np.testing.assert_allclose(e.approach[0], [0, 1, 0], atol=1e-12)
+    assert abs(e.X_WG[0, 2, 1]) > 0.999                      # closing axis vertical
+    np.testing.assert_allclose(e.position[0], [0, 0.06 + 0.012, 0.078], atol=1e-12)
+    # without the bulk cue the view point (in front, +y) decides: approach from the camera side
+    e2 = E.generate_egas(P, [[0, 1]], n, params=E.EgaParams(types=(1,), outward_radius=None))
+    np.testing.assert_allclose(e2.approach[0], [0, -1, 0], atol=1e-12)
+
+
+def test_snap_vertical_planes():
+    n = np.array([[0.97, 0.0, 0.24], [0.0, 0.6, 0.8], [0.0, 0.0, -1.0]])
+    s = E.snap_vertical_planes(n, 15.0)
+    np.testing.assert_allclose(s[0], [1, 0, 0], atol=1e-12)     # 14° off vertical: snapped
+    np.testing.assert_allclose(s[1:], n[1:])                    # others untouched
+
+
+def test_rank_puts_vertical_closing_pinches_first():
+    top = np.eye(4)
+    top[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]          # from above, closing along y
+    side = np.eye(4)
+    side[:3, :3] = np.column_stack([[1, 0, 0], [0, 0, 1], [0, -1, 0]])  # from the side, closing vertical
+    egas = E.Egas(np.stack([top, side]), [0.03, 0.03], [1, 1], [[0, 1], [0, 1]], [0, 0], [1, 1])
+    assert E.rank_egas(egas).tolist() == [1, 0]
+    assert E.rank_egas(egas, top_down_cos=None).tolist() == [0, 1]
