@@ -166,7 +166,8 @@ class EgaParams:
         this point (the stereo head), i.e. the visible side of the surface…
     outward_radius: …or, when set (not in the paper), away from the centroid of the primitives
         within this distance of the pair when that centroid lies ≥ ``outward_min_offset`` off
-        the plane: the bulk of the thing is behind a surface seen from outside. The view point
+        the plane: the bulk of the thing is behind a surface seen from outside. Applies to
+        planes tilted more than ``outward_min_tilt_deg`` from horizontal. The view point
         alone is a coin toss for faces seen at a grazing angle (a board's 8 mm rim), and an
         approach from the wrong side sweeps the gripper through the object.
     """
@@ -183,6 +184,7 @@ class EgaParams:
     view_point_W: tuple | None = (0.0, 0.55, 0.55)
     outward_radius: float | None = 0.10
     outward_min_offset: float = 0.005
+    outward_min_tilt_deg: float = 45.0     # planes steeper than this use the bulk cue
     types: tuple = (1, 2, 3, 4)
 
 
@@ -205,12 +207,13 @@ def orient_normals(normals: np.ndarray, midpoints: np.ndarray, params: EgaParams
     if params.view_point_W is not None:
         to_view = np.asarray(params.view_point_W, float) - midpoints
         flip = np.where(vertical, np.sum(n * to_view, axis=1) < 0, flip)
-    if params.outward_radius is not None and points is not None and len(points) and vertical.any():
+    steep = np.abs(s) < np.cos(np.deg2rad(params.outward_min_tilt_deg))
+    if params.outward_radius is not None and points is not None and len(points) and steep.any():
         from scipy.spatial import cKDTree
 
         pts = np.asarray(points, float).reshape(-1, 3)
         tree = cKDTree(pts)
-        for k in np.flatnonzero(vertical):
+        for k in np.flatnonzero(steep):
             nb = tree.query_ball_point(midpoints[k], params.outward_radius)
             if not nb:
                 continue
