@@ -59,6 +59,13 @@ def scene_text(scene: str, k: int, rng: np.random.Generator, objects) -> str:
     return yaml.safe_dump(data)
 
 
+def _approach_z(params) -> float:
+    """Vertical component of the approach (+z of G) of an attempt's 7 parameters (-1: down)."""
+    from oac_drake.grasping.ega import rotation_from_rpy
+
+    return round(float(rotation_from_rpy(np.asarray(params[3:6], float))[2, 2]), 3)
+
+
 def run_episode(text: str, max_attempts: int, hold_squeeze=None):
     from oac_drake.oac.birth import BirthConfig, run_birth_episode
     from oac_drake.scenario import scenario_from_string
@@ -113,6 +120,8 @@ def main(argv: list[str]) -> int:
                 attempts=len(res.attempts), successes=sum(a.success for a in res.attempts),
                 ega_types=[a.ega_type for a in res.attempts],
                 reasons=[a.reason[:80] for a in res.attempts], outcome=res.outcome,
+                params=[a.params for a in res.attempts],     # (x, y, z, roll, pitch, yaw, δ)
+                approach_z=[_approach_z(a.params) for a in res.attempts],
                 observations=len(res.observations),
                 first_object=(text.split("model: ")[1].split(",")[0] if scene == "single"
                               else None),

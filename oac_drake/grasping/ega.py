@@ -660,8 +660,9 @@ def plane_support(egas: Egas, P: Primitives3D, radius: float = 0.05, tol: float 
 
 def rank_egas(egas: Egas, type_priority: Sequence[int] = (4, 1, 2, 3),
               support: np.ndarray | None = None, view_point_W=None,
-              top_down_cos: float | None = 0.8) -> np.ndarray:
-    """Order in which to try EGAs: by type priority, then top-down approaches first (approach
+              top_down_cos: float | None = 0.8, aligned_deg: float | None = 15.0) -> np.ndarray:
+    """Order in which to try EGAs: approaches within ``aligned_deg`` of straight down or of
+    horizontal first (None: no preference; not in the paper), then by type priority, then top-down approaches first (approach
     within acos(``top_down_cos``) of straight down; for the pinches EGA1/EGA3: jaws closing
     within that of vertical; None: no preference), then plane support (if
     given, see :func:`plane_support`), then co-planarity score, then (if given) distance from
@@ -678,7 +679,14 @@ def rank_egas(egas: Egas, type_priority: Sequence[int] = (4, 1, 2, 3),
         # simple plane) first; a pinch from above on a solid's edge lands a finger on its face
         pinch = np.isin(egas.ega_type, PINCH_TYPES)
         td = np.where(pinch, (np.abs(egas.X_WG[:, 2, 1]) < top_down_cos).astype(float), td)
-    return np.lexsort((d, -egas.score, sup, td, p))
+    tilted = np.zeros(len(egas))
+    if aligned_deg is not None:
+        # approaches within aligned_deg of straight down or of horizontal first: the tilted ones
+        # come from planes mixing two surfaces (stereo), and failed in every bench reflex run
+        az = np.abs(egas.approach[:, 2])
+        ok = (az >= np.cos(np.deg2rad(aligned_deg))) | (az <= np.sin(np.deg2rad(aligned_deg)))
+        tilted = (~ok).astype(float)
+    return np.lexsort((d, -egas.score, sup, td, p, tilted))
 
 
 # --------------------------------------------------------------------------------------------
