@@ -122,10 +122,10 @@ def _builtin() -> dict[str, ObjectSpec]:
         # paper E's "simple plane": a flat board whose edges are free to be pinched, held up by
         # a stem so that a finger fits under it
         ObjectSpec("plate", (
-            Part("box", (0.16, 0.12, 0.008), (0, 0, 0.074), color=(0.55, 0.80, 0.35)),
+            Part("box", (0.16, 0.12, 0.008), (0, 0, 0.074), color=(0.93, 0.93, 0.90)),
             Part("cylinder", (0.018, 0.066), (0, 0, 0.037), color=(0.35, 0.35, 0.38)),
             Part("cylinder", (0.05, 0.008), (0, 0, 0.004), color=(0.35, 0.35, 0.38)),
-        ), 0.25, "flat green board (160 x 120 x 8 mm) on a stem: paper E's simple plane"),
+        ), 0.25, "flat white board (160 x 120 x 8 mm) on a stem: paper E's simple plane"),
     ]
     return {o.name: o for o in objs}
 
