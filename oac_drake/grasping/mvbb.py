@@ -347,6 +347,18 @@ def pca_frame(pts: np.ndarray) -> np.ndarray:
     return _proper(V[:, ::-1])
 
 
+def _start(pts: np.ndarray, stats):
+    """Common start of both MVBB routines: stats, centroid, centred points, principal axes, and
+    the defined box of a degenerate (rank < 3) input, or None."""
+    st = stats if stats is not None else MvbbStats()
+    st.num_points = len(pts)
+    c0 = pts.mean(axis=0)
+    q = pts - c0
+    rank, R_pca = _degeneracy(q)
+    box = _degenerate_box(pts, q, rank, R_pca, st) if rank < 3 else None
+    return st, c0, q, R_pca, box
+
+
 def _degeneracy(q: np.ndarray) -> tuple[int, np.ndarray]:
     """Affine rank (0..3) of centred points and their principal axes (columns)."""
     scale = float(np.abs(q).max())
@@ -462,13 +474,8 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
         raise InputError(f"grid: expected an integer >= 1, got {grid!r}")
     if not isinstance(samples, (int, np.integer)) or samples < 4:
         raise InputError(f"samples: expected an integer >= 4, got {samples!r}")
-    st = stats if stats is not None else MvbbStats()
-    st.num_points = len(pts)
-    c0 = pts.mean(axis=0)
-    q = pts - c0
-    rank, R_pca = _degeneracy(q)
-    if rank < 3:
-        box = _degenerate_box(pts, q, rank, R_pca, st)
+    st, c0, q, R_pca, box = _start(pts, stats)
+    if box is not None:
         return box
     if coreset_cells and len(q) > coreset_min_points:
         # the diameter frame from a core set in the PCA frame (its farthest points are the
@@ -550,13 +557,9 @@ def mvbb_reference(points, stats: MvbbStats | None = None) -> OrientedBox:
     rectangle in the orthogonal plane (rotating calipers), then the local optimisation.
     O(F * H) — slow on big hulls; meant for tests and benchmarks."""
     pts = _as_points(points)
-    st = stats if stats is not None else MvbbStats()
-    st.num_points = len(pts)
-    c0 = pts.mean(axis=0)
-    q = pts - c0
-    rank, R_pca = _degeneracy(q)
-    if rank < 3:
-        return _degenerate_box(pts, q, rank, R_pca, st)
+    st, c0, q, R_pca, box = _start(pts, stats)
+    if box is not None:
+        return box
     h, hull = _hull_vertices(q)
     st.num_hull_vertices = len(h)
     normals = np.unique(np.round(hull.equations[:, :3], 9), axis=0)
