@@ -100,6 +100,26 @@ def stereo_poses(cfg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return X_WH, X_WL, X_WR
 
 
+def filter_arm_collisions(plant: MultibodyPlant, scene_graph: SceneGraph, arm_instance,
+                          gripper_instance) -> None:
+    """Exclude collisions within the proximal (base..link3) and within the distal (link3..gripper)
+    groups of the arm: neighbouring links overlap at the joints by construction. Pairs across the
+    groups (wrist or gripper against base and shoulder) stay, so self-collision is still seen."""
+    def geoms(bodies):
+        ids = []
+        for b in bodies:
+            ids += plant.GetCollisionGeometriesForBody(b)
+        return GeometrySet(ids)
+
+    a = lambda n: plant.GetBodyByName(n, arm_instance)
+    g = [plant.GetBodyByName(n, gripper_instance) for n in ("pg70_body", "left_jaw", "right_jaw")]
+    proximal = [a("base"), a("link1"), a("link2"), a("link3")]
+    distal = [a("link3"), a("link4"), a("link5"), a("link6")] + g
+    mgr = scene_graph.collision_filter_manager()
+    mgr.Apply(CollisionFilterDeclaration().ExcludeWithin(geoms(proximal)))
+    mgr.Apply(CollisionFilterDeclaration().ExcludeWithin(geoms(distal)))
+
+
 # --------------------------------------------------------------------------------------------
 # Small LeafSystems of the station
 # --------------------------------------------------------------------------------------------
@@ -263,7 +283,7 @@ class Station:
                 plant.GetJointByName("right_jaw_joint", self.gripper_instance), 1.0, 0.0)
         self.coupled_jaws = coupled_jaws
         plant.Finalize()
-        self._filter_arm_collisions(plant, scene_graph)
+        filter_arm_collisions(plant, scene_graph, self.arm_instance, self.gripper_instance)
         self.q_home = np.deg2rad(np.asarray(scenario.arm_home_deg, float))
         self._build_controls(builder, plant)
         self._build_cameras(builder, scene_graph, cameras, render_rate_hz)
@@ -307,11 +327,7 @@ class Station:
         # objects with a position first, so free spots avoid them
         for o in sc.objects:
             spec = get_object(o.model) if o.model else mesh_object_spec(o.name, o.mesh)
-            if o.color is not None:
-                spec_color = o.color
-            else:
-                spec_color = None
-            sdf = object_sdf(spec, model_name=o.name, scale=o.scale, color=spec_color, mass=o.mass)
+            sdf = object_sdf(spec, model_name=o.name, scale=o.scale, color=o.color, mass=o.mass)
             (inst,) = parser.AddModelsFromString(sdf, "sdf")
             body = plant.GetBodyByName("body", inst)
             self.objects[o.name] = PlacedObject(o.name, spec, o.scale, RigidTransform(),
@@ -356,22 +372,6 @@ class Station:
         for name in ("left_jaw_joint", "right_jaw_joint"):
             act = plant.GetJointActuatorByName(name, self.gripper_instance)
             act.set_controller_gains(PdControllerGains(p=JAW_KP, d=JAW_KD))
-
-    def _filter_arm_collisions(self, plant, scene_graph) -> None:
-        def geoms(bodies):
-            ids = []
-            for b in bodies:
-                ids += plant.GetCollisionGeometriesForBody(b)
-            return GeometrySet(ids)
-
-        a = lambda n: plant.GetBodyByName(n, self.arm_instance)
-        g = [plant.GetBodyByName(n, self.gripper_instance)
-             for n in ("pg70_body", "left_jaw", "right_jaw")]
-        proximal = [a("base"), a("link1"), a("link2"), a("link3")]
-        distal = [a("link3"), a("link4"), a("link5"), a("link6")] + g
-        mgr = scene_graph.collision_filter_manager()
-        mgr.Apply(CollisionFilterDeclaration().ExcludeWithin(geoms(proximal)))
-        mgr.Apply(CollisionFilterDeclaration().ExcludeWithin(geoms(distal)))
 
     def _build_controls(self, builder, plant) -> None:
         self._arm_source = builder.AddSystem(ArmTrajectorySource(self.q_home))
@@ -709,8 +709,7 @@ class _IkHelper:
         plant.WeldFrames(plant.GetFrameByName("flange", arm), plant.GetFrameByName("pg70_body", grip))
         plant.Finalize()
         self.plant, self.sg, self.arm, self.grip = plant, sg, arm, grip
-        # same collision filters as the station (the helper reads arm_instance/gripper_instance)
-        Station._filter_arm_collisions(self, plant, sg)
+        filter_arm_collisions(plant, sg, arm, grip)   # the same filters as the station
         self.diagram = builder.Build()
         self.ctx = self.diagram.CreateDefaultContext()
         self.pctx = plant.GetMyMutableContextFromRoot(self.ctx)
@@ -719,15 +718,6 @@ class _IkHelper:
         self.lower = np.deg2rad(arm_model.JOINT_LIMITS_DEG[:, 0])
         self.upper = np.deg2rad(arm_model.JOINT_LIMITS_DEG[:, 1])
         self.rng = np.random.default_rng(scenario.seed + 1)
-
-    # the collision filter helper of Station reads these names
-    @property
-    def arm_instance(self):
-        return self.arm
-
-    @property
-    def gripper_instance(self):
-        return self.grip
 
     def _set(self, q_arm, jaw_opening):
         self.plant.SetPositions(self.pctx, self.arm, q_arm)

@@ -154,7 +154,7 @@ def run_station_episode(scenario: Scenario, out_dir: str | Path, *, meshcat: boo
         "object_lift_m": dz_obj,
         "gripper_lift_m": dz_g,
         "lifted": bool(dz_obj > 0.8 * dz_g and dz_g > 0.05),
-        "files": sorted(p.name for p in out.iterdir()) + (["station.json"] if True else []),
+        "files": sorted({p.name for p in out.iterdir()} | {"station.json"}),
         "meshcat_html": str(html) if html else None,
     }
     (out / "station.json").write_text(json.dumps(result, indent=1))

@@ -25,10 +25,11 @@ def station():
 
 
 def test_no_remote_packages_anywhere():
+    remote = "package://" + "drake" + "_models"   # downloaded at run time: fails offline
     for p in list((REPO / "models").rglob("*")) + list((REPO / "oac_drake").rglob("*.py")) + \
             list((REPO / "scenarios").rglob("*")):
         if p.is_file() and p.suffix in {".sdf", ".urdf", ".py", ".yaml", ".xml"}:
-            assert "package://drake_models" not in p.read_text(), p
+            assert remote not in p.read_text(), p
 
 
 @pytest.mark.parametrize("path", list_scenarios(), ids=lambda p: p.name)
