@@ -13,12 +13,13 @@ angles, classify the odd ones).
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from oac_drake.jsonio import write_json
 
 PAPER = {"nodes": 19, "mean_labels_per_view": 2.7, "unique_fraction": 0.06, "fraction_2_3": 0.80}
 
@@ -122,7 +123,6 @@ def main(argv: list[str]) -> int:
         for p in plot_report(art0[0], art0[1], args.plot):
             print(f"plot -> {p}")
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(res, indent=1))
+        write_json(args.json, res)
         print(f"json -> {args.json}")
     return 0

@@ -9,12 +9,13 @@ Seeded (seed 0). Timings are wall-clock on a shared 2-core machine: pessimistic.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from oac_drake.jsonio import write_json
 
 # Paper C, Table I: points, then (seconds, boxes) at t = 0.90, 0.94, 0.98
 PAPER_TABLE_I = {"mug": (1725, [(4, 2), (6, 3), (8, 5)]), "duck": (1824, [(6, 3), (9, 5), (12, 8)]),
@@ -224,8 +225,7 @@ def main(argv: list[str]) -> int:
         decomposition_figure(shapes, path=args.figure)
         print(f"wrote {args.figure}")
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=1))
+        write_json(args.json, result)
         print(f"wrote {args.json}")
     return 0
 

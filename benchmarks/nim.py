@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oac_drake.jsonio import write_json
+
 REPO = Path(__file__).resolve().parents[1]
 
 PAPER_TABLE1 = np.array([  # NIM-CLASS, rows s = 10..100, columns t = 10..100 (paper B Table 1)
@@ -254,8 +256,7 @@ def main(argv: list[str]) -> int:
         "params": {"features": fp.__dict__, "memory": {k: v for k, v in npar.__dict__.items()}},
     }
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=1))
+        write_json(args.json, result)
     return 0
 
 

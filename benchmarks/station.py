@@ -7,8 +7,9 @@ pair + depth rendered at 10 Hz (issue goal: >= 1.0 without cameras, >= 0.3 with)
 from __future__ import annotations
 
 import argparse
-import json
 import time
+
+from oac_drake.jsonio import write_json
 
 
 def episode(st, name: str) -> float:
@@ -61,7 +62,6 @@ def main(argv: list[str]) -> int:
           f"   ({cam['frames_rendered']} frames)")
     print("  (paper E reports no simulator figures: the real robot ran in real time)")
     if a.json:
-        with open(a.json, "w") as f:
-            json.dump(res, f, indent=1)
+        write_json(a.json, res)
         print(f"wrote {a.json}")
     return 0

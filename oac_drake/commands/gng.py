@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
+
+from oac_drake.jsonio import write_json
 
 #: e_max values of the paper's parameter evaluation (Fig. 3b: e_max ∈ [10000 : 50000]).
 SWEEP_E_MAX = (10000, 15000, 20000, 25000, 30000, 35000, 40000, 45000, 50000)
@@ -221,6 +222,5 @@ def handler(args) -> int:
         for p in plot_report(report, art, args.plot):
             print(f"plot -> {p}")
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(report, indent=1))
+        write_json(args.json, report)
     return 0

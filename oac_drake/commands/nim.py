@@ -9,9 +9,10 @@ condition and the PNG path; view 1 is studied, views 2..13 are classified; see
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
+
+from oac_drake.jsonio import write_json
 
 
 def add_model_arguments(p) -> None:
@@ -128,8 +129,7 @@ def handler(args) -> int:
           f"{100 * (result['accuracy_unoccluded'] or 0):.1f}%   ({seconds:.1f} s)")
     print("  per view: " + "  ".join(f"{v}:{100 * a:.0f}%" for v, a in per_view.items()))
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=1))
+        write_json(args.json, result)
     if args.plot:
         import matplotlib
 

@@ -5,6 +5,8 @@
 
 from __future__ import annotations
 
+from oac_drake.jsonio import write_json
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -19,7 +21,6 @@ def register(subparsers) -> None:
 
 
 def handler(args) -> int:
-    import json
     import time
     from pathlib import Path
 
@@ -61,6 +62,5 @@ def handler(args) -> int:
                "translation_spread": est.translation_spread,
                "rotation_spread_deg": est.rotation_spread_deg,
                "object_size": exp.size, "fit_seconds": t_fit, "estimate_seconds": t_est}
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(out, indent=1))
+        write_json(args.json, out)
     return 0
