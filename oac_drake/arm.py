@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from oac_drake.sdf_util import write_text
+from oac_drake.resources import model_path
 
 SHOULDER_HEIGHT = 0.35
 UPPER_ARM = 0.35
@@ -38,7 +39,7 @@ JOINT_LIMITS_DEG = np.array([[-160, 160], [-127.5, 127.5], [-142.5, 142.5], [-27
 EFFORT_LIMITS = np.array([250.0, 250.0, 120.0, 40.0, 40.0, 20.0])
 VELOCITY_LIMITS = np.deg2rad([287, 287, 319, 576, 461, 1074])  # RX60 datasheet, deg/s
 LINK_MASSES = np.array([9.0, 7.0, 3.5, 1.5, 1.0, 0.3])
-ARM_SDF_PATH = Path(__file__).resolve().parents[1] / "models" / "arm" / "rx60_like.sdf"
+ARM_SDF_PATH = model_path("arm", "rx60_like.sdf")
 JOINT_NAMES = [f"j{i}" for i in range(1, 7)]
 LINK_NAMES = ["base"] + [f"link{i}" for i in range(1, 7)]
 

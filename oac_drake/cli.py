@@ -5,7 +5,8 @@ Sub-commands are discovered from the modules of :mod:`oac_drake.commands`: each 
 namespace and returning an exit code). This keeps one file per command and lets modules be added
 without editing this file.
 
-``oac-drake bench NAME [ARGS...]`` runs ``benchmarks/NAME.py`` (its ``main(argv)``).
+``oac-drake bench NAME [ARGS...]`` runs the benchmark module ``oac_drake.benchmarks.NAME`` (its
+``main(argv)``); the benchmarks ship inside the package.
 """
 
 from __future__ import annotations
@@ -13,20 +14,16 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
-import runpy
 import sys
-from pathlib import Path
 
 from oac_drake.errors import OacError
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-BENCH_DIR = REPO_ROOT / "benchmarks"
-
 
 def available_benchmarks() -> list[str]:
-    if not BENCH_DIR.is_dir():
-        return []
-    return sorted(p.stem for p in BENCH_DIR.glob("*.py") if not p.stem.startswith("_"))
+    import oac_drake.benchmarks as benchmarks
+
+    return sorted(m.name for m in pkgutil.iter_modules(benchmarks.__path__)
+                  if not m.name.startswith("_"))
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -35,12 +32,11 @@ def _bench(args: argparse.Namespace) -> int:
         print(f"oac-drake bench: unknown benchmark '{args.name}'; available: {', '.join(names)}",
               file=sys.stderr)
         return 2
-    path = BENCH_DIR / f"{args.name}.py"
-    module = runpy.run_path(str(path), run_name=f"oac_drake_bench_{args.name}")
-    if "main" not in module:
-        print(f"oac-drake bench: {path} defines no main(argv)", file=sys.stderr)
+    module = importlib.import_module(f"oac_drake.benchmarks.{args.name}")
+    if not hasattr(module, "main"):
+        print(f"oac-drake bench: {module.__name__} defines no main(argv)", file=sys.stderr)
         return 2
-    rc = module["main"](list(args.bench_args))
+    rc = module.main(list(args.bench_args))
     return int(rc or 0)
 
 
@@ -50,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Object-Action Complexes (PACO-PLUS) as a Drake systems diagram.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    bench = sub.add_parser("bench", help="run a benchmark from benchmarks/ (prints figures, --json)")
+    bench = sub.add_parser("bench", help="run a benchmark (oac_drake/benchmarks/NAME.py; prints figures, --json)")
     bench.add_argument("name", help="benchmark name: " + ", ".join(available_benchmarks()))
     bench.add_argument("bench_args", nargs=argparse.REMAINDER,
                        help="arguments passed to the benchmark (e.g. --json OUT)")

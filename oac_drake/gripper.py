@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from oac_drake.sdf_util import proximity_xml, write_text
+from oac_drake.resources import model_path
 
 MAX_OPENING = 0.070          # m, full jaw width
 JAW_TRAVEL = MAX_OPENING / 2  # m, per jaw
@@ -40,7 +41,7 @@ FLANGE_TO_GRASP = float(HOUSING_SIZE[2] + FINGER_SIZE[2] - PAD_DEPTH / 2)  # Bâ†
 HOUSING_MASS = 1.2
 FINGER_MASS = 0.05
 
-PG70_SDF_PATH = Path(__file__).resolve().parents[1] / "models" / "pg70" / "pg70.sdf"
+PG70_SDF_PATH = model_path("pg70", "pg70.sdf")
 
 
 @dataclass(frozen=True)

@@ -19,8 +19,9 @@ import numpy as np
 
 from oac_drake.errors import ModelError
 from oac_drake.sdf_util import proximity_xml
+from oac_drake.resources import models_dir
 
-MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+MODELS_DIR = models_dir()
 OBJECTS_DIR = MODELS_DIR / "objects"
 
 

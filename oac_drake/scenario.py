@@ -24,8 +24,9 @@ from pathlib import Path
 from typing import List, Optional
 
 from oac_drake.errors import ScenarioError
+from oac_drake.resources import scenarios_dir
 
-SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+SCENARIOS_DIR = scenarios_dir()
 TABLE_TOP_Z = 0.0
 TABLE_SIZE = (1.2, 0.8)
 

@@ -6,8 +6,9 @@ from pathlib import Path
 
 from oac_drake.scenario import TABLE_SIZE
 from oac_drake.sdf_util import proximity_xml
+from oac_drake.resources import model_path
 
-STATION_DIR = Path(__file__).resolve().parents[1] / "models" / "station"
+STATION_DIR = model_path("station")
 TABLE_SDF_PATH = STATION_DIR / "table.sdf"
 TABLE_THICKNESS = 0.04
 TABLE_HEIGHT = 0.75          # floor at z = -TABLE_HEIGHT

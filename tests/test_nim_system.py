@@ -119,15 +119,12 @@ def test_nim_command(tmp_path, capsys):
 
 
 def test_nim_benchmark_runs_on_a_small_set(tmp_path, capsys):
-    import runpy
-
-    from oac_drake.cli import REPO_ROOT
+    from oac_drake.benchmarks import nim as bench_nim
 
     ds_dir = tmp_path / "ds"
     make_synthetic_ar13(ds_dir, n_classes=3, size=128, seed=4)
-    bench = runpy.run_path(str(REPO_ROOT / "benchmarks" / "nim.py"))
     out = tmp_path / "b.json"
-    rc = bench["main"](["--dataset", str(ds_dir), "--s-values", "10,20", "--t-values", "5,10",
+    rc = bench_nim.main(["--dataset", str(ds_dir), "--s-values", "10,20", "--t-values", "5,10",
                         "--repeats", "1", "--patch-size", "32", "--scales", "3",
                         "--json", str(out), "--plots", str(tmp_path / "plots"),
                         "--no-progress"])

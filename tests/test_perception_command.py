@@ -14,7 +14,7 @@ KEYS = ["num_primitives_2d_left", "num_primitives_3d", "seconds_per_frame",
 def test_primitives_command_writes_outputs_and_accurate_json(tmp_path, repo_root, capsys):
     out = tmp_path / "out"
     js = tmp_path / "r.json"
-    rc = main(["primitives", "--scenario", str(repo_root / "scenarios/default.yaml"),
+    rc = main(["primitives", "--scenario", "default",
                "--out", str(out), "--json", str(js), "--repeat", "1"])
     assert rc == 0
     r = json.loads(js.read_text())

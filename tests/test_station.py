@@ -26,8 +26,7 @@ def station():
 
 def test_no_remote_packages_anywhere():
     remote = "package://" + "drake" + "_models"   # downloaded at run time: fails offline
-    for p in list((REPO / "models").rglob("*")) + list((REPO / "oac_drake").rglob("*.py")) + \
-            list((REPO / "scenarios").rglob("*")):
+    for p in (REPO / "oac_drake").rglob("*"):
         if p.is_file() and p.suffix in {".sdf", ".urdf", ".py", ".yaml", ".xml"}:
             assert remote not in p.read_text(), p
 

@@ -21,8 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from oac_drake.errors import InputError
+from oac_drake.resources import model_path
 
-SHAPES_DIR = Path(__file__).resolve().parents[2] / "models" / "shapes"
+SHAPES_DIR = model_path("shapes")
 
 # (centre, semi-axes, rotation about y in rad) of the bunny-like ellipsoids, metres
 _BUNNY = [

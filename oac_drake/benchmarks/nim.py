@@ -25,8 +25,6 @@ import numpy as np
 
 from oac_drake.jsonio import write_json
 
-REPO = Path(__file__).resolve().parents[1]
-
 PAPER_TABLE1 = np.array([  # NIM-CLASS, rows s = 10..100, columns t = 10..100 (paper B Table 1)
     [16.0, 18.2, 20.6, 22.1, 23.6, 23.7, 24.4, 25.3, 25.5, 26.2],
     [21.3, 26.3, 29.5, 32.1, 35.5, 38.3, 39.3, 41.1, 42.7, 43.5],
@@ -142,7 +140,7 @@ def main(argv: list[str]) -> int:
     from oac_drake.memory.nim_class import evaluate
 
     ap = argparse.ArgumentParser(prog="oac-drake bench nim", description=__doc__.split("\n")[0])
-    ap.add_argument("--dataset", default=str(REPO / "build" / "ar13"),
+    ap.add_argument("--dataset", default=str(Path("build") / "ar13"),
                     help="ar13 data set directory (rendered there if it has no index.json)")
     ap.add_argument("--repeats", type=int, default=5,
                     help="random fixation draws averaged per cell (default 5)")
@@ -152,7 +150,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--s-values", default=None, help="comma-separated s values (overrides)")
     ap.add_argument("--t-values", default=None, help="comma-separated t values (overrides)")
     ap.add_argument("--json", default=None)
-    ap.add_argument("--plots", default=str(REPO / "build" / "bench_nim"),
+    ap.add_argument("--plots", default=str(Path("build") / "bench_nim"),
                     help="directory for nim_tables.png, nim_surface.png, nim_fig3.png")
     ap.add_argument("--no-progress", action="store_true")
     add_model_arguments(ap)

@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-SCENARIOS = ["scenarios/default.yaml", "scenarios/complex_clutter.yaml"]
+from oac_drake.resources import scenario_path
+
+SCENARIOS = ["default", "complex_clutter"]
 
 
 def main(argv: list[str]) -> int:
@@ -42,7 +43,7 @@ def main(argv: list[str]) -> int:
     repeat = args.repeat or (3 if args.quick else 10)
     results = []
     for sc in tqdm(scen, desc="scenarios", file=sys.stderr):
-        path = REPO / sc
+        path = scenario_path(sc)
         out = None if args.out is None else str(Path(args.out) / path.stem)
         r = run_primitives(str(path), out, repeat=repeat, html=out is not None,
                            parallel=args.parallel)

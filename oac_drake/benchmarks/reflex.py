@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
+from oac_drake.resources import scenario_path
+
 # objects the 70 mm PG 70 can span in this simulation (can: 68 mm; mug and bowl collide as solid
 # convex bodies, so their rims cannot be pinched; ball 70 mm): see docs/birth.md
 SIMPLE_OBJECTS = ("block", "box", "bottle", "duck", "cone")
@@ -46,7 +47,7 @@ def scene_text(scene: str, k: int, rng: np.random.Generator, objects) -> str:
         return (f"seed: {k}\nobjects:\n  - {{name: {name}, model: {name}, position: "
                 f"[{x:.4f}, {y:.4f}, 0.0], rpy_deg: [0, 0, {rng.uniform(0, 360):.1f}]}}\n")
     files = {"clutter": "complex_clutter.yaml", "simple": "simple_plane.yaml"}
-    path = REPO / "scenarios" / files[scene] if scene in files else Path(scene)
+    path = scenario_path(files[scene][:-5]) if scene in files else Path(scene)
     data = yaml.safe_load(path.read_text())
     jitter = JITTER.get(scene, 0.02)
     for o in data.get("objects", []):
