@@ -8,7 +8,7 @@ import numpy as np
 
 from oac_drake.browser import screenshot
 from oac_drake.scenario import load_scenario
-from oac_drake.station_episode import run_station_episode
+from oac_drake.oac.station_episode import run_station_episode
 
 HERE = Path(__file__).resolve().parent
 out = Path("/tmp/oac_station_figures")

@@ -1,5 +1,5 @@
-"""End-to-end birth episode in the station (small: one EGA attempt budget of 2, 6 frames) and the
-bad situations (nothing on the table)."""
+"""End-to-end birth episode through the OAC diagram (small: an EGA attempt budget of 2, 9 frames)
+and the bad situations (nothing on the table)."""
 
 import json
 
@@ -44,14 +44,26 @@ def test_birth_cli_block_episode(tmp_path):
 
 
 def test_birth_on_an_empty_table_ends_cleanly():
-    from oac_drake.oac.birth import BirthConfig, birth_summary, run_birth_episode
+    """Nothing to grasp: the supervisor ends in 'failed' with a reason, the JSON is strict, and
+    the command exits non-zero (3: ran, nothing born)."""
+    from oac_drake.jsonio import dumps
+    from oac_drake.oac.episode import birth_summary, run_episode
     from oac_drake.scenario import scenario_from_string
-    from oac_drake.station import Station
+    from oac_drake.systems.supervisor import SupervisorConfig
 
-    st = Station(scenario_from_string("seed: 0\nobjects: []\n"), cameras=True)
-    res = run_birth_episode(st, BirthConfig(frames=2, max_attempts=2))
-    s = birth_summary(res)
-    assert s["born"] is False and s["successful_ega_type"] is None
-    assert s["outcome"]
+    run = run_episode(scenario_from_string("seed: 0\nobjects: []\n"),
+                      SupervisorConfig(frames=2, max_attempts=2), t_max=60.0)
+    s = birth_summary(run.result, run.evaluation)
+    assert s["born"] is False and s["mode"] == "failed" and s["successful_ega_type"] is None
+    assert s["outcome"] and "t_max" not in s["outcome"]
     assert s["model_num_primitives"] == 0
-    json.dumps(s)   # valid JSON (no NaN objects)
+    json.loads(dumps(s), parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
+
+
+def test_birth_command_exits_3_when_nothing_is_born(tmp_path):
+    from oac_drake.cli import main
+
+    scen = tmp_path / "empty.yaml"
+    scen.write_text("seed: 0\nobjects: []\n")
+    assert main(["birth", "--scenario", str(scen), "--out", str(tmp_path / "o"), "--frames", "2",
+                 "--max-attempts", "1", "--no-meshcat", "--quiet"]) == 3

@@ -113,14 +113,14 @@ def test_mvbb_planner_on_the_station_rgbd_cloud():
 
     from oac_drake.grasping.mvbb_pipeline import MvbbParams
     from oac_drake.scenario import scenario_from_string
-    from oac_drake.station import Station
+    from oac_drake.station.snapshot import station_snapshot
     from oac_drake.systems.mvbb_planner import MvbbPlanner
 
     sc = scenario_from_string("seed: 0\nobjects:\n"
                               "  - {name: can, model: can, position: [0.05, 0.0, 0.0]}\n")
-    st = Station(sc, cameras=True)
-    cloud = st.diagram.GetOutputPort("rgbd.point_cloud_W").Eval(st.context)
-    c = st.X_WO("can")[:3, 3]
+    snap = station_snapshot(sc, settle=0.0)
+    cloud = snap.station.GetOutputPort("rgbd.point_cloud_W").Eval(snap.context)
+    c = snap.ground_truth().X_WO(snap.context, "can")[:3, 3]
     planner = MvbbPlanner(MvbbParams(gain=0.9, min_points=20, samples=300,
                                      roi_min=tuple(c - [0.08, 0.08, 0.01]),
                                      roi_max=tuple(c + [0.08, 0.08, 0.3])))

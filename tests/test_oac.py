@@ -4,14 +4,16 @@ import json
 
 import numpy as np
 
-from oac_drake.oac import birth as B
+from oac_drake.jsonio import dumps
+from oac_drake.oac.episode import EpisodeResult, birth_summary
 from oac_drake.oac.records import AttemptRecord, OacRecord
+from oac_drake.station.planning import rotation_schedule
+from oac_drake.systems.supervisor import scene_changed
 
 
 def test_rotation_schedule_5deg_steps_about_two_axes():
     R0 = np.diag([1.0, -1.0, -1.0])            # top-down gripper
-    cfg = B.BirthConfig(frames=10, yaw_fraction=0.6)
-    Rs = B.rotation_schedule(cfg, R0)
+    Rs = rotation_schedule(R0, frames=10, step_deg=5.0, yaw_fraction=0.6)
     assert len(Rs) == 10
     np.testing.assert_allclose(Rs[0], R0)
     for a, b in zip(Rs, Rs[1:]):
@@ -30,16 +32,18 @@ def test_rotation_schedule_5deg_steps_about_two_axes():
 def test_scene_changed():
     a = np.full((48, 64, 3), 100, np.uint8)
     b = a.copy()
-    assert not B.scene_changed(a, b, 0.002)
+    assert not scene_changed(a, b, 0.002)
     b[10:14, 10:14] = 200
-    assert B.scene_changed(a, b, 0.002)
-    assert not B.scene_changed(a, b, 0.01)
+    assert scene_changed(a, b, 0.002)
+    assert not scene_changed(a, b, 0.01)
 
 
 def test_records_and_summary_are_json():
     att = AttemptRecord(0, 0, 4, [0.0] * 7, True, "holding", 0.05, [0.07, 0.05], ["block"], 1.0)
     rec = OacRecord("grasp_reflex", "pair", "EGA4", "width", "holding", True)
-    res = B.BirthResult(False, "every EGA failed (1 attempts)", attempts=[att], oac_records=[rec])
-    s = B.birth_summary(res, dict(alpha=float("nan")))
-    text = json.dumps(s)
+    res = EpisodeResult(False, "every EGA failed (1 attempts)", "failed", attempts=[att],
+                        oac_records=[rec])
+    s = birth_summary(res, dict(alpha=float("nan")))
+    text = dumps(s)
+    json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))  # strict
     assert '"alpha": null' in text and s["num_attempts"] == 1 and s["born"] is False

@@ -1,4 +1,5 @@
-"""Station, scenarios, models and the station episode (issue: the simulated station)."""
+"""Station builder, scenarios, models and the station episode (the station as a Drake builder
+with exported ports; the episode driven by the OAC diagram)."""
 
 from __future__ import annotations
 
@@ -19,9 +20,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def station():
-    from oac_drake.station import Station
+    from stationkit import settled
 
-    return Station(load_scenario("default"))
+    return settled(load_scenario("default"), t=0.0)
 
 
 def test_no_remote_packages_anywhere():
@@ -33,14 +34,13 @@ def test_no_remote_packages_anywhere():
 
 @pytest.mark.parametrize("path", list_scenarios(), ids=lambda p: p.name)
 def test_every_scenario_loads_and_builds(path):
-    from oac_drake.station import Station
+    from stationkit import settled
 
     sc = load_scenario(path)
-    st = Station(sc, cameras=False)
-    assert set(st.object_names) == {o.name for o in sc.objects}
-    st.advance(0.2)
-    for name in st.object_names:  # nothing explodes or falls through the table
-        assert -0.005 < st.X_WO(name)[2, 3] < 0.3
+    run = settled(sc, t=0.2, cameras=False)
+    assert run.info.object_names == tuple(o.name for o in sc.objects)
+    for name in run.info.object_names:  # nothing explodes or falls through the table
+        assert -0.005 < run.X_WO(name)[2, 3] < 0.3
 
 
 def test_shipped_scenarios_match_the_paper_scenes():
@@ -50,16 +50,16 @@ def test_shipped_scenarios_match_the_paper_scenes():
 
 
 def test_objects_rest_stably_on_the_table():
-    from oac_drake.station import Station
+    from stationkit import settled
 
     y = "objects:\n" + "".join(
         f"  - {{name: {n}, model: {n}, position: [{-0.5 + 0.095 * i:.3f}, {0.1 if i % 2 else -0.1}, 0.0]}}\n"
         for i, n in enumerate(BUILTIN_OBJECTS))
-    st = Station(scenario_from_string(y), cameras=False)
-    X0 = {n: st.X_WO(n) for n in st.object_names}
-    st.advance(1.0)
-    for n in st.object_names:
-        X = st.X_WO(n)
+    run = settled(scenario_from_string(y), t=0.0, cameras=False)
+    X0 = {n: run.X_WO(n) for n in run.info.object_names}
+    run.simulator.AdvanceTo(1.0)
+    for n in run.info.object_names:
+        X = run.X_WO(n)
         assert np.linalg.norm(X[:3, 3] - X0[n][:3, 3]) < 0.003, n
         assert X[:3, 2] @ X0[n][:3, 2] > np.cos(np.deg2rad(2)), n
 
@@ -74,7 +74,8 @@ def test_built_in_catalogue():
 
 
 def test_cameras_render_table_and_objects(station):
-    left, right = station.render_stereo()
+    left, right = (np.array(station.port(n).data[:, :, :3]) for n in ("left.rgb_image",
+                                                                      "right.rgb_image"))
     assert left.shape == (480, 640, 3) and left.dtype == np.uint8
     for img in (left, right):
         assert img.std() > 10
@@ -82,7 +83,7 @@ def test_cameras_render_table_and_objects(station):
         blue = (img[..., 2] > 120) & (img[..., 0] < 60)                        # the blue can
         assert red.sum() > 200 and blue.sum() > 200
     assert not np.array_equal(left, right)  # two different viewpoints
-    cal = station.stereo_calibration
+    cal = station.info.stereo
     assert abs(cal.baseline - 0.1) < 1e-9
     # the red box's centre projects where the red pixels are (calibration is consistent)
     p = station.X_WO("box")[:3, 3] + [0, 0, 0.07]
@@ -93,66 +94,81 @@ def test_cameras_render_table_and_objects(station):
 
 
 def test_depth_of_known_object_matches_its_pose(station):
-    depth = station.render_depth()
-    cal = station.rgbd_calibration
+    depth = np.array(station.port("rgbd.depth_image").data[:, :, 0])
+    cal = station.info.rgbd
     X = station.X_WO("block")
     top = X[:3, :3] @ np.array([0, 0, 0.05]) + X[:3, 3]   # centre of the block's top face
     uv, z = cal.project(top[None])
     u, v = np.round(uv[0]).astype(int)
     assert abs(float(depth[v, u]) - z[0]) < 0.005
-    xyz, rgb = station.point_cloud_W()
+    pc = station.port("rgbd.point_cloud_W")
+    xyz, rgb = pc.xyzs().T, pc.rgbs().T
+    xyz, rgb = xyz[np.isfinite(xyz).all(axis=1)], rgb[np.isfinite(xyz).all(axis=1)]
     assert len(xyz) > 1000 and rgb.shape == xyz.shape
     near = np.linalg.norm(xyz - top, axis=1) < 0.01
     assert near.sum() > 5
 
 
 def test_ik_reaches_and_refuses(station):
-    from oac_drake.station import grasp_pose_top_down
+    from oac_drake.station.planning import grasp_pose_top_down
 
+    ik, q_home = station.info.ik, station.info.q_home
     X = grasp_pose_top_down([0.05, 0.05, 0.2], [1, 0, 0])
-    q = station.solve_ik(X)
-    err = np.linalg.norm(station._ik.fk(q).translation() - X[:3, 3])
+    q = ik.solve(X, q_home, q_home)
+    err = np.linalg.norm(ik.fk(q).translation() - X[:3, 3])
     assert err < 0.002
     lo, hi = np.deg2rad([-160, -127.5, -142.5, -270, -121, -270]), np.deg2rad([160, 127.5, 142.5, 270, 132, 270])
     assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
     with pytest.raises(IkError, match="out of reach"):
-        station.solve_ik(grasp_pose_top_down([0.0, 1.2, 0.2], [1, 0, 0]))
+        ik.solve(grasp_pose_top_down([0.0, 1.2, 0.2], [1, 0, 0]), q_home, q_home)
     with pytest.raises(IkError):  # inside the table
-        station.solve_ik(grasp_pose_top_down([0.05, 0.05, -0.05], [1, 0, 0]))
+        ik.solve(grasp_pose_top_down([0.05, 0.05, -0.05], [1, 0, 0]), q_home, q_home)
 
 
 def test_grasp_box_width_and_lift():
-    from oac_drake.station import Station
-    from oac_drake.station_episode import top_down_grasp_for
+    """The station's physics through its ports: a scripted top-down grasp (trajectories fed to
+    arm.desired_state and gripper.width_command) closes on the 50 mm block at its width and
+    lifts it with the hand, still holding it."""
+    from stationkit import driven
+
+    from oac_drake.oac.station_episode import scripted_grasp
+    from oac_drake.station.builder import build_station
+    from oac_drake.station.planning import grasp_and_lift_plan
 
     sc = scenario_from_string("objects:\n  - {name: block, model: block, position: [0.02, 0.0, 0.0], "
                               "rpy_deg: [0, 0, 30]}\n")
-    st = Station(sc, cameras=False)
-    X_pre, X_grasp, width = top_down_grasp_for(st, "block")
+    egas, width = scripted_grasp(sc, "block")
     assert abs(width - 0.05) < 1e-6
-    st.move_to(X_pre)
-    st.open_gripper()
-    st.move_linear(X_grasp)
-    closed = st.close_gripper()
-    assert abs(closed - 0.05) < 0.003
-    z0 = st.X_WO("block")[2, 3]
-    st.lift(0.1)
-    assert st.X_WO("block")[2, 3] - z0 > 0.085
-    assert abs(st.gripper_width() - 0.05) < 0.003  # still holding
+    _, info = build_station(sc, cameras=False)
+    arm, w = grasp_and_lift_plan(info.ik, info.q_home, egas.X_WG[0], lift=0.1)
+    run = driven(sc, arm, w)
+    log = run.logger
+    k_closed = log.index_at(arm.end_time() - 1.3)      # closed, before the lift
+    assert abs(log.width[k_closed] - 0.05) < 0.003
+    z = np.array(log.positions)[:, 0, 2]
+    assert z[-1] - z[k_closed] > 0.085
+    assert abs(log.width[-1] - 0.05) < 0.003  # still holding
 
 
 def test_closing_on_nothing_closes_fully():
-    from oac_drake.station import Station
+    """Unconnected inputs keep the gripper open; commanding 0 closes it fully."""
+    from pydrake.trajectories import PiecewisePolynomial
+    from stationkit import driven, settled
 
-    st = Station(scenario_from_string("objects: []"), cameras=False)
-    assert abs(st.open_gripper() - pg70.MAX_OPENING) < 0.002
-    assert st.close_gripper() < 0.001
+    sc = scenario_from_string("objects: []")
+    run = settled(sc, t=0.5, cameras=False)
+    assert abs(run.port("gripper.width_measured")[0] - pg70.MAX_OPENING) < 0.002
+    from oac_drake.station.planning import hold
+
+    run = driven(sc, hold(run.info.q_home, 0.0),
+                 PiecewisePolynomial.ZeroOrderHold([0.0, 1.0], [[0.0, 0.0]]), t_end=1.0)
+    assert run.logger.width[-1] < 0.001
 
 
 def test_user_mesh_relative_to_yaml(tmp_path):
     import trimesh
 
-    from oac_drake.station import Station
+    from stationkit import settled
 
     (tmp_path / "parts").mkdir()
     trimesh.creation.box(extents=[40, 40, 30]).apply_translation([0, 0, 15]).export(
@@ -162,10 +178,9 @@ def test_user_mesh_relative_to_yaml(tmp_path):
                  "color: [0.2, 0.4, 0.9], mass: 0.1}\n  - {name: can, model: can}\n")
     sc = load_scenario(f)
     assert Path(sc.objects[0].mesh).is_absolute()
-    st = Station(sc, cameras=False)
-    st.advance(0.3)
-    assert abs(st.X_WO("brick")[2, 3]) < 0.003   # placed on the table at a free spot
-    d = np.linalg.norm(st.X_WO("brick")[:2, 3] - st.X_WO("can")[:2, 3])
+    run = settled(sc, t=0.3, cameras=False)
+    assert abs(run.X_WO("brick")[2, 3]) < 0.003   # placed on the table at a free spot
+    d = np.linalg.norm(run.X_WO("brick")[:2, 3] - run.X_WO("can")[:2, 3])
     assert d > 0.05
 
 
@@ -183,10 +198,10 @@ def test_user_mesh_relative_to_yaml(tmp_path):
     ("objects: [{name: arm, model: box}]", r"reserved"),
 ])
 def test_bad_scenarios_name_file_and_field(text, match):
-    from oac_drake.station import Station
+    from oac_drake.station import build_station
 
     with pytest.raises(ScenarioError, match=match) as e:
-        Station(scenario_from_string(text, source="bad.yaml"), cameras=False)
+        build_station(scenario_from_string(text, source="bad.yaml"), cameras=False)
     assert "bad.yaml" in str(e.value)
 
 
@@ -211,7 +226,9 @@ def test_station_command_writes_outputs(tmp_path):
     for k in ("sim_seconds", "wall_seconds", "realtime_factor", "gripper_width_m",
               "ik_position_error_m", "lifted"):
         assert k in r
-    assert r["lifted"] is True and r["ik_position_error_m"] < 0.002
+    assert r["lifted"] is True and r["judged_success"] is True
+    assert r["ik_position_error_m"] < 0.002 and r["tracking_error_m"] < 0.005
+    assert "ground truth" in r["grasp"]
     w = np.array(r["gripper_width_m"]["width"])
     assert w.max() > 0.065 and abs(w[-1] - r["object_width_m"]) < 0.003
     depth = np.load(out / "depth.npy")
@@ -248,16 +265,27 @@ def test_notebook_01_station(notebook_runner):
 def test_station_leaf_systems_with_fixed_inputs():
     from pydrake.math import RigidTransform, RollPitchYaw
 
-    from oac_drake.station import GripperCommandSource, GripperPose, JawWidth, look_at
+    from oac_drake.station.builder import (ArmCommand, GripperPose, GripperWidthCommand, JawWidth,
+                                           look_at)
 
     jw = JawWidth()
     ctx = jw.CreateDefaultContext()
     jw.get_input_port(0).FixValue(ctx, [0.012, 0.018, 0.0, 0.0])
-    assert jw.get_output_port().Eval(ctx)[0] == pytest.approx(0.030)
-    gc = GripperCommandSource(0.07)
+    assert jw.GetOutputPort("width_measured").Eval(ctx)[0] == pytest.approx(0.030)
+    assert np.allclose(jw.GetOutputPort("jaw_positions").Eval(ctx), [0.012, 0.018])
+    gc = GripperWidthCommand()
     ctx = gc.CreateDefaultContext()
-    gc.set_width(ctx, 0.1)  # clipped to the PG 70's opening
+    assert np.allclose(gc.get_output_port().Eval(ctx), [0.035, 0.035, 0, 0])  # unconnected: open
+    gc.get_input_port().FixValue(ctx, [0.1])  # clipped to the PG 70's opening
     assert np.allclose(gc.get_output_port().Eval(ctx), [0.035, 0.035, 0, 0])
+    gc.get_input_port().FixValue(ctx, [0.02])
+    assert np.allclose(gc.get_output_port().Eval(ctx), [0.01, 0.01, 0, 0])
+    q_home = np.arange(6) * 0.1
+    ac = ArmCommand(q_home, "position")
+    ctx = ac.CreateDefaultContext()
+    assert np.allclose(ac.get_output_port().Eval(ctx), np.r_[q_home, np.zeros(6)])  # holds home
+    ac.get_input_port().FixValue(ctx, np.ones(6))
+    assert np.allclose(ac.get_output_port().Eval(ctx), np.r_[np.ones(6), np.zeros(6)])
     X_BG = RigidTransform([0, 0, 0.14])
     gp = GripperPose(1, X_BG)
     ctx = gp.CreateDefaultContext()
@@ -269,6 +297,44 @@ def test_station_leaf_systems_with_fixed_inputs():
     assert X[:3, 1] @ [0, 0, 1] < 0                                      # +y points down
 
 
+def test_station_exports_the_robot_interface():
+    """build_station returns a Diagram with the robot's input and output ports; a user wires
+    their own systems to them (here: constant commands) and simulates it with a Simulator."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from oac_drake.station import build_station
+
+    sc = load_scenario("default")
+    station, info = build_station(sc)
+    ins = {station.get_input_port(i).get_name() for i in range(station.num_input_ports())}
+    outs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
+    assert ins == {"arm.desired_state", "gripper.width_command"}
+    assert {"left.rgb_image", "right.rgb_image", "rgbd.depth_image", "rgbd.point_cloud_W",
+            "gripper.width_measured", "arm.position_measured", "X_WG", "query_object"} <= outs
+    assert info.object_names == ("block", "can", "box", "mug")
+    assert abs(info.stereo.baseline - 0.1) < 1e-9
+    b = DiagramBuilder()
+    b.AddSystem(station)
+    q_cmd = info.q_home + np.deg2rad([10, 0, 0, 0, 0, 0])
+    arm = b.AddSystem(ConstantVectorSource(np.r_[q_cmd, np.zeros(6)]))
+    grip = b.AddSystem(ConstantVectorSource([0.03]))
+    b.Connect(arm.get_output_port(), station.GetInputPort("arm.desired_state"))
+    b.Connect(grip.get_output_port(), station.GetInputPort("gripper.width_command"))
+    d = b.Build()
+    sim = Simulator(d)
+    sim.AdvanceTo(1.5)
+    sctx = station.GetMyContextFromRoot(sim.get_context())
+    assert np.allclose(station.GetOutputPort("arm.position_measured").Eval(sctx), q_cmd,
+                       atol=np.deg2rad(0.5))
+    assert station.GetOutputPort("gripper.width_measured").Eval(sctx)[0] == pytest.approx(
+        0.03, abs=0.002)
+    # the position-command variant
+    st2, _ = build_station(sc, cameras=False, arm_command="position")
+    assert st2.HasInputPort("arm.position_command") and not st2.HasInputPort("arm.desired_state")
+
+
 def test_run_command_runs_the_birth_pipeline(tmp_path, capsys):
     """The README's main job: `oac-drake run` on the default scenario, and it says what it ran."""
     from oac_drake.cli import main
@@ -278,5 +344,8 @@ def test_run_command_runs_the_birth_pipeline(tmp_path, capsys):
     said = capsys.readouterr().out
     assert "birth-of-the-object" in said and "default.yaml" in said
     r = json.loads((out / "birth.json").read_text())
-    assert isinstance(r["born"], bool) and len(r["attempts"]) >= 1
-    assert (out / "model.ply").is_file()
+    assert r["born"] is True and r["mode"] == "born" and len(r["attempts"]) >= 1
+    assert r["model_within_5mm_fraction"] >= 0.95      # the default block, born accurately
+    assert r["realtime_factor"] > 0 and r["sim_seconds"] > 5
+    for f in ("model.ply", "summary.png", "episode.html", "attempts.json", "reduction_table.txt"):
+        assert (out / f).is_file(), f

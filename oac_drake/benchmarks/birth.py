@@ -7,7 +7,10 @@ measure the model against the simulator's true surface:
   excluded) within 1 cm of a model primitive (goal ≥ 70 %),
 * foreign primitives (> 1 cm from the object: gripper or background left; goal ≤ 2 %),
 * α, β, γ measured over the rotation sequence (paper: 0.46, 0.83, 0.41), pooled over objects,
-* wall time of one whole episode (goal ≤ 120 s on 2 cores).
+* wall time of one whole episode (goal ≤ 120 s on 2 cores) and the simulated-seconds /
+  wall-seconds ratio of the simulation.
+
+Each episode is the OAC diagram simulated with one ``AdvanceTo`` to a terminal mode.
 
     oac-drake bench birth [--quick] [--objects block,box,...] [--frames 36] [--json OUT]
 """
@@ -15,12 +18,13 @@ measure the model against the simulator's true surface:
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from oac_drake.jsonio import write_json
 
 ALL = ("block", "box", "bottle", "duck", "cone", "can", "mug", "ball", "bowl", "book", "plate")
 PAPER = dict(alpha=0.46, beta=0.83, gamma=0.41)
@@ -39,9 +43,9 @@ def main(argv: list[str]) -> int:
     frames = 12 if args.quick else args.frames
     from tqdm import tqdm
 
-    from oac_drake.oac.birth import BirthConfig, birth_summary, evaluate_birth, run_birth_episode
+    from oac_drake.oac.episode import birth_summary, run_episode
     from oac_drake.scenario import scenario_from_string
-    from oac_drake.station import Station
+    from oac_drake.systems.supervisor import SupervisorConfig
 
     rng = np.random.default_rng(args.seed)
     rows = []
@@ -50,9 +54,9 @@ def main(argv: list[str]) -> int:
         text = (f"seed: {args.seed}\nobjects:\n  - {{name: {name}, model: {name}, "
                 f"position: [0.0, 0.0, 0.0], rpy_deg: [0, 0, {yaw:.1f}]}}\n")
         t0 = time.perf_counter()
-        st = Station(scenario_from_string(text, f"<birth benchmark {name}>"), cameras=True)
-        res = run_birth_episode(st, BirthConfig(frames=frames))
-        ev = evaluate_birth(st, res)
+        run = run_episode(scenario_from_string(text, f"<birth benchmark {name}>"),
+                          SupervisorConfig(frames=frames))
+        res, ev = run.result, run.evaluation
         wall = time.perf_counter() - t0
         s = birth_summary(res, ev)
         counts = ev.get("rate_counts") or {}
@@ -65,6 +69,7 @@ def main(argv: list[str]) -> int:
                              "paper_rule_within_5mm_fraction"),
                          paper_rule_coverage=ev.get("paper_rule_coverage"),
                          rate_counts=counts, wall_seconds=round(wall, 1),
+                         sim_seconds=s["sim_seconds"], realtime_factor=s["realtime_factor"],
                          attempt_reasons=[f"EGA{a['ega_type']}: {a['reason'][:70]}"
                                           for a in s["attempts"]],
                          timings=s["timings"]))
@@ -112,9 +117,7 @@ def main(argv: list[str]) -> int:
         print("pooled alpha/beta/gamma: " + ", ".join(
             f"{k} {fmt(pooled[k])} (paper {PAPER[k]:.2f})" for k in ("alpha", "beta", "gamma")))
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(dict(summary=summ, rows=rows), indent=1,
-                                              default=str))
+        write_json(args.json, dict(summary=summ, rows=rows))
     return 0
 
 

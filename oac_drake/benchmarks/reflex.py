@@ -1,9 +1,10 @@
 """Benchmark: success rate of the grasp reflex (paper E §3.3: ~90 % on a simple scene, ~25 % on
 a complex one; a success = one of (up to) six EGAs succeeded, footnote c).
 
-Each episode builds the station with the objects at random poses (fixed seeds), observes, reduces
-the EGAs and tries up to six of them (re-observing when a failure changed the scene), judging
-each by the jaw width and by holding the object through the lift. No accumulation.
+Each episode builds the OAC diagram with the objects at random poses (fixed seeds) and simulates
+it (one ``AdvanceTo``) until the supervisor, with ``until="grasped"``, has observed, reduced the
+EGAs and tried up to six of them (re-observing when a failure changed the scene), judging each by
+the jaw width and by holding the object through the lift. No accumulation.
 
 Scenes: ``simple`` = paper E's simple plane, ``scenarios/simple_plane.yaml`` (one board on a
 stem whose edges can be pinched) with the board's position jittered (±4 cm) and its yaw
@@ -21,12 +22,13 @@ checks it against ground truth (the object in the hand rose >= 5 cm).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from oac_drake.jsonio import write_json
 
 from oac_drake.resources import scenario_path
 
@@ -68,21 +70,22 @@ def _approach_z(params) -> float:
 
 
 def run_episode(text: str, max_attempts: int, hold_squeeze=None):
-    from oac_drake.oac.birth import BirthConfig, run_birth_episode
+    """One reflex episode through the OAC diagram (``until="grasped"``: no accumulation);
+    returns (result, grasped object, truly lifted) — the last two from ground truth, for the
+    evaluation only."""
+    from oac_drake.oac.episode import lifted_object, run_episode as run_oac
     from oac_drake.scenario import scenario_from_string
-    from oac_drake.station import Station
+    from oac_drake.systems.supervisor import SupervisorConfig
 
-    st = Station(scenario_from_string(text, "<reflex benchmark>"), cameras=True)
-    z0 = {n: st.X_WO(n)[2, 3] for n in st.object_names}
-    res = run_birth_episode(st, BirthConfig(max_attempts=max_attempts, hold_squeeze=hold_squeeze),
-                            accumulate=False)
-    held = [a for a in res.attempts if a.success]
+    sc = scenario_from_string(text, "<reflex benchmark>")
+    cfg = SupervisorConfig(until="grasped", max_attempts=max_attempts, hold_squeeze=hold_squeeze)
+    run = run_oac(sc, cfg, t_max=180.0, evaluate=False)
+    res = run.result
     obj, lifted = None, False
-    if held:   # ground truth (evaluation only): which object is in the hand, lifted >= 5 cm
-        X = st.X_WG()[:3, 3]
-        d = {n: np.linalg.norm(st.X_WO(n)[:3, 3] - X) for n in st.object_names}
-        obj = min(d, key=d.get) if min(d.values()) < 0.15 else None
-        lifted = obj is not None and st.X_WO(obj)[2, 3] - z0[obj] > 0.05
+    if any(a.success for a in res.attempts):
+        log = run.oac.logger()
+        z0 = {n: p[2] for n, p in log.positions_at(0.0).items()}
+        obj, lifted = lifted_object(run.oac, run.context, z0)
     return res, obj, lifted
 
 
@@ -128,6 +131,7 @@ def main(argv: list[str]) -> int:
                               else None),
                 scene_yaml=text,
                 reduction_table=res.observations[0].table.as_dicts() if res.observations else [],
+                sim_seconds=round(res.sim_seconds, 2),
                 seconds=round(time.perf_counter() - t0, 2)))
         n_att = sum(e["attempts"] for e in eps)
         results[scene] = dict(
@@ -151,8 +155,7 @@ def main(argv: list[str]) -> int:
         print("single-object scene per object: " + ", ".join(f"{k} {np.mean(v):.2f} ({len(v)})"
                                                      for k, v in per.items()))
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(results, indent=1, default=str))
+        write_json(args.json, results)
     return 0
 
 

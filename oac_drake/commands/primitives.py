@@ -29,8 +29,8 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
     from oac_drake.perception.io import draw_primitives_2d, save_primitives_ply
     from oac_drake.perception.stereo import extract_primitives_3d
     from oac_drake.scenario import load_scenario
-    from oac_drake.station import Station
-    from oac_drake.systems.stereo_primitives import draw_primitives_3d, scene_surface_meshes
+    from oac_drake.station.snapshot import station_snapshot
+    from oac_drake.systems.stereo_primitives import draw_primitives_3d
 
     if int(repeat) < 1:
         raise InputError(f"--repeat: expected >= 1, got {repeat}")
@@ -40,12 +40,10 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
         from pydrake.geometry import Meshcat
         meshcat = Meshcat()
     t0 = time.perf_counter()
-    st = Station(scenario, meshcat=meshcat)
+    snap = station_snapshot(scenario, settle=0.0, meshcat=meshcat)   # the scene as placed
     t_build = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    left_rgb, right_rgb = st.render_stereo()
-    t_render = time.perf_counter() - t0
-    stereo = st.stereo_calibration
+    left_rgb, right_rgb = snap.left_rgb, snap.right_rgb
+    stereo = snap.stereo
     times, cpu = [], []
     for _ in range(int(repeat)):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -55,7 +53,7 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
         cpu.append(time.process_time() - c0)
     from scipy.spatial import cKDTree
 
-    surfaces = SceneSurfaces(scene_surface_meshes(st.scene_graph, st.context))
+    surfaces = SceneSurfaces(snap.ground_truth().scene_meshes_W(snap.context))   # evaluation
     spacing = (cKDTree(L.x).query(L.x, k=2)[0][:, 1] if len(L) > 1 else np.zeros(0))
     ev = evaluate_primitives_3d(P, surfaces)
     _, depth = stereo.left.project(P.X) if len(P) else (None, np.zeros(0))
@@ -70,8 +68,7 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
         "seconds_per_frame": float(np.median(times)),
         "frames_per_second": float(1.0 / max(np.median(times), 1e-9)),
         "cpu_seconds_per_frame": float(np.median(cpu)),
-        "seconds_render_stereo": float(t_render),
-        "seconds_build_station": float(t_build),
+        "seconds_build_station_and_render": float(t_build),
         "median_position_error_m": ev["median_position_error_m"],
         "p90_position_error_m": ev["p90_position_error_m"],
         "fraction_within_5mm": ev["fraction_within_5mm"],

@@ -1,8 +1,11 @@
-"""``oac-drake run``: the most complete pipeline that exists, on a scenario (default: default).
+"""``oac-drake run``: the main job — the OAC diagram on a scenario (default: ``default``).
 
-That is the birth-of-the-object episode of paper E (observe → EGAs → grasp reflex → rotate and
-accumulate → object model; ``oac-drake birth``); ``--pipeline station`` runs the simpler station
-episode (IK reach, force-limited grasp, lift). It says plainly which one it ran.
+Builds the OAC diagram (the station and every module as one Drake diagram) and simulates it with
+one ``Simulator.AdvanceTo`` until the supervisor reaches a terminal mode: the birth-of-the-object
+episode of paper E (observe → EGAs → grasp reflex judged by the jaw width → rotate and
+accumulate → object model). ``--pipeline station`` runs the station check instead (a grasp
+scripted from ground truth, then lift). It says plainly which one it ran. Exit code 0 when it
+did its job (an object born / lifted), 3 when it ran but did not, 1 on bad input.
 """
 
 from __future__ import annotations
@@ -12,37 +15,34 @@ from pathlib import Path
 
 
 def register(sub) -> None:
-    p = sub.add_parser("run", help="run the main job (the birth-of-the-object OAC loop) on a scenario")
-    p.add_argument("--scenario", default="default", help="scenario YAML or name (default: default)")
-    p.add_argument("--out", default="out/run", help="output directory (default: out/run)")
+    from oac_drake.commands import birth
+
+    p = sub.add_parser("run", help="run the main job (the OAC diagram: birth of an object) on a "
+                                   "scenario", description=__doc__.split("\n\n")[0],
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    birth.add_arguments(p, out_default="out/run")
     p.add_argument("--pipeline", choices=["birth", "station"], default="birth",
-                   help="birth (default: grasp reflex + accumulation) or station (grasp and lift)")
-    p.add_argument("--quiet", action="store_true")
+                   help="birth (grasp reflex + accumulation) or station (scripted grasp, lift)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from oac_drake.commands import birth
     from oac_drake.scenario import load_scenario
 
     sc = load_scenario(args.scenario)   # fails early, with the file and field, on a bad scenario
     out = Path(args.out)
     if args.pipeline == "birth":
-        from oac_drake.commands import birth
-
-        print(f"oac-drake run: running the birth-of-the-object episode (paper E: observe, propose "
-              f"and reduce EGAs, grasp reflex judged by jaw width, rotate and accumulate) on "
-              f"{sc.source}; outputs in {out}/")
-        parser = argparse.ArgumentParser(prog="oac-drake")
-        birth.register(parser.add_subparsers())
-        bargs = parser.parse_args(["birth", "--scenario", sc.source, "--out", str(out)]
-                                  + (["--quiet"] if args.quiet else []))
-        return int(bargs.func(bargs) or 0)
+        print(f"oac-drake run: simulating the OAC diagram on {sc.source}: the birth-of-the-object "
+              f"episode (paper E: observe, propose and reduce EGAs, grasp reflex judged by the jaw "
+              f"width, rotate and accumulate); outputs in {out}/", flush=True)
+        return birth.handler(args)
     from oac_drake.commands.station import summary_lines
-    from oac_drake.station_episode import run_station_episode
+    from oac_drake.oac.station_episode import run_station_episode
 
-    print(f"oac-drake run: running the station episode (IK reach, force-limited grasp, lift of "
-          f"the first object) on {sc.source}")
-    r = run_station_episode(sc, out, progress=not args.quiet)
+    print(f"oac-drake run: running the station episode (a top-down grasp scripted from ground "
+          f"truth, force-limited close, lift of the first object) on {sc.source}")
+    r = run_station_episode(sc, out, meshcat=not args.no_meshcat, progress=not args.quiet)
     print("\n".join(summary_lines(r)))
     print(f"outputs in {out}/ (station.json, left.png, right.png, depth.npy, meshcat.html)")
-    return 0
+    return 0 if r["lifted"] else 3

@@ -1,18 +1,26 @@
-"""``oac-drake station``: build a scenario and run the reach–grasp–lift station episode."""
+"""``oac-drake station``: build a scenario and run the reach–grasp–lift station episode.
+
+The grasp is scripted from ground truth (a top-down grasp planned from the object's true pose
+and size, :mod:`oac_drake.oac.station_episode`): the command checks the station, not the robot's
+perception. Exit code 0 when the object was lifted, 3 when it was not."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 
 def register(sub) -> None:
-    p = sub.add_parser("station", help="build a scenario, grasp and lift its first object, write "
-                                       "camera images, depth, Meshcat HTML and station.json")
+    import argparse
+
+    p = sub.add_parser("station", help="build a scenario, grasp and lift its first object with a "
+                                       "grasp scripted from ground truth; write camera images, "
+                                       "depth, Meshcat HTML and station.json",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenario", default="default",
                    help="scenario YAML file, or the name of one under scenarios/ (default: default)")
     p.add_argument("--out", default="out/station", help="output directory (default: out/station)")
-    p.add_argument("--object", default=None, help="object to grasp (default: the first one)")
+    p.add_argument("--object", default=None, help="object to grasp (default: the first one); "
+                                                   "its grasp is planned from ground truth")
     p.add_argument("--no-meshcat", action="store_true", help="skip the Meshcat recording")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -22,23 +30,28 @@ def summary_lines(r: dict) -> list[str]:
     return [
         f"object            {r['object']}",
         f"sim / wall        {r['sim_seconds']:.2f} s / {r['wall_seconds']:.2f} s "
-        f"(real-time factor {r['realtime_factor']:.2f})",
-        f"IK position error {r['ik_position_error_m'] * 1000:.2f} mm "
-        f"(tracking {r['tracking_error_m'] * 1000:.2f} mm)",
-        f"jaw width closed  {r['gripper_width_closed_m'] * 1000:.1f} mm "
-        f"(object {r['object_width_m'] * 1000:.1f} mm)",
-        f"lifted            {r['lifted']} (object rose {r['object_lift_m'] * 1000:.0f} mm, "
-        f"gripper {r['gripper_lift_m'] * 1000:.0f} mm)",
+        f"(real-time factor of the simulation {r['realtime_factor']:.2f})",
+        f"IK position error {_mm(r['ik_position_error_m'])} mm "
+        f"(tracking {_mm(r['tracking_error_m'])} mm)",
+        f"jaw width closed  {_mm(r['gripper_width_closed_m'])} mm "
+        f"(object {_mm(r['object_width_m'])} mm)",
+        f"lifted            {r['lifted']} (object rose {_mm(r['object_lift_m'], 0)} mm, "
+        f"gripper {_mm(r['gripper_lift_m'], 0)} mm)",
+        f"outcome           {r['outcome']}",
     ]
+
+
+def _mm(v, digits: int = 2) -> str:
+    return "-" if v is None else f"{v * 1000:.{digits}f}"
 
 
 def run(args) -> int:
     from oac_drake.scenario import load_scenario
-    from oac_drake.station_episode import run_station_episode
+    from oac_drake.oac.station_episode import run_station_episode
 
     sc = load_scenario(args.scenario)
     r = run_station_episode(sc, args.out, meshcat=not args.no_meshcat, progress=not args.quiet,
                             object_name=args.object)
     print("\n".join(summary_lines(r)))
     print(f"wrote {Path(args.out) / 'station.json'} and images/depth/meshcat.html in {args.out}")
-    return 0
+    return 0 if r["lifted"] else 3

@@ -739,6 +739,16 @@ def judge_grasp(ega_type: int, widths, rules: SuccessRules = SuccessRules()) -> 
     return GraspOutcome(True, "holding", final, t, halted)
 
 
+def closing_settled(widths, rules: SuccessRules = SuccessRules(), min_samples: int = 7) -> bool:
+    """The jaws have stopped moving: the last ``rules.settle_samples`` widths of the trace
+    (sampled while closing, oldest first) vary by less than 0.3 × ``settle_tolerance``, after at
+    least ``min_samples`` samples. The grasp is judged (:func:`judge_grasp`) once this holds or
+    the close times out."""
+    w = np.asarray(widths, float).reshape(-1)
+    return bool(len(w) >= min_samples
+                and np.ptp(w[-rules.settle_samples:]) < 0.3 * rules.settle_tolerance)
+
+
 def still_holding(ega_type: int, width_at_grasp: float, width_now: float,
                   rules: SuccessRules = SuccessRules(), slip_tolerance: float = 0.004) -> bool:
     """After the lift / during rotation: the object is still held when the width stayed within

@@ -42,7 +42,8 @@ def main():
     revolve(prof).export(OUT / "bowl.obj", include_normals=True)
     # Cone: base radius 45 mm, height 110 mm.
     revolve([[0, 0], [0.045, 0], [0.0, 0.11]]).export(OUT / "cone.obj", include_normals=True)
-    from oac_drake import arm, gripper, station_models
+    from oac_drake import arm, gripper
+    from oac_drake.station import models as station_models
     gripper.write_sdf()
     arm.write_sdf()
     station_models.write_sdfs()

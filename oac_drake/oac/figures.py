@@ -1,5 +1,9 @@
-"""PNG figures of a birth episode (matplotlib Agg): EGAs over the left image, the accumulation
-frames with confirmed/unconfirmed predictions, the model growing and the final model."""
+"""Figures of a birth episode: EGAs over the left image, the accumulation frames with
+confirmed/unconfirmed predictions, the model growing and the final model.
+
+Each ``*_figure`` function returns a :class:`matplotlib.figure.Figure` (made without pyplot, so
+it never switches a notebook's backend: show it in Jupyter by evaluating it, or save it with
+``fig.savefig``); the ``save_*_png`` helpers write one to a file."""
 
 from __future__ import annotations
 
@@ -12,13 +16,16 @@ from oac_drake.perception.types import CameraCalibration
 TYPE_COLORS = {1: "#e41a1c", 2: "#377eb8", 3: "#4daf4a", 4: "#ff7f00"}
 
 
-def _plt():
-    import matplotlib
+def _figure(**kw):
+    from matplotlib.figure import Figure
+    import mpl_toolkits.mplot3d  # noqa: F401  (registers the "3d" projection)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    return Figure(**kw)
 
-    return plt
+
+def _save(fig, path) -> Path:
+    fig.savefig(path)
+    return Path(path)
 
 
 def draw_egas(ax, left_rgb, egas, cam: CameraCalibration, order=None, max_draw: int = 60,
@@ -45,23 +52,25 @@ def draw_egas(ax, left_rgb, egas, cam: CameraCalibration, order=None, max_draw: 
     ax.set_axis_off()
 
 
-def save_egas_png(path, left_rgb, egas, cam, order=None, tried=None, title="") -> Path:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=100)
+def egas_figure(left_rgb, egas, cam, order=None, tried=None, title=""):
+    fig = _figure(figsize=(6.4, 4.8), dpi=100)
+    ax = fig.subplots()
     draw_egas(ax, left_rgb, egas, cam, order, tried=tried)
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return Path(path)
+    return fig
 
 
-def save_accumulation_png(path, images, reports=None, crop=None) -> Path:
+def save_egas_png(path, left_rgb, egas, cam, order=None, tried=None, title="") -> Path:
+    return _save(egas_figure(left_rgb, egas, cam, order, tried, title), path)
+
+
+def accumulation_figure(images, reports=None, crop=None):
     """Left images at a few frames with the predicted primitives: green confirmed (μ = 1), red
     not; and (if ``reports``) the number of accumulated / model primitives per frame."""
-    plt = _plt()
     n = len(images) + (1 if reports else 0)
-    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.0), dpi=90)
+    fig = _figure(figsize=(3.2 * n, 3.0), dpi=90)
+    axes = fig.subplots(1, n)
     axes = np.atleast_1d(axes)
     for ax, (k, img, uv, mu) in zip(axes, images):
         ax.imshow(img)
@@ -83,15 +92,16 @@ def save_accumulation_png(path, images, reports=None, crop=None) -> Path:
         ax.legend(fontsize=7)
         ax.set_title("model growing", fontsize=8)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return Path(path)
+    return fig
 
 
-def save_model_png(path, model, title="object model (frame O = G at the grasp)") -> Path:
+def save_accumulation_png(path, images, reports=None, crop=None) -> Path:
+    return _save(accumulation_figure(images, reports, crop), path)
+
+
+def model_figure(model, title="object model (frame O = G at the grasp)"):
     """Two views of the model primitives (short segments coloured by their middle colour)."""
-    plt = _plt()
-    fig = plt.figure(figsize=(7, 3.4), dpi=90)
+    fig = _figure(figsize=(7, 3.4), dpi=90)
     for k, (el, az) in enumerate(((20, -60), (60, 30))):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
         if len(model):
@@ -112,16 +122,17 @@ def save_model_png(path, model, title="object model (frame O = G at the grasp)")
         ax.tick_params(labelsize=6)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return Path(path)
+    return fig
 
 
-def save_summary_png(path, res, cam: CameraCalibration, crop=((170, 470), (350, 110))) -> Path:
+def save_model_png(path, model, title="object model (frame O = G at the grasp)") -> Path:
+    return _save(model_figure(model, title), path)
+
+
+def summary_figure(res, cam: CameraCalibration, crop=((170, 470), (350, 110))):
     """One figure of an episode: the EGAs of the first observation, a late accumulation frame
     with its confirmed (green) / unconfirmed (red) predictions, the model growing, the model."""
-    plt = _plt()
-    fig = plt.figure(figsize=(13, 3.4), dpi=80)
+    fig = _figure(figsize=(13, 3.4), dpi=80)
     (u0, u1), (v1, v0) = crop
     if res.observations:
         obs = res.observations[0]
@@ -163,6 +174,8 @@ def save_summary_png(path, res, cam: CameraCalibration, crop=((170, 470), (350, 
         ax.set_title(f"object model: {len(m)} primitives (frame O)", fontsize=9)
         ax.tick_params(labelsize=6)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return Path(path)
+    return fig
+
+
+def save_summary_png(path, res, cam: CameraCalibration, crop=((170, 470), (350, 110))) -> Path:
+    return _save(summary_figure(res, cam, crop), path)

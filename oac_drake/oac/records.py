@@ -29,12 +29,47 @@ class AttemptRecord:
     final_width: float
     width_trace: list = field(default_factory=list)
     touched: list = field(default_factory=list)   # ground truth (evaluation only): objects moved
-    seconds: float = 0.0
+    seconds: float = 0.0                          # wall time
+    t_start: float = 0.0                          # simulated time of the attempt
+    t_judge: float = 0.0                          # ... when the closed jaws were judged
+    t_end: float = 0.0
+    false_success: bool = False   # the jaws said "holding" but nothing moved with the hand
 
     def as_dict(self) -> dict:
         d = asdict(self)
         d["width_trace"] = [round(float(w), 5) for w in self.width_trace]
         return d
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One look at the table by the grasp reflex (paper E §2–§3): the frame seen, the
+    primitives, the co-planar pairs, every EGA generated and the reduced, ranked ones (tried in
+    ``order``) with the Table 1 reduction counts."""
+
+    index: int
+    time: float
+    frame: object                 # oac_drake.systems.frame_grabber.CapturedFrame
+    num_2d_left: int
+    num_2d_right: int
+    primitives: Primitives3D      # 3D primitives (W) the EGAs were made from
+    pairs: np.ndarray
+    egas: object                  # oac_drake.grasping.ega.Egas, every EGA generated
+    reduced: object               # ... after the reductions, ranked
+    table: object                 # ReductionTable
+    order: np.ndarray
+    seconds: float                # wall time of the proposal
+
+    def __deepcopy__(self, memo):   # immutable
+        return self
+
+    @property
+    def left_rgb(self) -> np.ndarray:
+        return self.frame.left_rgb
+
+    @property
+    def right_rgb(self) -> np.ndarray:
+        return self.frame.right_rgb
 
 
 @dataclass

@@ -5,14 +5,20 @@ Ports:
     input ``primitives_3d_W`` (abstract :class:`~oac_drake.perception.types.Primitives3D`)
     output ``egas_W`` (abstract :class:`~oac_drake.grasping.ega.Egas`, in trial order)
     output ``reduction_table`` (abstract list of dicts, the Table 1 rows)
+    output ``proposal`` (abstract :class:`~oac_drake.grasping.ega.Proposal`: primitives, pairs,
+        every EGA generated, the reduced ranked ones and the table)
+
+The proposal is computed once per input value (a cache entry shared by the outputs), and only
+when an output is evaluated: in the OAC diagram the supervisor pulls it when it observes.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from oac_drake.grasping.ega import Egas, ProposalParams, propose_egas
+from oac_drake.grasping.ega import Egas, Proposal, ProposalParams, ReductionTable, propose_egas
 from oac_drake.perception.types import Primitives3D, StereoCalibration
 
 
@@ -42,9 +48,14 @@ class EgaProposer(LeafSystem):
             {self.input_port_ticket(self._in.get_index())})
         self._cache = cache
         self.DeclareAbstractOutputPort("egas_W", lambda: AbstractValue.Make(Egas.empty()),
-                                       self._calc_egas)
+                                       self._calc_egas, {cache.ticket()})
         self.DeclareAbstractOutputPort("reduction_table", lambda: AbstractValue.Make([]),
-                                       self._calc_table)
+                                       self._calc_table, {cache.ticket()})
+        self.DeclareAbstractOutputPort(
+            "proposal", lambda: AbstractValue.Make(Proposal(
+                Primitives3D.empty(), np.zeros((0, 2), int), Egas.empty(), Egas.empty(),
+                ReductionTable(), np.zeros(0, int))),
+            lambda c, o: o.set_value(self._proposal(c)), {cache.ticket()})
 
     def _calc_proposal(self, context, holder):
         P = self._in.Eval(context)

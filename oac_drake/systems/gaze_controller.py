@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from oac_drake.errors import InputError
@@ -65,7 +65,8 @@ class GazeController(LeafSystem):
     """Chooses fixations on the camera image and accumulates class beliefs (paper B).
 
     Args:
-        memory: a stored :class:`NimMemory` (from :func:`oac_drake.memory.nim_class.store`).
+        memory: a stored :class:`NimMemory` (from :func:`oac_drake.memory.nim_class.store`), or
+            None (nothing learned yet: no saccades, empty beliefs).
         feature_params: the front-end parameters the memory was built with.
         top_down: NIM-CLASS^TD (True) or NIM-CLASS (False).
         period: seconds between saccades.
@@ -77,11 +78,11 @@ class GazeController(LeafSystem):
                  top_down: bool = True, period: float = 0.2, seed: int = 0,
                  camera_intrinsics: tuple[float, float, float, float] | None = None):
         super().__init__()
-        if not isinstance(memory, NimMemory):
+        if memory is not None and not isinstance(memory, NimMemory):
             raise InputError(f"memory: expected a NimMemory, got {type(memory).__name__}")
         if not period > 0:
             raise InputError(f"period: expected > 0 s, got {period}")
-        if memory.pca_mean.shape[0] != feature_params.dim:
+        if memory is not None and memory.pca_mean.shape[0] != feature_params.dim:
             raise InputError(f"feature_params: give {feature_params.dim}-D features but the "
                              f"memory was built from {memory.pca_mean.shape[0]}-D ones")
         self.memory = memory
@@ -89,9 +90,9 @@ class GazeController(LeafSystem):
         self.top_down = bool(top_down)
         self.seed = int(seed)
         self._features: dict[bytes, ImageFeatures] = {}
-        n = memory.n_classes
+        n = memory.n_classes if memory is not None else 0
         empty = GazeState(b"", np.zeros(n), np.zeros(0, np.int64), np.zeros((0, 2)),
-                          np.full(n, 1.0 / n), -1)
+                          np.full(n, 1.0 / max(n, 1)), -1)
         self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U(2, 2)))
         self._state = self.DeclareAbstractState(AbstractValue.Make(empty))
         self.DeclareVectorOutputPort("fixation_px", 2, self._calc_fixation)
@@ -126,12 +127,16 @@ class GazeController(LeafSystem):
         return np.random.default_rng([self.seed, int.from_bytes(key[:8], "little")])
 
     def _saccade(self, context, state):
+        if self.memory is None:
+            return EventStatus.DidNothing()       # nothing learned yet: no class to look for
         rgb = _image_rgb(self.get_input_port(0).Eval(context))
+        if not rgb.any():
+            return EventStatus.DidNothing()       # a blank frame (no camera frame yet)
         key, feats = self.image_features(rgb)
         prev: GazeState = context.get_abstract_state(self._state).get_value()
         if prev.image_key == key:
             if prev.n_fixations >= len(feats):
-                return                              # every contour location was fixated
+                return EventStatus.DidNothing()     # every contour location was fixated
             sess = NimSession.restore(self.memory, feats, self.top_down, self._rng(key),
                                       prev.beliefs, prev.fixations)
         else:

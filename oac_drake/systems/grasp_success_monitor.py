@@ -7,6 +7,9 @@ Ports:
     output ``grasp_outcome`` (abstract :class:`~oac_drake.grasping.ega.GraspOutcome`):
         :func:`~oac_drake.grasping.ega.judge_grasp` on the recorded trace; while nothing is
         recorded, ``success=False, reason="not monitoring"``.
+    output ``width_settled`` (vector, 1): 1 once the jaws have stopped moving
+        (:func:`~oac_drake.grasping.ega.closing_settled` on the trace), else 0.
+    output ``width_trace`` (abstract tuple of the sampled widths, oldest first).
 
 The width is sampled by a periodic unrestricted update (``period`` s) into an abstract state
 holding the trace, so the monitor works inside a simulated diagram; it can also be driven by
@@ -17,9 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import EventStatus, LeafSystem
 
-from oac_drake.grasping.ega import GraspOutcome, SuccessRules, judge_grasp
+from oac_drake.grasping.ega import GraspOutcome, SuccessRules, closing_settled, judge_grasp
 
 
 class GraspSuccessMonitor(LeafSystem):
@@ -39,13 +42,23 @@ class GraspSuccessMonitor(LeafSystem):
                                                     False)),
             self._calc, prerequisites_of_calc={self.all_state_ticket(),
                                                self.input_port_ticket(self._t.get_index())})
+        self.DeclareVectorOutputPort(
+            "width_settled", 1,
+            lambda c, o: o.SetAtIndex(0, float(closing_settled(self.trace(c), self._rules))),
+            prerequisites_of_calc={self.all_state_ticket()})
+        self.DeclareAbstractOutputPort(
+            "width_trace", lambda: AbstractValue.Make(()),
+            lambda c, o: o.set_value(tuple(self.trace(c).tolist())),
+            prerequisites_of_calc={self.all_state_ticket()})
 
     def _sample(self, context, state):
         t = int(round(self._t.Eval(context)[0]))
         trace = state.get_mutable_abstract_state(int(self._trace))
         if t == 0:
+            if not context.get_abstract_state(int(self._trace)).get_value():
+                return EventStatus.DidNothing()
             trace.set_value(())
-            return
+            return EventStatus.Succeeded()
         w = float(self._w.Eval(context)[0])
         trace.set_value((tuple(context.get_abstract_state(int(self._trace)).get_value())
                          + (w,))[-self._max:])

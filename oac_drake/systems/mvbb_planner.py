@@ -4,7 +4,10 @@
 Ports:
     input ``point_cloud_W`` (abstract ``pydrake.perception.PointCloud``, e.g. the station's
     ``rgbd.point_cloud_W``) — or, with ``source="primitives"``, input ``primitives_3d_W``
-    (abstract :class:`~oac_drake.perception.types.Primitives3D`, e.g. accumulated primitives).
+    (abstract :class:`~oac_drake.perception.types.Primitives3D`, e.g. accumulated primitives);
+    or, with ``source="model"``, input ``object_model_O`` (a born object's primitives in its own
+    frame O, the accumulator's output; no table crop) and the outputs are in O (``box_tree_O``,
+    ``box_grasps_O``, ``best_grasp_X_OG``).
     output ``box_tree_W`` (abstract :class:`~oac_drake.grasping.fit_split.BoxTree`)
     output ``box_grasps_W`` (abstract :class:`~oac_drake.grasping.box_grasps.GraspHypotheses`,
     best first)
@@ -71,25 +74,28 @@ class MvbbPlanner(LeafSystem):
 
             self._in = self.DeclareAbstractInputPort("point_cloud_W",
                                                      AbstractValue.Make(PointCloud(0)))
-        elif source == "primitives":
+        elif source in ("primitives", "model"):
             from oac_drake.perception.types import Primitives3D
 
-            self._in = self.DeclareAbstractInputPort("primitives_3d_W",
-                                                     AbstractValue.Make(Primitives3D.empty()))
+            self._in = self.DeclareAbstractInputPort(
+                "primitives_3d_W" if source == "primitives" else "object_model_O",
+                AbstractValue.Make(Primitives3D.empty("W" if source == "primitives" else "O")))
         else:
-            raise InputError(f"source: expected 'point_cloud' or 'primitives', got {source!r}")
+            raise InputError(f"source: expected 'point_cloud', 'primitives' or 'model', got "
+                             f"{source!r}")
+        F = "O" if source == "model" else "W"
         self._source = source
         self._cache = self.DeclareCacheEntry(
             "plan", ValueProducer(allocate=lambda: AbstractValue.Make(_Result()),
                                   calc=self._calc_plan),
             {self.input_port_ticket(self._in.get_index())})
-        self.DeclareAbstractOutputPort("box_tree_W", lambda: AbstractValue.Make(_empty_tree()),
+        self.DeclareAbstractOutputPort(f"box_tree_{F}", lambda: AbstractValue.Make(_empty_tree()),
                                        self._calc_tree)
-        self.DeclareAbstractOutputPort("box_grasps_W", lambda: AbstractValue.Make(_empty_hyps()),
+        self.DeclareAbstractOutputPort(f"box_grasps_{F}", lambda: AbstractValue.Make(_empty_hyps()),
                                        self._calc_hyps)
         from pydrake.math import RigidTransform
 
-        self.DeclareAbstractOutputPort("best_grasp_X_WG", lambda: AbstractValue.Make(
+        self.DeclareAbstractOutputPort(f"best_grasp_X_{F}G", lambda: AbstractValue.Make(
             RigidTransform()), self._calc_best)
         self.DeclareVectorOutputPort("best_grasp_opening", 1, self._calc_best_opening)
         if meshcat is not None:

@@ -14,7 +14,8 @@ Ports:
         explained by the estimate.
 
 The estimate is computed once per input value (a cache entry shared by both outputs). An empty
-or class-less input gives the reference pose with infinite spread and fraction 0.
+or class-less input, or no model (``model=None``: nothing learned yet), gives the reference pose
+with infinite spread and fraction 0.
 """
 
 from __future__ import annotations
@@ -32,11 +33,12 @@ from oac_drake.pose.primitives import primitive_poses
 
 
 class PoseEstimator(LeafSystem):
-    def __init__(self, model: HierarchicalModel, X_WO_reference=None):
+    def __init__(self, model: HierarchicalModel | None, X_WO_reference=None):
         super().__init__()
-        if not isinstance(model, HierarchicalModel) or not model.features:
-            raise InputError("PoseEstimator: model must be a fitted HierarchicalModel")
-        if model.codebook is None:
+        if model is not None and (not isinstance(model, HierarchicalModel) or not model.features):
+            raise InputError("PoseEstimator: model must be a fitted HierarchicalModel (or None: "
+                             "no object learned yet)")
+        if model is not None and model.codebook is None:
             raise InputError("PoseEstimator: the model needs an appearance codebook (fit it with "
                              "appearance=..., e.g. fit_primitive_model)")
         self._model = model
@@ -67,7 +69,7 @@ class PoseEstimator(LeafSystem):
             raise InputError(f"PoseEstimator: primitives_3d_W must be in frame 'W', "
                              f"got '{prims.frame}'")
         result = (self._X_ref.copy(), np.inf, np.inf, 0.0)
-        if len(prims):
+        if len(prims) and self._model is not None:
             p, q = primitive_poses(prims)
             try:
                 est = self._model.estimate_pose(p, q, appearance=primitive_appearance(prims))

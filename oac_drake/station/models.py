@@ -1,12 +1,12 @@
-"""SDF of the table (with the arm's pedestal) and the stereo-head housing (no pydrake)."""
+"""SDF of the table with the arm's pedestal and the floor (no pydrake)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from oac_drake.resources import model_path
 from oac_drake.scenario import TABLE_SIZE
 from oac_drake.sdf_util import proximity_xml
-from oac_drake.resources import model_path
 
 STATION_DIR = model_path("station")
 TABLE_SDF_PATH = STATION_DIR / "table.sdf"
@@ -26,7 +26,7 @@ def table_sdf_string() -> str:
         <material><diffuse>0.45 0.32 0.2 1</diffuse></material></visual>""")
     px, py = ARM_BASE_XY
     return f"""<?xml version="1.0"?>
-<!-- Table (top at z = 0), floor and the arm's pedestal; written by oac_drake/station_models.py -->
+<!-- Table (top at z = 0), floor and the arm's pedestal; written by oac_drake/station/models.py -->
 <sdf version="1.9" xmlns:drake="http://drake.mit.edu">
   <model name="table">
     <static>true</static>
@@ -48,23 +48,6 @@ def table_sdf_string() -> str:
         <material><diffuse>0.5 0.5 0.52 1</diffuse></material></visual>
       <collision name="floor"><pose>0 0 {-H - 0.01} 0 0 0</pose>
         <geometry><box><size>4 4 0.02</size></box></geometry></collision>
-    </link>
-  </model>
-</sdf>
-"""
-
-
-def stereo_head_sdf_string(baseline: float) -> str:
-    """Visual-only housing of the stereo head in the head frame H (cameras at x = ±baseline/2,
-    looking along +z of H; the housing sits behind the lenses so it never occludes them)."""
-    b = float(baseline)
-    return f"""<?xml version="1.0"?>
-<sdf version="1.9">
-  <model name="stereo_head">
-    <link name="head">
-      <visual name="bar"><pose>0 0 -0.03 0 0 0</pose>
-        <geometry><box><size>{b + 0.08:.3f} 0.04 0.04</size></box></geometry>
-        <material><diffuse>0.15 0.15 0.17 1</diffuse></material></visual>
     </link>
   </model>
 </sdf>

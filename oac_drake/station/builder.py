@@ -1,0 +1,403 @@
+"""The simulated robot station (paper E's set-up) as a Drake diagram with exported ports.
+
+:func:`build_station` works like ``MakeHardwareStation`` of the manipulation course: it builds the
+plant (SAP, the scenario's time step), the scene graph, a 6-DOF arm in the class of the Stäubli
+RX60 (:mod:`oac_drake.arm`) with a Schunk PG 70 (:mod:`oac_drake.gripper`) on a table (top at
+z = 0), the scenario's objects, a calibrated stereo head (two parallel cameras, baseline ≈ 0.1 m)
+and an RGBD camera rendered with RenderEngineVtk (headless), and returns a ``Diagram`` whose ports
+are the robot's interface, plus a :class:`StationInfo` with what a controller may know.
+
+Control: the arm's six joints and the two jaws are PD-controlled actuators solved implicitly by
+SAP (``PdControllerGains``) with a gravity feed-forward for the arm; each jaw is driven towards
+half the commanded width with the force limit of the SDF ``<effort>``, so closing on an object
+stops at the object's width (paper E §3.1 reads success from that width). The PG 70's jaws are
+coupled (q_left = q_right, a SAP coupler constraint) like the real gripper's single drive.
+
+Input ports (unconnected inputs hold the arm at home and the gripper open)
+  ``arm.desired_state``     [q (6), v (6)] of the arm joints (``arm_command="desired_state"``), or
+  ``arm.position_command``  q (6) with zero velocity reference (``arm_command="position"``)
+  ``gripper.width_command`` desired jaw width (m, clipped to 0 … 70 mm)
+Output ports
+  ``left.rgb_image``, ``right.rgb_image`` (stereo pair), ``rgbd.rgb_image``, ``rgbd.depth_image``
+  (32F, m), ``rgbd.point_cloud_W`` (cameras=True only); ``gripper.width_measured`` (1),
+  ``gripper.jaw_positions`` (q_left, q_right), ``arm.position_measured`` (6),
+  ``arm.velocity_estimated`` (6), ``X_WG`` (RigidTransform of the grasp frame G),
+  ``query_object``, ``body_poses`` and ``plant_state`` (for visualisers and for evaluation code).
+
+Cameras render only when their port is evaluated; :class:`oac_drake.systems.frame_grabber.FrameGrabber`
+samples them at a frame rate in the OAC diagram. Ground truth (true object poses and meshes) is not
+a port of the robot's interface: :mod:`oac_drake.station.ground_truth` reads it for evaluation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (ClippingRange, CollisionFilterDeclaration, ColorRenderCamera,
+                              DepthRange, DepthRenderCamera, GeometrySet, MakeRenderEngineVtk,
+                              Meshcat, MeshcatVisualizer, MeshcatVisualizerParams,
+                              RenderCameraCore, RenderEngineVtkParams, Role, SceneGraph)
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import PdControllerGains
+from pydrake.perception import BaseField, DepthImageToPointCloud
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, Demultiplexer
+from pydrake.systems.sensors import CameraInfo, PixelType, RgbdSensor
+
+from oac_drake import arm as arm_model
+from oac_drake import gripper as pg70
+from oac_drake.errors import ScenarioError
+from oac_drake.objects import ObjectSpec, get_object, mesh_object_spec, object_sdf
+from oac_drake.perception.types import CameraCalibration, StereoCalibration
+from oac_drake.scenario import CameraConfig, Scenario
+from oac_drake.station.ik import RobotIk, X_W_ARMBASE, add_robot, filter_arm_collisions
+
+RESERVED_NAMES = {"table", "arm", "pg70", "stereo_head", "WorldModelInstance",
+                  "DefaultModelInstance"}
+ARM_KP = np.array([6000.0, 6000.0, 4000.0, 600.0, 600.0, 200.0])
+ARM_KD = np.array([300.0, 300.0, 200.0, 25.0, 25.0, 8.0])
+JAW_KP = 4000.0   # N/m; with the 40 N effort limit the jaw force saturates at 10 mm of error
+JAW_KD = 40.0
+SETTLE_HEIGHT = 0.0005   # objects start this far above their resting pose and settle
+
+
+# --------------------------------------------------------------------------------------------
+# Cameras
+# --------------------------------------------------------------------------------------------
+def look_at(position, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """4×4 pose X_WC of a camera at ``position`` looking at ``target``: +z_C along the view
+    direction, +x_C right, +y_C down (Drake's camera convention)."""
+    p = np.asarray(position, float)
+    z = np.asarray(target, float) - p
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, float))
+    if np.linalg.norm(x) < 1e-9:  # looking straight along `up`
+        x = np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.c_[x, y, z]
+    T[:3, 3] = p
+    return T
+
+
+def camera_info(cfg: CameraConfig) -> CameraInfo:
+    return CameraInfo(width=cfg.width, height=cfg.height, fov_y=np.deg2rad(cfg.fov_y_deg))
+
+
+def calibration_from(info: CameraInfo, X_WC: np.ndarray, name: str) -> CameraCalibration:
+    K = np.array([[info.focal_x(), 0.0, info.center_x()],
+                  [0.0, info.focal_y(), info.center_y()],
+                  [0.0, 0.0, 1.0]])
+    return CameraCalibration(K=K, X_WC=X_WC, width=info.width(), height=info.height(), name=name)
+
+
+def stereo_poses(cfg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """X_WH (head), X_WL, X_WR for a StereoConfig: two parallel cameras ±baseline/2 along x_H."""
+    X_WH = look_at(cfg.camera.position, cfg.camera.look_at, cfg.camera.up)
+    X_WL, X_WR = X_WH.copy(), X_WH.copy()
+    X_WL[:3, 3] = X_WH[:3, 3] - X_WH[:3, 0] * cfg.baseline / 2
+    X_WR[:3, 3] = X_WH[:3, 3] + X_WH[:3, 0] * cfg.baseline / 2
+    return X_WH, X_WL, X_WR
+
+
+# --------------------------------------------------------------------------------------------
+# Small LeafSystems of the station
+# --------------------------------------------------------------------------------------------
+class ArmCommand(LeafSystem):
+    """The arm's command input → the plant's PD desired state [q, v].
+
+    ``mode="desired_state"``: input ``desired_state`` (12) is passed on; ``mode="position"``:
+    input ``position`` (6), velocity reference 0. Unconnected: hold ``q_hold`` (home)."""
+
+    def __init__(self, q_hold: np.ndarray, mode: str = "desired_state"):
+        super().__init__()
+        if mode not in ("desired_state", "position"):
+            raise ScenarioError(f"arm_command: expected 'desired_state' or 'position', got {mode!r}")
+        self._q = np.asarray(q_hold, float).copy()
+        self._mode = mode
+        n = self._q.size
+        self._in = self.DeclareVectorInputPort(mode, 2 * n if mode == "desired_state" else n)
+        self.DeclareVectorOutputPort("plant_desired_state", 2 * n, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        n = self._q.size
+        if not self._in.HasValue(context):
+            output.SetFromVector(np.r_[self._q, np.zeros(n)])
+            return
+        x = self._in.Eval(context)
+        output.SetFromVector(x if self._mode == "desired_state" else np.r_[x, np.zeros(n)])
+
+
+class GripperWidthCommand(LeafSystem):
+    """``width_command`` (m) → desired state of the two jaws [w/2, w/2, 0, 0] (w clipped to
+    0 … MAX_OPENING). Unconnected: fully open."""
+
+    def __init__(self):
+        super().__init__()
+        self._in = self.DeclareVectorInputPort("width_command", 1)
+        self.DeclareVectorOutputPort("jaw_desired_state", 4, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        w = float(self._in.Eval(context)[0]) if self._in.HasValue(context) else pg70.MAX_OPENING
+        w = float(np.clip(w, 0.0, pg70.MAX_OPENING)) if np.isfinite(w) else pg70.MAX_OPENING
+        output.SetFromVector([w / 2, w / 2, 0.0, 0.0])
+
+
+class ArmGravityCompensation(LeafSystem):
+    """Feed-forward torque u = -τ_g(q) for the arm's joints (gravity of arm and gripper)."""
+
+    def __init__(self, plant: MultibodyPlant, arm_instance):
+        super().__init__()
+        self._plant = plant
+        self._ctx = plant.CreateDefaultContext()
+        self._arm = arm_instance
+        self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
+        self.DeclareVectorOutputPort("actuation", plant.num_actuated_dofs(arm_instance), self._calc)
+
+    def _calc(self, context, output):
+        x = self.get_input_port(0).Eval(context)
+        self._plant.SetPositionsAndVelocities(self._ctx, x)
+        g = self._plant.CalcGravityGeneralizedForces(self._ctx)
+        output.SetFromVector(-self._plant.GetVelocitiesFromArray(self._arm, g))
+
+
+class JawWidth(LeafSystem):
+    """``width_measured`` = q_left + q_right and ``jaw_positions`` (q_left, q_right) from the
+    gripper's state [q_l, q_r, v_l, v_r] (proprioception)."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("gripper_state", 4)
+        self.DeclareVectorOutputPort("width_measured", 1, self._calc_width)
+        self.DeclareVectorOutputPort("jaw_positions", 2, self._calc_jaws)
+
+    def _calc_width(self, context, output):
+        x = self.get_input_port(0).Eval(context)
+        output.SetFromVector([x[0] + x[1]])
+
+    def _calc_jaws(self, context, output):
+        output.SetFromVector(self.get_input_port(0).Eval(context)[:2])
+
+
+class GripperPose(LeafSystem):
+    """``X_WG``: pose of the grasp frame G in W, from the plant's body poses."""
+
+    def __init__(self, body_index: int, X_BG: RigidTransform):
+        super().__init__()
+        self._i = int(body_index)
+        self._X_BG = X_BG
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractOutputPort("X_WG", lambda: AbstractValue.Make(RigidTransform()),
+                                       self._calc)
+
+    def _calc(self, context, output):
+        poses = self.get_input_port(0).Eval(context)
+        output.set_value(poses[self._i] @ self._X_BG)
+
+
+# --------------------------------------------------------------------------------------------
+# What a controller may know about the station
+# --------------------------------------------------------------------------------------------
+@dataclass
+class StationInfo:
+    """What the robot knows of its station: calibration, the names of the objects in the
+    scenario (not where they are), the home posture and a robot-only IK (:class:`RobotIk`: arm,
+    gripper, table; no objects). Ground truth is in :mod:`oac_drake.station.ground_truth`."""
+
+    scenario: Scenario
+    stereo: StereoCalibration
+    rgbd: CameraCalibration
+    X_WH: np.ndarray
+    q_home: np.ndarray
+    ik: RobotIk
+    object_names: tuple[str, ...]
+    cameras: bool
+    time_step: float
+    arm_command: str = "desired_state"
+    meshcat: Meshcat | None = field(default=None, repr=False)
+
+    @property
+    def stereo_calibration(self) -> StereoCalibration:
+        return self.stereo
+
+
+def object_spec_of(entry) -> ObjectSpec:
+    """The :class:`ObjectSpec` of a scenario object entry (built-in ``model`` or user ``mesh``)."""
+    return get_object(entry.model) if entry.model else mesh_object_spec(entry.name, entry.mesh)
+
+
+def placements(scenario: Scenario) -> dict[str, RigidTransform]:
+    """Initial pose X_WO of every object: the given position, or a free spot on the table
+    (drawn with the scenario's seed, clear of the placed objects)."""
+    rng = np.random.default_rng(scenario.seed)
+    radius, placed, out = {}, [], {}
+    for o in scenario.objects:
+        lo, hi = object_spec_of(o).bounds
+        radius[o.name] = 0.5 * float(np.linalg.norm(((hi - lo) * o.scale)[:2]))
+        if o.position is not None:
+            placed.append((np.asarray(o.position[:2], float), radius[o.name]))
+    for o in scenario.objects:
+        if o.position is None:
+            xy = None
+            for _ in range(2000):
+                c = np.array([rng.uniform(-0.25, 0.25), rng.uniform(-0.15, 0.22)])
+                if all(np.linalg.norm(c - q) > radius[o.name] + r + 0.01 for q, r in placed):
+                    xy = c
+                    break
+            if xy is None:
+                raise ScenarioError(f"{scenario.source}: no free spot on the table for object "
+                                    f"'{o.name}'; give it a position")
+            placed.append((xy, radius[o.name]))
+            p = np.r_[xy, 0.0]
+        else:
+            p = np.asarray(o.position, float)
+        out[o.name] = RigidTransform(RollPitchYaw(np.deg2rad(o.rpy_deg)),
+                                     p + [0.0, 0.0, SETTLE_HEIGHT])
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# The builder
+# --------------------------------------------------------------------------------------------
+def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras: bool = True,
+                  coupled_jaws: bool = True, arm_command: str = "desired_state"
+                  ) -> tuple[Diagram, StationInfo]:
+    """Build the station of ``scenario``; returns ``(diagram, info)``.
+
+    Args:
+        scenario: a loaded :class:`~oac_drake.scenario.Scenario`.
+        meshcat: draw the illustration geometry in this Meshcat (a ``MeshcatVisualizer`` named
+            ``meshcat_visualizer`` inside the station; start a recording on it for a static HTML).
+        cameras: add the stereo head and the RGBD camera (and their output ports).
+        coupled_jaws: couple the two jaws (q_left = q_right) as the real PG 70's single drive
+            does; a closing gripper then centres what it grasps.
+        arm_command: ``"desired_state"`` (input ``arm.desired_state``) or ``"position"``
+            (input ``arm.position_command``).
+
+    The diagram is named ``station``; its plant is the subsystem ``plant`` and its scene graph
+    ``scene_graph``. Every fresh context starts with the arm at home, the gripper open and the
+    objects at their placements (the plant's default state), so ``Simulator(diagram)`` works as is.
+    """
+    for o in scenario.objects:
+        if o.name in RESERVED_NAMES:
+            raise ScenarioError(f"{scenario.source}: object name '{o.name}' is reserved "
+                                f"({', '.join(sorted(RESERVED_NAMES))})")
+    builder = DiagramBuilder()
+    config = MultibodyPlantConfig(time_step=scenario.time_step,
+                                  discrete_contact_approximation="sap",
+                                  contact_model=scenario.contact_model,
+                                  sap_near_rigid_threshold=0.0)
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    parser = Parser(plant)
+    arm, grip = add_robot(plant, parser)
+    q_home = np.deg2rad(np.asarray(scenario.arm_home_deg, float))
+    poses = placements(scenario)
+    for o in scenario.objects:
+        sdf = object_sdf(object_spec_of(o), model_name=o.name, scale=o.scale, color=o.color,
+                         mass=o.mass)
+        (inst,) = parser.AddModelsFromString(sdf, "sdf")
+        plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("body", inst), poses[o.name])
+    for i, name in enumerate(arm_model.JOINT_NAMES):
+        plant.GetJointActuatorByName(name, arm).set_controller_gains(
+            PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
+        plant.GetJointByName(name, arm).set_default_angle(float(q_home[i]))
+    for name in ("left_jaw_joint", "right_jaw_joint"):
+        plant.GetJointActuatorByName(name, grip).set_controller_gains(
+            PdControllerGains(p=JAW_KP, d=JAW_KD))
+        plant.GetJointByName(name, grip).set_default_translation(pg70.MAX_OPENING / 2)
+    if coupled_jaws:
+        # The PG 70's jaws are driven by one motor through a rack and pinion: q_l = q_r.
+        plant.AddCouplerConstraint(plant.GetJointByName("left_jaw_joint", grip),
+                                   plant.GetJointByName("right_jaw_joint", grip), 1.0, 0.0)
+    plant.Finalize()
+    filter_arm_collisions(plant, scene_graph, arm, grip)
+
+    # arm: command adapter, gravity feed-forward, measured state
+    cmd = builder.AddNamedSystem("arm_command", ArmCommand(q_home, arm_command))
+    builder.Connect(cmd.get_output_port(), plant.get_desired_state_input_port(arm))
+    builder.ExportInput(cmd.get_input_port(), "arm." + ("desired_state" if arm_command ==
+                                                       "desired_state" else "position_command"))
+    grav = builder.AddNamedSystem("arm_gravity_compensation", ArmGravityCompensation(plant, arm))
+    builder.Connect(plant.get_state_output_port(), grav.get_input_port(0))
+    builder.Connect(grav.get_output_port(), plant.get_actuation_input_port(arm))
+    demux = builder.AddNamedSystem("arm_state_demux", Demultiplexer([6, 6]))
+    builder.Connect(plant.get_state_output_port(arm), demux.get_input_port(0))
+    builder.ExportOutput(demux.get_output_port(0), "arm.position_measured")
+    builder.ExportOutput(demux.get_output_port(1), "arm.velocity_estimated")
+    # gripper: width command, measured width, pose of G
+    gcmd = builder.AddNamedSystem("gripper_command", GripperWidthCommand())
+    builder.Connect(gcmd.get_output_port(), plant.get_desired_state_input_port(grip))
+    builder.ExportInput(gcmd.get_input_port(), "gripper.width_command")
+    zero = builder.AddNamedSystem("gripper_feedforward", ConstantVectorSource(np.zeros(2)))
+    builder.Connect(zero.get_output_port(), plant.get_actuation_input_port(grip))
+    jaw = builder.AddNamedSystem("jaw_width", JawWidth())
+    builder.Connect(plant.get_state_output_port(grip), jaw.get_input_port(0))
+    builder.ExportOutput(jaw.GetOutputPort("width_measured"), "gripper.width_measured")
+    builder.ExportOutput(jaw.GetOutputPort("jaw_positions"), "gripper.jaw_positions")
+    body = plant.GetBodyByName("pg70_body", grip)
+    gp = builder.AddNamedSystem("gripper_pose", GripperPose(int(body.index()),
+                                                            RigidTransform(pg70.X_BG())))
+    builder.Connect(plant.get_body_poses_output_port(), gp.get_input_port(0))
+    builder.ExportOutput(gp.get_output_port(), "X_WG")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(plant.get_state_output_port(), "plant_state")
+
+    X_WH, X_WL, X_WR = stereo_poses(scenario.stereo)
+    info_s, info_d = camera_info(scenario.stereo.camera), camera_info(scenario.rgbd)
+    X_WD = look_at(scenario.rgbd.position, scenario.rgbd.look_at, scenario.rgbd.up)
+    stereo = StereoCalibration(calibration_from(info_s, X_WL, "left"),
+                               calibration_from(info_s, X_WR, "right"))
+    if cameras:
+        _add_cameras(builder, scene_graph, scenario, info_s, info_d, X_WL, X_WR, X_WD)
+    if meshcat is not None:
+        meshcat.SetCameraPose(np.array([1.1, 0.9, 0.75]), np.array([0.0, -0.1, 0.1]))
+        meshcat.SetProperty("/Grid", "visible", False)
+        vis = MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat,
+            MeshcatVisualizerParams(role=Role.kIllustration, prefix="station"))
+        vis.set_name("meshcat_visualizer")
+    diagram = builder.Build()
+    diagram.set_name("station")
+    info = StationInfo(scenario=scenario, stereo=stereo,
+                       rgbd=calibration_from(info_d, X_WD, "rgbd"), X_WH=X_WH, q_home=q_home,
+                       ik=RobotIk(seed=scenario.seed + 1), object_names=tuple(
+                           o.name for o in scenario.objects), cameras=cameras,
+                       time_step=scenario.time_step, arm_command=arm_command, meshcat=meshcat)
+    return diagram, info
+
+
+def _add_cameras(builder, scene_graph: SceneGraph, sc: Scenario, info_s, info_d, X_WL, X_WR,
+                 X_WD) -> None:
+    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+    qport = scene_graph.get_query_output_port()
+
+    def sensor(name, info, cfg, X_WC):
+        core = RenderCameraCore("vtk", info, ClippingRange(cfg.near, cfg.far), RigidTransform())
+        s = RgbdSensor(parent_id=scene_graph.world_frame_id(), X_PB=RigidTransform(X_WC),
+                       color_camera=ColorRenderCamera(core, False),
+                       depth_camera=DepthRenderCamera(core, DepthRange(cfg.near * 1.01, cfg.far)))
+        builder.AddNamedSystem(name, s)
+        builder.Connect(qport, s.query_object_input_port())
+        return s
+
+    left = sensor("left_camera", info_s, sc.stereo.camera, X_WL)
+    right = sensor("right_camera", info_s, sc.stereo.camera, X_WR)
+    rgbd = sensor("rgbd_camera", info_d, sc.rgbd, X_WD)
+    builder.ExportOutput(left.color_image_output_port(), "left.rgb_image")
+    builder.ExportOutput(right.color_image_output_port(), "right.rgb_image")
+    builder.ExportOutput(rgbd.color_image_output_port(), "rgbd.rgb_image")
+    builder.ExportOutput(rgbd.depth_image_32F_output_port(), "rgbd.depth_image")
+    to_cloud = builder.AddNamedSystem("rgbd_point_cloud", DepthImageToPointCloud(
+        info_d, PixelType.kDepth32F, 1.0, BaseField.kXYZs | BaseField.kRGBs))
+    builder.Connect(rgbd.depth_image_32F_output_port(), to_cloud.depth_image_input_port())
+    builder.Connect(rgbd.color_image_output_port(), to_cloud.color_image_input_port())
+    pose = builder.AddNamedSystem("rgbd_pose", ConstantValueSource(
+        AbstractValue.Make(RigidTransform(X_WD))))
+    builder.Connect(pose.get_output_port(), to_cloud.camera_pose_input_port())
+    builder.ExportOutput(to_cloud.point_cloud_output_port(), "rgbd.point_cloud_W")

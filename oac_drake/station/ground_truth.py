@@ -1,0 +1,172 @@
+"""Ground truth of the simulated station: true object poses and surfaces. **Evaluation only.**
+
+The robot (the supervisor, the perception and grasping systems) never reads this module; the
+evaluation of an episode does (model accuracy against the true surface, which object was
+lifted, which objects a failed grasp moved). Code that uses it for a decision (e.g. the scripted
+top-down grasp of ``oac-drake station``) says so in its help and docs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.systems.framework import Diagram, LeafSystem
+
+from oac_drake.errors import ScenarioError
+from oac_drake.objects import object_mesh
+from oac_drake.scenario import Scenario
+
+
+class GroundTruth:
+    """True poses and meshes of the objects of a station built by
+    :func:`~oac_drake.station.builder.build_station` from ``scenario``.
+
+    Every method takes the **root** context of the diagram the station lives in (the station's
+    own, or that of an enclosing diagram)."""
+
+    def __init__(self, station: Diagram, scenario: Scenario):
+        from oac_drake.station.builder import object_spec_of
+
+        self.station = station
+        self.plant = station.GetSubsystemByName("plant")
+        self.scene_graph = station.GetSubsystemByName("scene_graph")
+        self._objects = {}
+        for o in scenario.objects:
+            inst = self.plant.GetModelInstanceByName(o.name)
+            self._objects[o.name] = (object_spec_of(o), float(o.scale),
+                                     self.plant.GetBodyByName("body", inst))
+        self.source = scenario.source
+
+    @property
+    def object_names(self) -> list[str]:
+        return list(self._objects)
+
+    def body_index(self, name: str) -> int:
+        return int(self._get(name)[2].index())
+
+    def _get(self, name: str):
+        if name not in self._objects:
+            raise ScenarioError(f"no object named '{name}' in {self.source}; objects: "
+                                f"{', '.join(self._objects) or '(none)'}")
+        return self._objects[name]
+
+    def X_WO(self, root_context, name: str) -> np.ndarray:
+        """True pose of object ``name`` (4×4)."""
+        ctx = self.plant.GetMyContextFromRoot(root_context)
+        return self.plant.EvalBodyPoseInWorld(ctx, self._get(name)[2]).GetAsMatrix4()
+
+    def poses(self, root_context) -> dict[str, np.ndarray]:
+        return {n: self.X_WO(root_context, n) for n in self._objects}
+
+    def set_object_pose(self, root_context, name: str, X_WO: np.ndarray) -> None:
+        """Teleport an object at rest (the experimenter re-placing it)."""
+        ctx = self.plant.GetMyMutableContextFromRoot(root_context)
+        body = self._get(name)[2]
+        self.plant.SetFloatingBaseBodyPoseInWorldFrame(ctx, body, RigidTransform(np.asarray(X_WO)))
+        self.plant.SetFreeBodySpatialVelocity(ctx, body, SpatialVelocity(np.zeros(3), np.zeros(3)))
+
+    def object_mesh_O(self, name: str):
+        """True surface of object ``name`` in its own frame O (trimesh)."""
+        spec, scale, _ = self._get(name)
+        return object_mesh(spec, scale)
+
+    def object_mesh_W(self, root_context, name: str):
+        """True surface of object ``name`` at its current pose in W (trimesh)."""
+        m = self.object_mesh_O(name)
+        m.apply_transform(self.X_WO(root_context, name))
+        return m
+
+    def nearest_object(self, root_context, p_W, max_distance: float = 0.15) -> str | None:
+        """The object whose frame origin is nearest to ``p_W`` (e.g. the grasp centre), if
+        within ``max_distance``."""
+        if not self._objects:
+            return None
+        d = {n: float(np.linalg.norm(self.X_WO(root_context, n)[:3, 3] - np.asarray(p_W)))
+             for n in self._objects}
+        name = min(d, key=d.get)
+        return name if d[name] <= max_distance else None
+
+    def scene_meshes_W(self, root_context) -> list:
+        """Every perceived geometry (objects, table, robot) as a trimesh in W."""
+        from oac_drake.systems.stereo_primitives import scene_surface_meshes
+
+        return scene_surface_meshes(self.scene_graph, root_context)
+
+
+class StationLogger(LeafSystem):
+    """Records, every ``period`` s (a publish event), the true object positions, the gripper
+    pose X_WG and the jaw width, for evaluation: :meth:`moved_between` says which objects an
+    action moved, :meth:`at` reads the log at a time. Connect ``body_poses``, ``X_WG`` and
+    ``gripper.width_measured`` to the station's outputs of those names."""
+
+    def __init__(self, ground_truth: GroundTruth, period: float = 0.01):
+        super().__init__()
+        self._names = ground_truth.object_names
+        self._idx = [ground_truth.body_index(n) for n in self._names]
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
+        self.DeclareVectorInputPort("gripper.width_measured", 1)
+        self.times: list[float] = []
+        self.positions: list[np.ndarray] = []     # (n_objects, 3) per sample
+        self.X_WG: list[np.ndarray] = []
+        self.width: list[float] = []
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._log)
+
+    def _log(self, context):
+        poses = self.get_input_port(0).Eval(context)
+        self.times.append(float(context.get_time()))
+        self.positions.append(np.array([poses[i].translation() for i in self._idx]).reshape(-1, 3))
+        self.X_WG.append(self.get_input_port(1).Eval(context).GetAsMatrix4())
+        self.width.append(float(self.get_input_port(2).Eval(context)[0]))
+
+    def index_at(self, t: float) -> int:
+        return int(np.clip(np.searchsorted(self.times, t), 0, len(self.times) - 1))
+
+    def positions_at(self, t: float) -> dict[str, np.ndarray]:
+        if not self.times:
+            return {}
+        return dict(zip(self._names, self.positions[self.index_at(t)]))
+
+    def moved_between(self, t0: float, t1: float, tolerance: float = 0.005) -> list[str]:
+        a, b = self.positions_at(t0), self.positions_at(t1)
+        return [n for n in a if np.linalg.norm(b[n] - a[n]) > tolerance]
+
+
+def top_down_grasp_for(gt: GroundTruth, root_context, name: str, approach_height: float = 0.12):
+    """A top-down grasp of object ``name`` planned from its **true** pose and size (a scripted
+    grasp for ``oac-drake station``, which says so): closes along the object's narrower
+    horizontal axis that fits the PG 70 and grasps near the top.
+
+    Returns (X_WG_pregrasp, X_WG_grasp, object_width_along_closing_axis)."""
+    from oac_drake import gripper as pg70
+    from oac_drake.station.planning import grasp_pose_top_down
+
+    R = gt.X_WO(root_context, name)[:3, :3]
+    v = np.asarray(gt.object_mesh_W(root_context, name).vertices)
+    best = None
+    for k in (0, 1):    # the object's own horizontal axes, as they lie in W
+        axis = R[:, k].copy()
+        axis[2] = 0.0
+        if np.linalg.norm(axis) < 1e-6:
+            continue
+        axis /= np.linalg.norm(axis)
+        width = float(np.ptp(v @ axis))
+        if width < pg70.MAX_OPENING - 0.008 and (best is None or width < best[1]):
+            best = (axis, width)
+    if best is None:
+        raise ScenarioError(f"object '{name}' is wider than the PG 70's "
+                            f"{pg70.MAX_OPENING * 1000:.0f} mm opening along both horizontal "
+                            f"axes; no top-down grasp")
+    axis, width = best
+    top, bottom = float(v[:, 2].max()), float(v[:, 2].min())
+    z = bottom + max(pg70.PAD_DEPTH / 2 + 0.004, top - bottom - pg70.PAD_DEPTH / 2 - 0.008)
+    perp = np.array([-axis[1], axis[0], 0.0])
+    c_ax = (v @ axis).max() / 2 + (v @ axis).min() / 2
+    c_pp = (v @ perp).max() / 2 + (v @ perp).min() / 2
+    centre = np.r_[(axis * c_ax + perp * c_pp)[:2], z]
+    X_grasp = grasp_pose_top_down(centre, axis)
+    X_pre = X_grasp.copy()
+    X_pre[2, 3] += approach_height
+    return X_pre, X_grasp, width
