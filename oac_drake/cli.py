@@ -7,15 +7,25 @@ without editing this file.
 
 ``oac-drake bench NAME [ARGS...]`` runs the benchmark module ``oac_drake.benchmarks.NAME`` (its
 ``main(argv)``); the benchmarks ship inside the package.
+
+The convention every command follows (``--out``, ``--json``, ``--seed``, ``--quiet``, defaults
+in ``--help``, exit codes) is :mod:`oac_drake.commands._common`; docs/cli.md describes it.
+:func:`main` turns errors into exit codes: an :class:`~oac_drake.errors.OacError` (bad input) or
+an unreadable/unwritable file → 1 with a one-line message naming it; an unexpected exception →
+4 with its type and message (``--traceback`` or ``OAC_DRAKE_TRACEBACK=1`` shows the traceback).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 
+from oac_drake import __version__
+from oac_drake.commands._common import (EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_USAGE,
+                                        OacArgumentParser, exit_codes_epilog)
 from oac_drake.errors import OacError
 
 
@@ -31,22 +41,35 @@ def _bench(args: argparse.Namespace) -> int:
     if args.name not in names:
         print(f"oac-drake bench: unknown benchmark '{args.name}'; available: {', '.join(names)}",
               file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     module = importlib.import_module(f"oac_drake.benchmarks.{args.name}")
     if not hasattr(module, "main"):
         print(f"oac-drake bench: {module.__name__} defines no main(argv)", file=sys.stderr)
-        return 2
+        return EXIT_INTERNAL
     rc = module.main(list(args.bench_args))
     return int(rc or 0)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OacArgumentParser(
         prog="oac-drake",
-        description="Object-Action Complexes (PACO-PLUS) as a Drake systems diagram.")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+        description="Object-Action Complexes (PACO-PLUS) as a Drake systems diagram. Every "
+                    "command takes --out DIR (default out/COMMAND), --json FILE, --seed N and "
+                    "--quiet; `oac-drake COMMAND --help` shows its options and defaults "
+                    "(docs/cli.md).",
+        epilog=exit_codes_epilog())
+    parser.add_argument("--version", action="version", version=f"oac-drake {__version__}")
+    parser.add_argument("--traceback", action="store_true",
+                        help="on an unexpected error show the Python traceback (also: "
+                             "OAC_DRAKE_TRACEBACK=1)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OacArgumentParser)
     sub.required = True
-    bench = sub.add_parser("bench", help="run a benchmark (oac_drake/benchmarks/NAME.py; prints figures, --json)")
+    bench = sub.add_parser(
+        "bench", help="run a benchmark (oac_drake/benchmarks/NAME.py; prints figures, --json)",
+        description="Run the benchmark module oac_drake.benchmarks.NAME with the arguments "
+                    "that follow NAME (each benchmark has its own --help, --json and --seed). "
+                    "Available: " + ", ".join(available_benchmarks()) + ".",
+        epilog=exit_codes_epilog())
     bench.add_argument("name", help="benchmark name: " + ", ".join(available_benchmarks()))
     bench.add_argument("bench_args", nargs=argparse.REMAINDER,
                        help="arguments passed to the benchmark (e.g. --json OUT)")
@@ -54,21 +77,57 @@ def build_parser() -> argparse.ArgumentParser:
     import oac_drake.commands as commands
 
     for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        if info.name.startswith("_"):
+            continue
         module = importlib.import_module(f"oac_drake.commands.{info.name}")
         register = getattr(module, "register", None)
         if register is not None:
             register(sub)
+    # every command has a description (its one-line help when its module gave none) and the
+    # exit-code table in its --help
+    helps = {a.dest: a.help for a in sub._choices_actions}
+    for name, p in sub.choices.items():
+        if not p.description:
+            p.description = helps.get(name)
+        if not p.epilog:
+            p.epilog = exit_codes_epilog()
     return parser
 
 
+def _filename_of(e: OSError) -> str:
+    name = e.filename if e.filename is not None else ""
+    return f"{name}: " if name else ""
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run ``oac-drake`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:          # --help, --version (0) or a usage error (2)
+        return int(e.code or 0) if not isinstance(e.code, str) else EXIT_USAGE
+    name = getattr(args, "oac_command", None) or args.command
+    show_tb = args.traceback or os.environ.get("OAC_DRAKE_TRACEBACK", "") not in ("", "0")
     try:
         return int(args.func(args) or 0)
     except OacError as e:
-        print(f"oac-drake {args.command}: error: {e}", file=sys.stderr)
-        return 1
+        print(f"oac-drake {name}: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as e:
+        if show_tb:
+            raise
+        print(f"oac-drake {name}: error: {_filename_of(e)}{e.strerror or e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"oac-drake {name}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001 - the last line of defence: an exit code, not a trace
+        if show_tb:
+            raise
+        print(f"oac-drake {name}: internal error: {type(e).__name__}: {e}\n"
+              f"  (a bug in oac-drake; rerun with `oac-drake --traceback {name} ...` and report "
+              "it)", file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":
