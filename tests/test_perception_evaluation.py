@@ -40,7 +40,7 @@ def test_errors_against_a_known_box():
 
 def test_ply_and_overlay(tmp_path):
     P = _p3([[0, 0, 0], [0.1, 0, 0]], [[1, 0, 0], [0, 1, 0]])
-    path = save_primitives_ply(tmp_path / "p.ply", P)
+    path = save_primitives_ply(tmp_path / "p.ply", P, segments=True)
     text = path.read_text().splitlines()
     assert "element vertex 4" in text and "element edge 2" in text
     assert text[-1] == "2 3"

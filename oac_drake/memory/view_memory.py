@@ -10,7 +10,8 @@
 * Classification (§II-E). A perceived view f goes to its nearest keyframe i (Eq. 8); the
   candidates are L_i with their activations A_i (one label: the object is identified uniquely).
 
-The memory is saved as ``.npz`` of plain arrays (loaded with ``allow_pickle=False``).
+The memory is saved as an oac-drake model file (:mod:`oac_drake.modelio`, kind ``view_memory``:
+``.npz`` of plain arrays + a JSON header, loaded with ``allow_pickle=False``).
 """
 
 from __future__ import annotations
@@ -237,8 +238,26 @@ class ViewMemory:
         return out
 
     # -- persistence --------------------------------------------------------------------------
-    def save(self, path: str | Path) -> Path:
-        """Write the memory (keyframes, edges, b_{i,x}, names, CCH quantiser) as ``.npz``."""
+    def save(self, path: str | Path, command: str | None = None) -> Path:
+        """Write the memory (keyframes, edges, b_{i,x}, names, CCH quantiser) as an oac-drake
+        ``view_memory`` model file (:func:`oac_drake.modelio.save_view_memory`)."""
+        from oac_drake.modelio import save_view_memory
+
+        self._require()
+        p = Path(path)
+        if p.suffix != ".npz":
+            p = p.with_suffix(p.suffix + ".npz") if p.suffix else p.with_suffix(".npz")
+        return save_view_memory(p, self, command=command)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "ViewMemory":
+        """Load a memory written by :meth:`save` (or the older headerless format 1)."""
+        from oac_drake.modelio import load_view_memory
+
+        return load_view_memory(path)
+
+    def _save_legacy(self, path: str | Path) -> Path:
+        """The headerless format-1 layout (kept so tests can check old files still load)."""
         self._require()
         p = Path(path)
         if p.suffix != ".npz":
@@ -255,7 +274,7 @@ class ViewMemory:
         return p
 
     @classmethod
-    def load(cls, path: str | Path) -> "ViewMemory":
+    def _load_legacy(cls, path: str | Path) -> "ViewMemory":
         p = Path(path)
         if not p.is_file():
             raise DataError(f"view memory '{p}' does not exist")
