@@ -26,10 +26,12 @@ def test_primitives_command_writes_outputs_and_accurate_json(tmp_path, repo_root
     assert r["fraction_within_5mm"] > 0.9
     assert r["median_orientation_error_deg"] < 15
     for f in ("primitives_2d_left.png", "primitives_2d_right.png", "primitives_3d_W.ply",
-              "primitives_3d.html"):
+              "primitives_3d_W_segments.ply", "primitives_3d_W.npz", "primitives_3d.html"):
         assert (out / f).stat().st_size > 1000
-    ply = (out / "primitives_3d_W.ply").read_text().splitlines()
+    ply = (out / "primitives_3d_W_segments.ply").read_text().splitlines()
     assert f"element edge {r['num_primitives_3d']}" in ply
+    from oac_drake.perception.io import load_primitives_ply
+    assert len(load_primitives_ply(out / "primitives_3d_W.ply")) == r["num_primitives_3d"]
     assert "3D primitives" in capsys.readouterr().out
 
 

@@ -56,15 +56,16 @@ def draw_grasp(ax, X_WG: np.ndarray, opening: float, color="k"):
 
 
 def decomposition_figure(shapes: dict, gains=(0.90, 0.94, 0.98), path=None, dpi=80):
-    """Grid figure: one row per shape (``{name: points}``), one column per gain threshold."""
-    import matplotlib
+    """Grid figure: one row per shape (``{name: points}``), one column per gain threshold.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Returns a :class:`matplotlib.figure.Figure` made without pyplot and without switching the
+    backend (it shows inline in a notebook); saved to ``path`` too if given."""
+    import mpl_toolkits.mplot3d  # noqa: F401  (registers the "3d" projection)
+    from matplotlib.figure import Figure
 
     from oac_drake.grasping.fit_split import fit_and_split
 
-    fig = plt.figure(figsize=(2.4 * len(gains), 2.4 * len(shapes)))
+    fig = Figure(figsize=(2.4 * len(gains), 2.4 * len(shapes)))
     for r, (name, pts) in enumerate(shapes.items()):
         for c, t in enumerate(gains):
             tree = fit_and_split(pts, gain=t)
@@ -74,5 +75,4 @@ def decomposition_figure(shapes: dict, gains=(0.90, 0.94, 0.98), path=None, dpi=
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=dpi)
-        plt.close(fig)
     return fig

@@ -1,4 +1,9 @@
-"""Summary figure of the early cognitive vision front end (matplotlib, Agg)."""
+"""Summary figure of the early cognitive vision front end.
+
+Figures are :class:`matplotlib.figure.Figure` objects made without pyplot and without switching
+the backend, so they show inline in a notebook (the last expression of a cell, or
+``display(fig)``) and a command saves them with ``fig.savefig(path)``.
+"""
 
 from __future__ import annotations
 
@@ -13,16 +18,17 @@ from oac_drake.perception.types import Primitives2D, Primitives3D, StereoCalibra
 __all__ = ["overview_figure"]
 
 
-def overview_figure(path, left_rgb, L: Primitives2D, P: Primitives3D, stereo: StereoCalibration,
-                    position_error_m: np.ndarray | None = None, crop=None, dpi: int = 80) -> Path:
+def overview_figure(left_rgb, L: Primitives2D, P: Primitives3D, stereo: StereoCalibration,
+                    position_error_m: np.ndarray | None = None, crop=None, path=None,
+                    dpi: int = 80):
     """Four panels: 2D primitives on the left image (crop), 3D primitives (top view, coloured by
     their middle colour), collinear groups projected into the left image, and the histogram of
-    3D position errors. Returns the written path."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    3D position errors. Returns the :class:`matplotlib.figure.Figure` (also saved to ``path`` if
+    given)."""
+    from matplotlib.figure import Figure
 
-    fig, ax = plt.subplots(2, 2, figsize=(11, 8.2))
+    fig = Figure(figsize=(11, 8.2))
+    ax = fig.subplots(2, 2)
     ov = draw_primitives_2d(left_rgb, L, scale=2)
     if crop is not None:
         (u0, v0, u1, v1) = crop
@@ -69,8 +75,8 @@ def overview_figure(path, left_rgb, L: Primitives2D, P: Primitives3D, stereo: St
     a.set_xlabel("distance to nearest true surface (mm, clipped at 10)")
     a.set_title("3D position error vs simulator ground truth")
     fig.tight_layout()
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=dpi)
-    plt.close(fig)
-    return p
+    if path is not None:
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(p, dpi=dpi)
+    return fig

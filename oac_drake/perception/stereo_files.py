@@ -236,9 +236,10 @@ def _read_filestorage(path: Path) -> dict:
         raise DataError(f"{path}: no such calibration file")
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_FORMAT_AUTO)
-    except cv2.error as e:
+    except (cv2.error, SystemError) as e:   # OpenCV 5 raises SystemError on a parse error
+        msg = str(e.__cause__ or e).strip().splitlines()
         raise DataError(f"{path}: not an OpenCV FileStorage file (YAML/XML/JSON): "
-                        f"{str(e).strip().splitlines()[-1]}") from None
+                        f"{msg[-1] if msg else type(e).__name__}") from None
     if not fs.isOpened():
         raise DataError(f"{path}: OpenCV cannot open it as a FileStorage file (YAML/XML/JSON)")
     try:
