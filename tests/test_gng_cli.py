@@ -30,7 +30,8 @@ def test_views_command_writes_aloi_index(view_dir):
 def test_gng_command_report_plot_and_memory(view_dir, tmp_path, capsys):
     out, png, mem = tmp_path / "r.json", tmp_path / "g.png", tmp_path / "m.npz"
     rc = main(["gng", "--views", str(view_dir), "--json", str(out), "--plot", str(png),
-               "--save", str(mem), "--holdout", "--e-max", "3000", "--r", "600"])
+               "--save", str(mem), "--holdout", "--e-max", "3000", "--r", "600",
+               "--out", str(tmp_path / "o")])
     assert rc == 0
     rep = json.loads(out.read_text())
     for k in ("nodes", "mean_labels_per_node", "mean_nodes_per_object", "mean_labels_per_view",
@@ -45,15 +46,15 @@ def test_gng_command_report_plot_and_memory(view_dir, tmp_path, capsys):
 
 
 def test_gng_command_bad_view_sets(tmp_path, capsys):
-    assert main(["gng", "--views", str(tmp_path)]) == 1
+    assert main(["gng", "--views", str(tmp_path), "--out", str(tmp_path / "o")]) == 1
     assert "no index.json" in capsys.readouterr().err
     (tmp_path / "index.json").write_text(json.dumps({"objects": ["a"], "views": []}))
-    assert main(["gng", "--views", str(tmp_path)]) == 1
+    assert main(["gng", "--views", str(tmp_path), "--out", str(tmp_path / "o")]) == 1
     assert "empty" in capsys.readouterr().err
     for k, size in enumerate((16, 20)):
         cv2.imwrite(str(tmp_path / f"{k}.png"), np.full((size, size, 3), 100, np.uint8))
     (tmp_path / "index.json").write_text(json.dumps({"objects": ["a"], "views": [
         {"object": "a", "class": 0, "angle_deg": 0, "file": "0.png"},
         {"object": "a", "class": 0, "angle_deg": 5, "file": "1.png"}]}))
-    assert main(["gng", "--views", str(tmp_path)]) == 1
+    assert main(["gng", "--views", str(tmp_path), "--out", str(tmp_path / "o")]) == 1
     assert "expected 16×16" in capsys.readouterr().err

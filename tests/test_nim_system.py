@@ -102,7 +102,7 @@ def test_nim_command(tmp_path, capsys):
     png = tmp_path / "r.png"
     rc = main(["nim", "--dataset", str(ds_dir), "--top-down", "--s", "30", "--t", "20",
                "--patch-size", "32", "--scales", "3", "--json", str(out), "--plot", str(png),
-               "--no-progress"])
+               "--no-progress", "--out", str(tmp_path / "o")])
     assert rc == 0
     res = json.loads(out.read_text())
     for key in ("accuracy", "accuracy_occluded", "accuracy_unoccluded", "seconds"):
@@ -114,7 +114,7 @@ def test_nim_command(tmp_path, capsys):
     assert main(["nim", "--dataset", str(tmp_path / "nope"), "--no-progress"]) == 1
     assert "does not exist" in capsys.readouterr().err
     assert main(["nim", "--dataset", str(ds_dir), "--s", "100000", "--patch-size", "32",
-                 "--scales", "3", "--no-progress"]) == 1
+                 "--scales", "3", "--no-progress", "--out", str(tmp_path / "o")]) == 1
     assert "contour locations" in capsys.readouterr().err
 
 

@@ -1,4 +1,14 @@
-"""``oac-drake gng``: train the view memory (CCH + growing neural gas, paper D) on a view set."""
+"""``oac-drake gng``: train the view memory (CCH + growing neural gas, paper D) on a view set,
+and classify new images with a saved memory.
+
+    oac-drake gng --views DIR [--e-max 25000] [--plot P.png]     # train; saves OUT/view_memory.npz
+    oac-drake gng classify IMAGE [IMAGE ...] --memory M.npz      # candidates of each image
+
+``--views DIR`` is a view set written by ``oac-drake views`` (``DIR/index.json``) or a folder of
+your own images, one sub-folder per object (``DIR/cup/*.png``, ``DIR/box/*.png``; objects on a
+black background, as paper D's ALOI protocol). The memory is an oac-drake model file
+(:mod:`oac_drake.modelio`, kind ``view_memory``).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from oac_drake.jsonio import write_json
+from oac_drake.commands._common import add_common_arguments, finish, say
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 #: e_max values of the paper's parameter evaluation (Fig. 3b: e_max ∈ [10000 : 50000]).
 SWEEP_E_MAX = (10000, 15000, 20000, 25000, 30000, 35000, 40000, 45000, 50000)
@@ -15,24 +27,83 @@ SWEEP_E_MAX = (10000, 15000, 20000, 25000, 30000, 35000, 40000, 45000, 50000)
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "gng", help="train the CCH + growing-neural-gas view memory on a view set (paper D)",
+        "gng", help="train the CCH + growing-neural-gas view memory on a view set (paper D); "
+                    "`gng classify` recognises images with a saved memory",
         description="Learn CCH features (80 clusters per channel), train the growing neural gas "
                     "(paper D steps 1-11, termination on the smoothed error), label the nodes "
-                    "(Eqs. 3-7) and report the paper's measures.")
-    p.add_argument("--views", required=True, help="view-set directory (oac-drake views --out)")
-    p.add_argument("--e-max", type=float, default=None, help="maximum node error (paper 25000)")
-    p.add_argument("--r", type=float, default=None, help="termination range r (paper 5000)")
-    p.add_argument("--seed", type=int, default=0)
+                    "(Eqs. 3-7), report the paper's measures and save the memory "
+                    "(OUT/view_memory.npz).\n\n"
+                    "  oac-drake gng --views out/views\n"
+                    "  oac-drake gng --views my_objects/        # my_objects/<object>/*.png\n"
+                    "  oac-drake gng classify photo.png --memory out/gng/view_memory.npz\n\n"
+                    "Exit code 3 when the termination criterion was not met within the "
+                    "iteration limit (the memory is still saved).")
+    p.add_argument("--views", help="view-set directory (`oac-drake views --out`) or a folder "
+                                   "with one sub-folder of images per object (required to train)")
+    p.add_argument("--e-max", type=float, default=None,
+                   help="maximum node error (default: the paper's 25000)")
+    p.add_argument("--r", type=float, default=None,
+                   help="termination range r (default: the paper's 5000)")
     p.add_argument("--holdout", action="store_true",
                    help="also train on every other view per object and classify the rest")
     p.add_argument("--sweep", action="store_true",
                    help="sweep e_max over 10000..50000 (Fig. 3b)")
-    p.add_argument("--save", default=None, help="write the trained memory (.npz)")
-    p.add_argument("--json", default=None, help="write the report as JSON")
+    p.add_argument("--save", default=None,
+                   help="where to write the trained memory (default: OUT/view_memory.npz)")
     p.add_argument("--plot", default=None,
                    help="PNG: network in 2D (Fig. 2), error curve (Fig. 3a), Fig. 6 histogram; "
                         "with --sweep also <plot>_sweep.png (Fig. 3b)")
+    add_common_arguments(p, "gng")
     p.set_defaults(func=handler)
+    sub = p.add_subparsers(dest="gng_action", metavar="ACTION")
+    c = sub.add_parser("classify", help="candidates of images from a saved view memory",
+                       description="Classify each image with a saved view memory (paper D §II-E: "
+                                   "nearest keyframe, its objects and activations). Images must "
+                                   "show the object on a black background like the training "
+                                   "views.")
+    c.add_argument("images", nargs="+", metavar="IMAGE", help="image file(s)")
+    c.add_argument("--memory", required=True, metavar="FILE",
+                   help="view memory (oac-drake gng --views ... writes OUT/view_memory.npz)")
+    add_common_arguments(c, "gng classify", seed=False)
+    c.set_defaults(func=classify_handler)
+
+
+def load_views(directory):
+    """A view set from ``DIR/index.json`` (``oac-drake views``) or from image sub-folders, one
+    per object (``DIR/<object>/*.png``; all images of one size)."""
+    import cv2
+
+    from oac_drake.errors import DataError
+    from oac_drake.views import ViewSet, load_view_set
+
+    d = Path(directory)
+    if not d.is_dir():
+        raise DataError(f"view set '{d}': no such directory")
+    if (d / "index.json").is_file():
+        return load_view_set(d)
+    folders = sorted(f for f in d.iterdir() if f.is_dir()
+                     and any(x.suffix.lower() in IMAGE_SUFFIXES for x in f.iterdir()))
+    if not folders:
+        raise DataError(f"view set '{d}': no index.json (render one with `oac-drake views`) and "
+                        "no sub-folders of images (expected DIR/<object>/*.png)")
+    images, labels, names, shape = [], [], [], None
+    for c, f in enumerate(folders):
+        names.append(f.name)
+        for img_path in sorted(x for x in f.iterdir() if x.suffix.lower() in IMAGE_SUFFIXES):
+            img = cv2.imread(str(img_path), cv2.IMREAD_COLOR)
+            if img is None:
+                raise DataError(f"{img_path}: OpenCV cannot read this image")
+            if shape is None:
+                shape = img.shape
+            elif img.shape != shape:
+                raise DataError(f"{img_path}: is {img.shape[1]}x{img.shape[0]}, expected "
+                                f"{shape[1]}x{shape[0]} like the first image (resize your views "
+                                "to one size)")
+            images.append(img[:, :, ::-1])
+            labels.append(c)
+    n = len(labels)
+    return ViewSet(np.stack(images), np.array(labels), names, np.zeros(n),
+                   [{"object": names[y], "class": int(y)} for y in labels], "folders")
 
 
 def _gng(e_max, r, seed):
@@ -119,12 +190,12 @@ def train_and_report(vs, e_max=None, r=None, seed=0, holdout=False, sweep=False,
     return report, art
 
 
-def plot_report(report: dict, art: dict, path: str | Path) -> list[Path]:
-    """Fig. 2 (network projected to 2D), Fig. 3a (E(t), M(t), band), Fig. 6 (candidates)."""
+def report_figures(report: dict, art: dict) -> list:
+    """Fig. 2 (network projected to 2D), Fig. 3a (E(t), M(t), band), Fig. 6 (candidates) as one
+    :class:`matplotlib.figure.Figure`, plus the Fig. 3b sweep figure when the report has one.
+    Made without pyplot (no backend switch): they show inline in a notebook."""
     import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     mem, F, y = art["memory"], art["features"], art["labels"]
     g = mem.gng
@@ -132,8 +203,9 @@ def plot_report(report: dict, art: dict, path: str | Path) -> list[Path]:
     _, _, Vt = np.linalg.svd(F - mu, full_matrices=False)
     P = Vt[:2].T
     f2, n2 = (F - mu) @ P, (mem.nodes - mu) @ P
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.6))
-    cmap = plt.get_cmap("tab10")
+    fig = Figure(figsize=(15, 4.6))
+    ax = fig.subplots(1, 3)
+    cmap = matplotlib.colormaps["tab10"]
     for c, name in enumerate(mem.object_names):
         sel = y == c
         ax[0].scatter(f2[sel, 0], f2[sel, 1], s=8, color=cmap(c % 10), label=name, alpha=0.7)
@@ -166,15 +238,12 @@ def plot_report(report: dict, art: dict, path: str | Path) -> list[Path]:
     ax[2].set_ylabel("% of views")
     ax[2].set_title(f"views by candidates: mean {report['mean_labels_per_view']:.2f} (Fig. 6)")
     fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=80)
-    plt.close(fig)
-    paths = [out]
+    figs = [fig]
     if "sweep" in report:
         rows = report["sweep"]
         em = [r["e_max"] for r in rows]
-        fig, ax1 = plt.subplots(figsize=(6, 4))
+        fig = Figure(figsize=(6, 4))
+        ax1 = fig.subplots()
         ax1.plot(em, [r["mean_labels_per_node"] for r in rows], "o-", color="C0",
                  label="mean labels per node L̄")
         ax1.set_xlabel("e_max")
@@ -185,10 +254,19 @@ def plot_report(report: dict, art: dict, path: str | Path) -> list[Path]:
         ax2.set_ylabel("Ī", color="C3")
         ax1.set_title("e_max sweep (Fig. 3b)")
         fig.tight_layout()
-        sp = out.with_name(out.stem + "_sweep.png")
-        fig.savefig(sp, dpi=80)
-        plt.close(fig)
-        paths.append(sp)
+        figs.append(fig)
+    return figs
+
+
+def plot_report(report: dict, art: dict, path: str | Path) -> list[Path]:
+    """Save :func:`report_figures` to ``path`` (and ``<path>_sweep.png``); returns the paths."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for k, fig in enumerate(report_figures(report, art)):
+        p = out if k == 0 else out.with_name(out.stem + "_sweep.png")
+        fig.savefig(p, dpi=80)
+        paths.append(p)
     return paths
 
 
@@ -210,17 +288,49 @@ def print_report(report: dict) -> None:
 
 
 def handler(args) -> int:
-    from oac_drake.views import load_view_set
+    from oac_drake.errors import InputError
 
-    vs = load_view_set(args.views)
+    if not args.views:
+        raise InputError("--views: required to train (a view set or image folders); to classify "
+                         "use `oac-drake gng classify IMAGE --memory M`")
+    vs = load_views(args.views)
     report, art = train_and_report(vs, args.e_max, args.r, args.seed, args.holdout, args.sweep)
-    print_report(report)
-    if args.save:
-        p = art["memory"].save(args.save)
-        print(f"memory -> {p}")
+    report["views_dir"] = str(args.views)
+    if not args.quiet:
+        print_report(report)
+    save = Path(args.save) if args.save else Path(args.out) / "view_memory.npz"
+    p = art["memory"].save(save)
+    report["memory"] = str(p)
+    say(args, f"memory -> {p}")
     if args.plot:
         for p in plot_report(report, art, args.plot):
-            print(f"plot -> {p}")
-    if args.json:
-        write_json(args.json, report)
-    return 0
+            say(args, f"plot -> {p}")
+    return finish(args, report, ok=report["converged"],
+                  reason=f"the GNG termination criterion c(t) was not met within "
+                         f"{report['iterations']} iterations (the memory was saved; raise e_max "
+                         "or r, or give more views)")
+
+
+def classify_handler(args) -> int:
+    from oac_drake.modelio import load_view_memory
+    from oac_drake.perception.stereo_files import read_image_rgb
+
+    mem = load_view_memory(args.memory)
+    results, empty = [], []
+    for f in args.images:
+        img = read_image_rgb(f)
+        c = mem.classify(img)
+        fg = bool(np.any(img.max(axis=2) > mem.cch.background_threshold))
+        if not fg:
+            empty.append(str(f))
+        results.append({"image": str(f), "best": c.best, "unique": bool(c.unique),
+                        "candidates": list(c.objects),
+                        "activations": [float(a) for a in c.activations],
+                        "keyframe": int(c.node), "sq_distance": float(c.sq_distance),
+                        "foreground": fg})
+        say(args, f"{f}: {' / '.join(f'{o} {a:.2f}' for o, a in zip(c.objects, c.activations))}"
+                  + ("" if fg else "   (no foreground pixel: nothing to recognise)"))
+    report = {"memory": str(args.memory), "objects": list(mem.object_names), "results": results}
+    return finish(args, report, ok=not empty,
+                  reason=f"no foreground pixel (all at or below the background threshold "
+                         f"{mem.cch.background_threshold}) in {', '.join(empty)}")

@@ -4,7 +4,12 @@
 (``DIR/index.json`` with, per view, the object, its class index, the view number 1..13, the
 condition and the PNG path; view 1 is studied, views 2..13 are classified; see
 :mod:`oac_drake.memory.ar13`). Prints the accuracy over the test views, split into occluded
-(views 8–13) and unoccluded (2–7) ones, and optionally writes JSON and a PNG.
+(views 8–13) and unoccluded (2–7) ones, saves the memory of the study views
+(``OUT/nim_memory.npz``, :mod:`oac_drake.modelio` kind ``nim_memory``) and optionally writes JSON
+and a PNG.
+
+``oac-drake nim classify IMAGE [IMAGE ...] --memory M`` classifies your own images with a saved
+memory (the same front-end parameters are stored in the memory).
 """
 
 from __future__ import annotations
@@ -12,7 +17,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from oac_drake.jsonio import write_json
+from oac_drake.commands._common import add_common_arguments, finish, say
 
 
 def add_model_arguments(p) -> None:
@@ -74,36 +79,95 @@ def dataset_features(dataset, params, progress: bool = False):
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "nim", help="saccade-based classification (NIM-CLASS / NIM-CLASS^TD, paper B)",
+        "nim", help="saccade-based classification (NIM-CLASS / NIM-CLASS^TD, paper B); "
+                    "`nim classify` uses a saved memory",
         description="Store s contour fixations of each study view (view 1) of an ar13 data set "
                     "and classify every test view (2..13) from t fixations: NIM-CLASS (random "
                     "fixations along contours, nearest-neighbour label histogram) or, with "
                     "--top-down, NIM-CLASS^TD (gist + saccades to the locations that best "
-                    "separate the two most likely classes).")
-    p.add_argument("--dataset", required=True,
-                   help="directory written by `oac-drake views --protocol ar13 --out DIR`")
+                    "separate the two most likely classes). Saves the study memory as "
+                    "OUT/nim_memory.npz.\n\n"
+                    "  oac-drake nim --dataset out/ar13 --top-down\n"
+                    "  oac-drake nim classify photo.png --memory out/nim/nim_memory.npz")
+    p.add_argument("--dataset",
+                   help="directory written by `oac-drake views --protocol ar13 --out DIR` "
+                        "(required to evaluate)")
     p.add_argument("--top-down", action="store_true", help="NIM-CLASS^TD (paper B §5)")
     p.add_argument("--s", type=int, default=100, help="storage fixations per study view")
     p.add_argument("--t", type=int, default=100, help="test fixations per test view")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", default=None, help="write the result to this JSON file")
+    p.add_argument("--save", default=None,
+                   help="where to write the study memory (default: OUT/nim_memory.npz)")
     p.add_argument("--plot", default=None,
                    help="PNG: accuracy after each fixation and the fixations on one test view")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_model_arguments(p)
+    add_common_arguments(p, "nim")
     p.set_defaults(func=handler)
+    sub = p.add_subparsers(dest="nim_action", metavar="ACTION")
+    c = sub.add_parser("classify", help="classify images with a saved NIM memory",
+                       description="Classify each image from t fixations along its contours with "
+                                   "a saved memory (NIM-CLASS, or NIM-CLASS^TD with --top-down).")
+    c.add_argument("images", nargs="+", metavar="IMAGE", help="image file(s)")
+    c.add_argument("--memory", required=True, metavar="FILE",
+                   help="NIM memory (oac-drake nim --dataset ... writes OUT/nim_memory.npz)")
+    c.add_argument("--t", type=int, default=50,
+                   help="fixations per image (at most the image's contour locations)")
+    c.add_argument("--top-down", action="store_true", help="NIM-CLASS^TD (paper B §5)")
+    add_common_arguments(c, "nim classify")
+    c.set_defaults(func=classify_handler)
+
+
+def result_figure(ds, tviews, test, correct, occ, mem, args, name):
+    """Fixations on one (occluded) test view and accuracy vs t, as a
+    :class:`matplotlib.figure.Figure` (no pyplot, no backend switch)."""
+    import numpy as np
+    from matplotlib.figure import Figure
+
+    from oac_drake.memory.nim_class import NimSession
+
+    j = next((k for k, v in enumerate(tviews) if v.occluded), 0)
+    sess = NimSession(mem, test[j], args.top_down, rng=args.seed)
+    sess.run(args.t)
+    fig = Figure(figsize=(10, 4.2))
+    ax = fig.subplots(1, 2)
+    ax[0].imshow(ds.image(tviews[j]))
+    xy = sess.fixation_xy
+    ax[0].plot(xy[:, 0], xy[:, 1], "-", color="cyan", lw=0.6, alpha=0.6)
+    ax[0].scatter(xy[:, 0], xy[:, 1], c=np.arange(len(xy)), cmap="autumn", s=12)
+    ax[0].set_title(f"{tviews[j].object} view {tviews[j].view} ({tviews[j].condition})\n"
+                    f"→ {ds.objects[sess.decision]}", fontsize=9)
+    ax[0].axis("off")
+    ts = np.arange(1, args.t + 1)
+    ax[1].plot(ts, 100 * correct.mean(0), "k", label="all")
+    if occ.any():
+        ax[1].plot(ts, 100 * correct[occ].mean(0), color="0.7", label="occluded")
+    if (~occ).any():
+        ax[1].plot(ts, 100 * correct[~occ].mean(0), color="0.35", label="unoccluded")
+    ax[1].set_xlabel("test fixations t")
+    ax[1].set_ylabel("% correct")
+    ax[1].set_title(f"{name}, s = {args.s}", fontsize=9)
+    ax[1].set_ylim(0, 100)
+    ax[1].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
 
 
 def handler(args) -> int:
     import numpy as np
 
+    from oac_drake.errors import InputError
     from oac_drake.memory.ar13 import load_ar13
-    from oac_drake.memory.nim_class import NimSession, evaluate, store
+    from oac_drake.memory.nim_class import evaluate, store
+    from oac_drake.modelio import save_nim_memory
 
+    if not args.dataset:
+        raise InputError("--dataset: required to evaluate (an ar13 directory); to classify "
+                         "images use `oac-drake nim classify IMAGE --memory M`")
     t0 = time.perf_counter()
     fp, npar = model_params(args)
     ds = load_ar13(args.dataset)
-    study, sl, test, tl, tviews = dataset_features(ds, fp, progress=not args.no_progress)
+    study, sl, test, tl, tviews = dataset_features(
+        ds, fp, progress=not (args.no_progress or args.quiet))
     correct = evaluate(study, sl, test, tl, [args.s], args.t, args.top_down, seed=args.seed,
                        params=npar)[0]                            # (n_test, t)
     occ = np.array([v.occluded for v in tviews])
@@ -112,6 +176,9 @@ def handler(args) -> int:
     name = "NIM-CLASS^TD" if args.top_down else "NIM-CLASS"
     per_view = {int(v): float(final[[tv.view == v for tv in tviews]].mean())
                 for v in sorted({tv.view for tv in tviews})}
+    mem = store(study, sl, args.s, picks=None, rng=args.seed, params=npar)
+    save = Path(args.save) if args.save else Path(args.out) / "nim_memory.npz"
+    mpath = save_nim_memory(save, mem, fp, list(ds.objects), args.s)
     result = {
         "model": name, "dataset": str(args.dataset), "s": args.s, "t": args.t,
         "seed": args.seed, "rule": npar.rule, "n_test": int(final.size),
@@ -120,47 +187,52 @@ def handler(args) -> int:
         "accuracy_unoccluded": float(final[~occ].mean()) if (~occ).any() else None,
         "accuracy_per_view": per_view,
         "accuracy_vs_t": correct.mean(axis=0).round(4).tolist(),
-        "seconds": seconds,
+        "seconds": seconds, "memory": str(mpath),
     }
-    print(f"{name}  s={args.s} t={args.t} seed={args.seed}  on {ds.n_classes} classes, "
-          f"{final.size} test views")
-    print(f"  accuracy {100 * result['accuracy']:.1f}%   occluded "
-          f"{100 * (result['accuracy_occluded'] or 0):.1f}%   unoccluded "
-          f"{100 * (result['accuracy_unoccluded'] or 0):.1f}%   ({seconds:.1f} s)")
-    print("  per view: " + "  ".join(f"{v}:{100 * a:.0f}%" for v, a in per_view.items()))
-    if args.json:
-        write_json(args.json, result)
+    say(args, f"{name}  s={args.s} t={args.t} seed={args.seed}  on {ds.n_classes} classes, "
+              f"{final.size} test views")
+    say(args, f"  accuracy {100 * result['accuracy']:.1f}%   occluded "
+              f"{100 * (result['accuracy_occluded'] or 0):.1f}%   unoccluded "
+              f"{100 * (result['accuracy_unoccluded'] or 0):.1f}%   ({seconds:.1f} s)")
+    say(args, "  per view: " + "  ".join(f"{v}:{100 * a:.0f}%" for v, a in per_view.items()))
+    say(args, f"memory -> {mpath}")
     if args.plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        mem = store(study, sl, args.s, picks=None, rng=args.seed, params=npar)
-        j = next((k for k, v in enumerate(tviews) if v.occluded), 0)
-        sess = NimSession(mem, test[j], args.top_down, rng=args.seed)
-        sess.run(args.t)
-        fig, ax = plt.subplots(1, 2, figsize=(10, 4.2))
-        ax[0].imshow(ds.image(tviews[j]))
-        xy = sess.fixation_xy
-        ax[0].plot(xy[:, 0], xy[:, 1], "-", color="cyan", lw=0.6, alpha=0.6)
-        ax[0].scatter(xy[:, 0], xy[:, 1], c=np.arange(len(xy)), cmap="autumn", s=12)
-        ax[0].set_title(f"{tviews[j].object} view {tviews[j].view} ({tviews[j].condition})\n"
-                        f"→ {ds.objects[sess.decision]}", fontsize=9)
-        ax[0].axis("off")
-        ts = np.arange(1, args.t + 1)
-        ax[1].plot(ts, 100 * correct.mean(0), "k", label="all")
-        if occ.any():
-            ax[1].plot(ts, 100 * correct[occ].mean(0), color="0.7", label="occluded")
-        if (~occ).any():
-            ax[1].plot(ts, 100 * correct[~occ].mean(0), color="0.35", label="unoccluded")
-        ax[1].set_xlabel("test fixations t")
-        ax[1].set_ylabel("% correct")
-        ax[1].set_title(f"{name}, s = {args.s}", fontsize=9)
-        ax[1].set_ylim(0, 100)
-        ax[1].legend(fontsize=8)
-        fig.tight_layout()
+        fig = result_figure(ds, tviews, test, correct, occ, mem, args, name)
         Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(args.plot, dpi=90)
-        plt.close(fig)
-    return 0
+    return finish(args, result, ok=True)
+
+
+def classify_handler(args) -> int:
+    import numpy as np
+
+    from oac_drake.memory.nim_class import classify
+    from oac_drake.memory.nim_features import extract_image_features
+    from oac_drake.modelio import load_nim_memory
+    from oac_drake.perception.stereo_files import read_image_rgb
+
+    model = load_nim_memory(args.memory)
+    results = []
+    for f in args.images:
+        feats = extract_image_features(read_image_rgb(f), model.feature_params)
+        if len(feats) == 0:
+            from oac_drake.errors import InputError
+
+            raise InputError(f"{f}: no contour locations (Canny found no edges); NIM fixates "
+                             "along contours")
+        t = min(int(args.t), len(feats))
+        c = classify(model.memory, feats, t, top_down=args.top_down, rng=args.seed)
+        if model.memory.rule == "bayes":          # log-posteriors → posterior
+            z = np.exp(c.beliefs - c.beliefs.max())
+            prob = z / z.sum()
+        else:                                      # label histogram → its fractions
+            prob = c.beliefs / c.beliefs.sum()
+        results.append({"image": str(f), "label": int(c.label),
+                        "class": model.class_names[c.label], "fixations": t,
+                        "beliefs": [float(b) for b in c.beliefs],
+                        "probabilities": [float(v) for v in prob],
+                        "fixations_xy": np.round(c.fixations_xy, 2).tolist()})
+        say(args, f"{f}: {model.class_names[c.label]} ({t} fixations)")
+    report = {"memory": str(args.memory), "classes": list(model.class_names),
+              "top_down": bool(args.top_down), "seed": args.seed, "results": results}
+    return finish(args, report, ok=True)
