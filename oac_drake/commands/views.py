@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import time
 
+from oac_drake.commands._common import add_common_arguments, finish, say
+
 
 def _size(text: str):
     parts = text.lower().replace("x", ",").split(",")
@@ -41,18 +43,19 @@ def register(subparsers) -> None:
     p.add_argument("--objects", default=None,
                    help="comma-separated built-in names and/or .obj paths (default: all "
                         "built-ins for ar13; required for aloi unless 'all')")
-    p.add_argument("--protocol", choices=["aloi", "ar13"], default="aloi")
-    p.add_argument("--views", type=int, default=72, help="aloi: views per object (default 72)")
+    p.add_argument("--protocol", choices=["aloi", "ar13"], default="aloi",
+                   help="aloi: turntable views (paper D); ar13: AR-like 13 views (paper B)")
+    p.add_argument("--views", type=int, default=72, help="aloi: views per object")
     p.add_argument("--size", type=_size, default=None,
                    help="output image size N or WxH (default 192 for aloi, 256 for ar13)")
     p.add_argument("--elevation", type=float, default=None,
                    help="camera elevation in degrees (default 15 aloi, 8 ar13)")
-    p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--color", default=None,
                    help="aloi: paint every object in one colour R,G,B (0..1), e.g. 0.7,0.7,0.7")
     p.add_argument("--sheet", default=None,
                    help="also write a contact sheet PNG (one row per object)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_common_arguments(p, "views")
     p.set_defaults(func=handler)
 
 
@@ -61,6 +64,8 @@ def handler(args) -> int:
     from oac_drake.objects import EVERYDAY_OBJECTS
     from oac_drake.views import contact_sheet, render_aloi, render_ar13
 
+    if args.views < 1:
+        raise InputError(f"--views: expected >= 1 views per object, got {args.views}")
     objects = args.objects
     if objects == "all":
         objects = ",".join(EVERYDAY_OBJECTS)
@@ -71,15 +76,19 @@ def handler(args) -> int:
         index = render_aloi(objects, args.out, n_views=args.views,
                             image_size=args.size or 192,
                             elevation_deg=15.0 if args.elevation is None else args.elevation,
-                            progress=not args.no_progress,
+                            progress=not (args.no_progress or args.quiet),
                             color=_color(args.color))
     else:
         index = render_ar13(objects, args.out, image_size=args.size or 256,
                             elevation_deg=8.0 if args.elevation is None else args.elevation,
-                            progress=not args.no_progress)
+                            progress=not (args.no_progress or args.quiet))
     dt = time.perf_counter() - t0
-    print(f"{len(index['views'])} views of {len(index['objects'])} objects "
-          f"({', '.join(index['objects'])}) -> {args.out}/index.json in {dt:.1f} s")
+    say(args, f"{len(index['views'])} views of {len(index['objects'])} objects "
+              f"({', '.join(index['objects'])}) -> {args.out}/index.json in {dt:.1f} s")
+    report = {"protocol": args.protocol, "objects": list(index["objects"]),
+              "num_views": len(index["views"]), "index": f"{args.out}/index.json",
+              "seconds": dt}
     if args.sheet:
-        print(f"contact sheet -> {contact_sheet(args.out, args.sheet)}")
-    return 0
+        report["sheet"] = str(contact_sheet(args.out, args.sheet))
+        say(args, f"contact sheet -> {report['sheet']}")
+    return finish(args, report, ok=len(index["views"]) > 0, reason="no view was rendered")
