@@ -64,7 +64,7 @@ def register(subparsers) -> None:
     c.add_argument("images", nargs="+", metavar="IMAGE", help="image file(s)")
     c.add_argument("--memory", required=True, metavar="FILE",
                    help="view memory (oac-drake gng --views ... writes OUT/view_memory.npz)")
-    add_common_arguments(c, "gng classify", seed=False)
+    add_common_arguments(c, "gng classify")
     c.set_defaults(func=classify_handler)
 
 
