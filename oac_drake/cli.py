@@ -38,6 +38,13 @@ def available_benchmarks() -> list[str]:
 
 def _bench(args: argparse.Namespace) -> int:
     names = available_benchmarks()
+    if args.list:
+        print("\n".join(names))
+        return 0
+    if args.name is None:
+        print("oac-drake bench: give a benchmark NAME (or --list); available: "
+              f"{', '.join(names)}", file=sys.stderr)
+        return EXIT_USAGE
     if args.name not in names:
         print(f"oac-drake bench: unknown benchmark '{args.name}'; available: {', '.join(names)}",
               file=sys.stderr)
@@ -70,7 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "that follow NAME (each benchmark has its own --help, --json and --seed). "
                     "Available: " + ", ".join(available_benchmarks()) + ".",
         epilog=exit_codes_epilog())
-    bench.add_argument("name", help="benchmark name: " + ", ".join(available_benchmarks()))
+    bench.add_argument("name", nargs="?", help="benchmark name: " + ", ".join(available_benchmarks()))
+    bench.add_argument("--list", action="store_true", help="print the benchmark names and exit")
     bench.add_argument("bench_args", nargs=argparse.REMAINDER,
                        help="arguments passed to the benchmark (e.g. --json OUT)")
     bench.set_defaults(func=_bench)
