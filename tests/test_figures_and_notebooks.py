@@ -13,9 +13,8 @@ import pytest
 from matplotlib.figure import Figure
 
 ROOT = Path(__file__).resolve().parents[1]
-#: other owners' files that still call matplotlib.use (to be fixed there)
-ELSEWHERE = {"oac_drake/oac/figures.py", "oac_drake/benchmarks/nim.py",
-             "oac_drake/benchmarks/pose.py"}
+#: files allowed to switch the backend: none
+ELSEWHERE: set[str] = set()
 
 
 def test_library_code_never_switches_the_backend():
@@ -58,8 +57,8 @@ def test_figure_functions_return_figures(no_backend_switch, tmp_path):
     assert isinstance(fig, Figure) and len(fig.axes) == 4
 
 
-@pytest.mark.parametrize("name", ["01_station", "02_primitives", "03_mvbb", "04_gng", "05_pose",
-                                  "06_nim"])
+@pytest.mark.parametrize("name", ["00_oac_diagram", "01_station", "02_primitives", "03_mvbb",
+                                  "04_gng", "05_pose", "06_nim", "07_birth"])
 def test_notebooks_are_committed_executed_with_figures(name):
     import nbformat
 

@@ -65,16 +65,15 @@ def _table(name: str, acc: np.ndarray, paper: np.ndarray, s_values, t_values) ->
 
 
 def _plots(out: Path, s_values, t_values, bu, td, fig3) -> list[str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+    import mpl_toolkits.mplot3d  # noqa: F401  (the "3d" projection)
 
     out.mkdir(parents=True, exist_ok=True)
     files = []
     ti = np.asarray(t_values) - 1
     B, T = bu[:, ti], td[:, ti]
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    fig = Figure(figsize=(13, 4))
+    axes = fig.subplots(1, 3)
     for ax, data, title, cmap, lim in (
             (axes[0], B, "NIM-CLASS (Table 1)", "viridis", (0, 100)),
             (axes[1], T, "NIM-CLASS$^{TD}$ (Table 2)", "viridis", (0, 100)),
@@ -94,10 +93,9 @@ def _plots(out: Path, s_values, t_values, bu, td, fig3) -> list[str]:
     fig.tight_layout()
     p = out / "nim_tables.png"
     fig.savefig(p, dpi=80)
-    plt.close(fig)
     files.append(str(p))
 
-    fig = plt.figure(figsize=(6.5, 5))
+    fig = Figure(figsize=(6.5, 5))
     ax = fig.add_subplot(projection="3d")
     S, Tm = np.meshgrid(s_values, t_values, indexing="ij")
     ax.plot_surface(Tm, S, B, color="0.6", alpha=0.8, edgecolor="k", lw=0.2)
@@ -109,10 +107,10 @@ def _plots(out: Path, s_values, t_values, bu, td, fig3) -> list[str]:
     ax.set_title("Fig. 4: NIM-CLASS (grey) and NIM-CLASS$^{TD}$ (orange)", fontsize=9)
     p = out / "nim_surface.png"
     fig.savefig(p, dpi=80)
-    plt.close(fig)
     files.append(str(p))
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
     sv = fig3["s"]
     for key, color, label in (("bu_unoccluded", "0.35", "NIM-CLASS unoccluded"),
                               ("bu_occluded", "0.7", "NIM-CLASS occluded"),
@@ -129,7 +127,6 @@ def _plots(out: Path, s_values, t_values, bu, td, fig3) -> list[str]:
     fig.tight_layout()
     p = out / "nim_fig3.png"
     fig.savefig(p, dpi=80)
-    plt.close(fig)
     files.append(str(p))
     return files
 

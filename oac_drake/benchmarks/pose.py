@@ -123,12 +123,11 @@ def summarise(rows, base, experiments, levels):
 
 
 def plot(summary, path):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     names = list(summary)
-    fig, ax = plt.subplots(2, len(names), figsize=(4.2 * len(names), 6.4), squeeze=False)
+    fig = Figure(figsize=(4.2 * len(names), 6.4))
+    ax = fig.subplots(2, len(names), squeeze=False)
     for j, name in enumerate(names):
         per = summary[name]["per_level"]
         Ls = sorted(per)
@@ -157,7 +156,6 @@ def plot(summary, path):
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=80)
-    plt.close(fig)
 
 
 def main(argv: list[str]) -> int:

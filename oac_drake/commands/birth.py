@@ -8,7 +8,8 @@ then evaluates the model against ground truth (evaluation only) and writes to ``
 ``birth.json`` (figures), ``reduction_table.txt``, ``attempts.json``, ``model.ply`` (primitives
 in the object frame O, colour = middle colour), ``egas.png``, ``accumulation.png``, ``model.png``,
 ``summary.png`` and ``episode.html`` (Meshcat recording) unless ``--no-meshcat``.
-Exit code 0 when an object was born, 3 when the episode ran but nothing was born.
+Exit code 0 when an object was born, 3 when the episode ran but nothing was born (the JSON report
+says why), 1 on bad input.
 """
 
 from __future__ import annotations
@@ -16,52 +17,61 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-EXIT_NOT_ACHIEVED = 3
-
-
 def register(subparsers) -> None:
+    from oac_drake.commands._common import HelpFormatter
+
     p = subparsers.add_parser(
         "birth", help="grasp reflex + accumulation: the birth of an object (paper E §3-§4)",
-        description=__doc__.split("\n\n")[0], formatter_class=_formatter())
-    add_arguments(p, out_default="out/birth")
+        description=__doc__.split("\n\n")[0], formatter_class=HelpFormatter)
+    add_arguments(p, "birth")
     p.set_defaults(func=handler)
 
 
-def _formatter():
-    import argparse
+def add_arguments(p, command: str) -> None:
+    """The options of ``birth`` (and ``run``), with the common ones (--out, --json, --seed,
+    --quiet)."""
+    from oac_drake.commands._common import add_common_arguments
 
-    return argparse.ArgumentDefaultsHelpFormatter
-
-
-def add_arguments(p, out_default: str) -> None:
     p.add_argument("--scenario", default="default", help="scenario YAML file or built-in name")
-    p.add_argument("--out", default=out_default, help="output directory")
-    p.add_argument("--json", default=None, help="also write the JSON figures to this file")
     p.add_argument("--frames", type=int, default=36, help="accumulation frames (5°/frame)")
     p.add_argument("--max-attempts", type=int, default=6, help="EGAs tried at most")
     p.add_argument("--t-max", type=float, default=240.0, help="simulated seconds at most")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the scenario's random choices (free-spot placement, IK "
+                        "restarts); default: the scenario's own seed")
     p.add_argument("--no-meshcat", action="store_true", help="no Meshcat (no episode.html)")
-    p.add_argument("--quiet", action="store_true", help="print only the result line")
+    add_common_arguments(p, command)
+
+
+def scenario_for(args):
+    """The scenario of ``--scenario``, with ``--seed`` applied."""
+    from oac_drake.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)   # fails early, with the file and field, on a bad scenario
+    if args.seed is not None:
+        sc.seed = int(args.seed)
+    return sc
 
 
 def handler(args) -> int:
-    from oac_drake.errors import ScenarioError
-    from oac_drake.scenario import load_scenario
+    from oac_drake.commands._common import finish
+    from oac_drake.errors import InputError
     from oac_drake.systems.supervisor import SupervisorConfig
 
     if args.frames < 1 or args.max_attempts < 1 or not args.t_max > 0:
-        raise ScenarioError("--frames and --max-attempts must be >= 1 and --t-max > 0")
-    scenario = load_scenario(args.scenario)
+        raise InputError(f"--frames ({args.frames}) and --max-attempts ({args.max_attempts}) "
+                         f"must be >= 1 and --t-max ({args.t_max}) > 0")
+    scenario = scenario_for(args)
     cfg = SupervisorConfig(frames=args.frames, max_attempts=args.max_attempts)
-    run = run_and_write(scenario, cfg, Path(args.out), meshcat=not args.no_meshcat,
-                        quiet=args.quiet, t_max=args.t_max, json_path=args.json)
-    return 0 if run.result.born else EXIT_NOT_ACHIEVED
+    run, summary = run_and_write(scenario, cfg, Path(args.out), meshcat=not args.no_meshcat,
+                                 quiet=args.quiet, t_max=args.t_max)
+    return finish(args, summary, ok=run.result.born,
+                  reason=f"nothing was born: {run.result.outcome}")
 
 
-def run_and_write(scenario, cfg, out: Path, *, meshcat: bool, quiet: bool, t_max: float,
-                  json_path: str | None = None):
+def run_and_write(scenario, cfg, out: Path, *, meshcat: bool, quiet: bool, t_max: float):
     """Run the episode (:func:`oac_drake.oac.episode.run_episode`), write the files, print the
-    result line; returns the :class:`~oac_drake.oac.episode.EpisodeRun`."""
+    result line; returns the :class:`~oac_drake.oac.episode.EpisodeRun` and the summary."""
     from oac_drake.oac.episode import birth_summary, run_episode
 
     out.mkdir(parents=True, exist_ok=True)
@@ -77,11 +87,8 @@ def run_and_write(scenario, cfg, out: Path, *, meshcat: bool, quiet: bool, t_max
     summary = birth_summary(run.result, run.evaluation)
     summary["scenario"] = scenario.source
     write_birth_files(run, out, summary)
-    if json_path:
-        from oac_drake.jsonio import write_json
-
-        write_json(json_path, summary)
-    print(f"born: {summary['born']} ({summary['outcome']}); attempts: {summary['num_attempts']}; "
+    if not quiet:
+        print(f"born: {summary['born']} ({summary['outcome']}); attempts: {summary['num_attempts']}; "
           f"EGA type: {summary['successful_ega_type']}; model: "
           f"{summary['model_num_primitives']} primitives; within 5 mm: "
           f"{_fmt(summary['model_within_5mm_fraction'])}; coverage: {_fmt(summary['coverage'])}; "
@@ -89,7 +96,7 @@ def run_and_write(scenario, cfg, out: Path, *, meshcat: bool, quiet: bool, t_max
           f"{_fmt(summary['gamma'])}; {summary['sim_seconds']:.1f} s simulated in "
           f"{summary['wall_seconds']:.1f} s wall (x{_fmt(summary['realtime_factor'])}); "
           f"files in {out}")
-    return run
+    return run, summary
 
 
 def _fmt(v):

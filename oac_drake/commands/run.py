@@ -10,17 +10,17 @@ did its job (an object born / lifted), 3 when it ran but did not, 1 on bad input
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 
 def register(sub) -> None:
     from oac_drake.commands import birth
+    from oac_drake.commands._common import HelpFormatter
 
     p = sub.add_parser("run", help="run the main job (the OAC diagram: birth of an object) on a "
                                    "scenario", description=__doc__.split("\n\n")[0],
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    birth.add_arguments(p, out_default="out/run")
+                       formatter_class=HelpFormatter)
+    birth.add_arguments(p, "run")
     p.add_argument("--pipeline", choices=["birth", "station"], default="birth",
                    help="birth (grasp reflex + accumulation) or station (scripted grasp, lift)")
     p.set_defaults(func=run)
@@ -28,9 +28,9 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from oac_drake.commands import birth
-    from oac_drake.scenario import load_scenario
+    from oac_drake.commands._common import finish
 
-    sc = load_scenario(args.scenario)   # fails early, with the file and field, on a bad scenario
+    sc = birth.scenario_for(args)
     out = Path(args.out)
     if args.pipeline == "birth":
         print(f"oac-drake run: simulating the OAC diagram on {sc.source}: the birth-of-the-object "
@@ -43,6 +43,7 @@ def run(args) -> int:
     print(f"oac-drake run: running the station episode (a top-down grasp scripted from ground "
           f"truth, force-limited close, lift of the first object) on {sc.source}")
     r = run_station_episode(sc, out, meshcat=not args.no_meshcat, progress=not args.quiet)
-    print("\n".join(summary_lines(r)))
-    print(f"outputs in {out}/ (station.json, left.png, right.png, depth.npy, meshcat.html)")
-    return 0 if r["lifted"] else 3
+    if not args.quiet:
+        print("\n".join(summary_lines(r)))
+        print(f"outputs in {out}/ (station.json, left.png, right.png, depth.npy, meshcat.html)")
+    return finish(args, r, ok=r["lifted"], reason=f"the object was not lifted: {r['outcome']}")

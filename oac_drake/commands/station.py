@@ -10,19 +10,20 @@ from pathlib import Path
 
 
 def register(sub) -> None:
-    import argparse
+    from oac_drake.commands._common import HelpFormatter, add_common_arguments
 
     p = sub.add_parser("station", help="build a scenario, grasp and lift its first object with a "
                                        "grasp scripted from ground truth; write camera images, "
                                        "depth, Meshcat HTML and station.json",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       description=__doc__, formatter_class=HelpFormatter)
     p.add_argument("--scenario", default="default",
-                   help="scenario YAML file, or the name of one under scenarios/ (default: default)")
-    p.add_argument("--out", default="out/station", help="output directory (default: out/station)")
+                   help="scenario YAML file, or the name of a built-in one")
     p.add_argument("--object", default=None, help="object to grasp (default: the first one); "
                                                    "its grasp is planned from ground truth")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the scenario's random choices; default: the scenario's own")
     p.add_argument("--no-meshcat", action="store_true", help="skip the Meshcat recording")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_common_arguments(p, "station")
     p.set_defaults(func=run)
 
 
@@ -46,12 +47,15 @@ def _mm(v, digits: int = 2) -> str:
 
 
 def run(args) -> int:
-    from oac_drake.scenario import load_scenario
+    from oac_drake.commands._common import finish
+    from oac_drake.commands.birth import scenario_for
     from oac_drake.oac.station_episode import run_station_episode
 
-    sc = load_scenario(args.scenario)
+    sc = scenario_for(args)
     r = run_station_episode(sc, args.out, meshcat=not args.no_meshcat, progress=not args.quiet,
                             object_name=args.object)
-    print("\n".join(summary_lines(r)))
-    print(f"wrote {Path(args.out) / 'station.json'} and images/depth/meshcat.html in {args.out}")
-    return 0 if r["lifted"] else 3
+    if not args.quiet:
+        print("\n".join(summary_lines(r)))
+        print(f"wrote {Path(args.out) / 'station.json'} and images/depth/meshcat.html in "
+              f"{args.out}")
+    return finish(args, r, ok=r["lifted"], reason=f"the object was not lifted: {r['outcome']}")
