@@ -45,7 +45,9 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, Multibody
 from pydrake.multibody.tree import PdControllerGains
 from pydrake.perception import BaseField, DepthImageToPointCloud
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource, Demultiplexer
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.primitives import (ConstantValueSource, ConstantVectorSource, Demultiplexer,
+                                        MatrixGain)
 from pydrake.systems.sensors import CameraInfo, PixelType, RgbdSensor
 
 from oac_drake import arm as arm_model
@@ -146,24 +148,6 @@ class GripperWidthCommand(LeafSystem):
         w = float(self._in.Eval(context)[0]) if self._in.HasValue(context) else pg70.MAX_OPENING
         w = float(np.clip(w, 0.0, pg70.MAX_OPENING)) if np.isfinite(w) else pg70.MAX_OPENING
         output.SetFromVector([w / 2, w / 2, 0.0, 0.0])
-
-
-class ArmGravityCompensation(LeafSystem):
-    """Feed-forward torque u = -τ_g(q) for the arm's joints (gravity of arm and gripper)."""
-
-    def __init__(self, plant: MultibodyPlant, arm_instance):
-        super().__init__()
-        self._plant = plant
-        self._ctx = plant.CreateDefaultContext()
-        self._arm = arm_instance
-        self.DeclareVectorInputPort("plant_state", plant.num_multibody_states())
-        self.DeclareVectorOutputPort("actuation", plant.num_actuated_dofs(arm_instance), self._calc)
-
-    def _calc(self, context, output):
-        x = self.get_input_port(0).Eval(context)
-        self._plant.SetPositionsAndVelocities(self._ctx, x)
-        g = self._plant.CalcGravityGeneralizedForces(self._ctx)
-        output.SetFromVector(-self._plant.GetVelocitiesFromArray(self._arm, g))
 
 
 class JawWidth(LeafSystem):
@@ -322,9 +306,16 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras
     builder.Connect(cmd.get_output_port(), plant.get_desired_state_input_port(arm))
     builder.ExportInput(cmd.get_input_port(), "arm." + ("desired_state" if arm_command ==
                                                        "desired_state" else "position_command"))
-    grav = builder.AddNamedSystem("arm_gravity_compensation", ArmGravityCompensation(plant, arm))
-    builder.Connect(plant.get_state_output_port(), grav.get_input_port(0))
-    builder.Connect(grav.get_output_port(), plant.get_actuation_input_port(arm))
+    # gravity feed-forward u = -τ_g(q) (C++ InverseDynamics of the whole plant; the arm's rows)
+    grav = builder.AddNamedSystem("arm_gravity_compensation", InverseDynamics(
+        plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+    builder.Connect(plant.get_state_output_port(), grav.get_input_port_estimated_state())
+    rows = np.zeros((plant.num_actuated_dofs(arm), plant.num_velocities()))
+    for k, name in enumerate(arm_model.JOINT_NAMES):
+        rows[k, plant.GetJointByName(name, arm).velocity_start()] = 1.0
+    pick = builder.AddNamedSystem("arm_gravity_rows", MatrixGain(rows))
+    builder.Connect(grav.get_output_port_generalized_force(), pick.get_input_port())
+    builder.Connect(pick.get_output_port(), plant.get_actuation_input_port(arm))
     demux = builder.AddNamedSystem("arm_state_demux", Demultiplexer([6, 6]))
     builder.Connect(plant.get_state_output_port(arm), demux.get_input_port(0))
     builder.ExportOutput(demux.get_output_port(0), "arm.position_measured")
