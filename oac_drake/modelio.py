@@ -28,6 +28,11 @@ Kinds (docs/formats.md lists every array):
     compatibility potentials, message bandwidths, the appearance codebook and the reference
     instantiation, so a loaded model gives the same estimate as the fitted one without
     re-fitting.
+``object_views``
+    what one object of the object memory (:mod:`oac_drake.oac.knowledge`) learned from its
+    views: ``view_images`` (its masked views, paper D), ``study_images`` (NIM study images, paper
+    B), and its MVBB leaf boxes in O as ``box_centers``, ``box_rotations``, ``box_extents``
+    (paper C).
 
 Reading checks the archive, the format name, the version (a newer file is refused with "upgrade
 oac-drake"), the kind and every array the kind needs; each error is a
@@ -56,7 +61,7 @@ __all__ = ["FORMAT", "VERSION", "KINDS", "save_model", "read_model", "read_heade
 
 FORMAT = "oac-drake-model"
 VERSION = 1
-KINDS = ("primitives3d", "view_memory", "nim_memory", "pose_model")
+KINDS = ("primitives3d", "view_memory", "nim_memory", "pose_model", "object_views")
 
 
 def _command_line() -> str:

@@ -72,6 +72,18 @@ def _default_rgbd() -> CameraConfig:
 
 
 @dataclass
+class RecognisePart:
+    """The life cycle's new scene (``oac-drake run``): the experiment re-places the scenario's
+    objects at random free spots with random yaw (seeded by ``seed``, without telling the
+    robot), adds ``objects`` never seen before as distractors, and the robot must reach ``goal``
+    (``all-in:bin`` or ``on:OBJECT_ID:LOCATION``, see :mod:`oac_drake.oac.pddl`)."""
+
+    objects: list[ObjectEntry] = field(default_factory=list)
+    seed: int = 100
+    goal: str = "all-in:bin"
+
+
+@dataclass
 class Scenario:
     """A whole station set-up. ``source`` (not in YAML) is the file it came from."""
 
@@ -82,6 +94,7 @@ class Scenario:
     seed: int = 0
     contact_model: str = "point"
     arm_home_deg: list[float] = field(default_factory=lambda: [0.0, -20.0, 110.0, 0.0, 80.0, 0.0])
+    recognise: Optional[RecognisePart] = None
     source: str = "<default>"
 
 
@@ -101,20 +114,13 @@ def _check_vec(v, n, source, fieldname, lo=None, hi=None):
             raise ScenarioError(f"{_loc(source, fieldname)}: expected values in [{lo}, {hi}], got {v!r}")
 
 
-def validate(sc: Scenario, base_dir: Path | None = None) -> Scenario:
-    """Check every field; resolve mesh paths relative to ``base_dir``. Returns ``sc``."""
+def _check_objects(objects, src: str, base_dir, field_name: str, taken=()) -> None:
+    """Check a list of ObjectEntry (names unique, also against ``taken``); resolve mesh paths."""
     from oac_drake.objects import BUILTIN_OBJECTS
 
-    src = sc.source
-    if not (isinstance(sc.time_step, (int, float)) and 0 < sc.time_step <= 0.02):
-        raise ScenarioError(f"{_loc(src, 'time_step')}: expected a number in (0, 0.02] s, got {sc.time_step!r}")
-    if sc.contact_model not in ("point", "hydroelastic_with_fallback"):
-        raise ScenarioError(f"{_loc(src, 'contact_model')}: expected 'point' or "
-                            f"'hydroelastic_with_fallback', got {sc.contact_model!r}")
-    _check_vec(sc.arm_home_deg, 6, src, "arm_home_deg")
-    names = set()
-    for i, o in enumerate(sc.objects):
-        where = f"objects[{i}]"
+    names = set(taken)
+    for i, o in enumerate(objects):
+        where = f"{field_name}[{i}]"
         if not isinstance(o.name, str) or not o.name:
             raise ScenarioError(f"{_loc(src, where + '.name')}: every object needs a non-empty name")
         if not o.name.replace("_", "a").isalnum():
@@ -144,6 +150,27 @@ def validate(sc: Scenario, base_dir: Path | None = None) -> Scenario:
         _check_vec(o.color, 3, src, where + ".color", 0.0, 1.0)
         if o.mass is not None and not (isinstance(o.mass, (int, float)) and o.mass > 0):
             raise ScenarioError(f"{_loc(src, where + '.mass')}: expected a positive number (kg), got {o.mass!r}")
+
+
+def validate(sc: Scenario, base_dir: Path | None = None) -> Scenario:
+    """Check every field; resolve mesh paths relative to ``base_dir``. Returns ``sc``."""
+    src = sc.source
+    if not (isinstance(sc.time_step, (int, float)) and 0 < sc.time_step <= 0.02):
+        raise ScenarioError(f"{_loc(src, 'time_step')}: expected a number in (0, 0.02] s, got {sc.time_step!r}")
+    if sc.contact_model not in ("point", "hydroelastic_with_fallback"):
+        raise ScenarioError(f"{_loc(src, 'contact_model')}: expected 'point' or "
+                            f"'hydroelastic_with_fallback', got {sc.contact_model!r}")
+    _check_vec(sc.arm_home_deg, 6, src, "arm_home_deg")
+    _check_objects(sc.objects, src, base_dir, "objects")
+    if sc.recognise is not None:
+        r = sc.recognise
+        _check_objects(r.objects, src, base_dir, "recognise.objects",
+                       taken={o.name for o in sc.objects})
+        parts = str(r.goal).split(":")
+        if not ((len(parts) == 2 and parts[0] == "all-in") or (len(parts) == 3 and
+                                                                parts[0] == "on")):
+            raise ScenarioError(f"{_loc(src, 'recognise.goal')}: expected 'all-in:LOCATION' or "
+                                f"'on:OBJECT_ID:LOCATION', got {r.goal!r}")
     for cname, cam in (("stereo.camera", sc.stereo.camera), ("rgbd", sc.rgbd)):
         if not (isinstance(cam.width, int) and isinstance(cam.height, int) and cam.width >= 16
                 and cam.height >= 16):

@@ -200,8 +200,14 @@ def test_the_diagram_holds_every_module_connected():
     for a, b in [("frame_grabber", "stereo_primitives"), ("stereo_primitives", "ega_proposer"),
                  ("ega_proposer", "oac_supervisor"), ("grasp_success_monitor", "oac_supervisor"),
                  ("accumulator", "oac_supervisor"), ("accumulator", "mvbb_planner"),
-                 ("stereo_primitives", "pose_estimator"), ("frame_grabber", "gaze_controller"),
-                 ("frame_grabber", "gng_memory"), ("oac_supervisor", "station")]:
+                 ("attention", "pose_estimator"), ("attention", "gaze_controller"),
+                 ("attention", "gng_memory"), ("frame_grabber", "attention"),
+                 ("stereo_primitives", "attention"), ("frame_grabber", "object_memory"),
+                 ("mvbb_planner", "object_memory"), ("object_memory", "oac_supervisor"),
+                 ("object_memory", "gng_memory"), ("object_memory", "gaze_controller"),
+                 ("oac_supervisor", "object_memory"), ("oac_supervisor", "attention"),
+                 ("gaze_controller", "oac_supervisor"), ("gng_memory", "oac_supervisor"),
+                 ("pose_estimator", "oac_supervisor"), ("oac_supervisor", "station")]:
         ia = d.GetSubsystemByName(a)
         ib = d.GetSubsystemByName(b)
         assert any(d.AreConnected(ia.get_output_port(i), ib.get_input_port(j))

@@ -75,7 +75,7 @@ def test_pose_estimator_recovers_moved_object():
     scene = _square_primitives(rng, X_true.GetAsMatrix4(), clutter=60)
     sys_ = PoseEstimator(model, X_WO_reference=RigidTransform(X_ref))
     ctx = sys_.CreateDefaultContext()
-    sys_.get_input_port().FixValue(ctx, scene)
+    sys_.GetInputPort("primitives_3d_W").FixValue(ctx, scene)
     X_WO = sys_.GetOutputPort("X_WO").Eval(ctx)
     assert isinstance(X_WO, RigidTransform)
     err_t = np.linalg.norm(X_WO.translation() - X_true.translation())
@@ -100,7 +100,7 @@ def test_pose_estimator_empty_input_and_bad_model():
                                 n_particles=150)
     sys_ = PoseEstimator(model)
     ctx = sys_.CreateDefaultContext()
-    sys_.get_input_port().FixValue(ctx, Primitives3D.empty())
+    sys_.GetInputPort("primitives_3d_W").FixValue(ctx, Primitives3D.empty())
     assert np.allclose(sys_.GetOutputPort("X_WO").Eval(ctx).GetAsMatrix4(), np.eye(4))
     assert np.isinf(sys_.GetOutputPort("spread").Eval(ctx)[0])
     from oac_drake.pose.model import HierarchicalModel

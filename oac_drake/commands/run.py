@@ -1,15 +1,23 @@
-"""``oac-drake run``: the main job — the OAC diagram on a scenario (default: ``default``).
+"""``oac-drake run``: the main job — the OAC life cycle on a scenario (default: ``default``).
 
-Builds the OAC diagram (the station and every module as one Drake diagram) and simulates it with
-one ``Simulator.AdvanceTo`` until the supervisor reaches a terminal mode: the birth-of-the-object
-episode of paper E (observe → EGAs → grasp reflex judged by the jaw width → rotate and
-accumulate → object model). ``--pipeline station`` runs the station check instead (a grasp
-scripted from ground truth, then lift). It says plainly which one it ran. Exit code 0 when it
-did its job (an object born / lifted), 3 when it ran but did not, 1 on bad input.
+By default the whole cycle, each phase one simulation of the OAC diagram (one
+``Simulator.AdvanceTo`` until its supervisor reaches a terminal mode): **explore** the table —
+every object the grasp reflex can pick up is born (paper E), learned into the object memory
+(views, NIM samples, pose model, boxes, the grasp that worked) and put down in the known-objects
+area; then, in a **new scene** (the scenario's objects re-placed at random by the experiment,
+plus the ``recognise:`` distractors), **recognise** the known objects (NIM-CLASS^TD + GNG memory),
+**localise** them (the learned pose models), **plan** (PDDL → pyperplan) and execute the plan with
+the OACs (re-grasp with the stored grasps, place in the bin); and the grasp reflex from scratch
+on the same new scene as the baseline. ``--until born`` runs the birth episode only (paper E);
+``--pipeline station`` the station check (a grasp scripted from ground truth, then lift).
+``--memory DIR`` starts knowing the objects saved there (the explore phase is skipped) and
+writes the extended memory back. Exit code 0 when it did its job (an object born, the plan's
+goal reached / lifted), 3 when it ran but did not, 1 on bad input.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 
@@ -17,12 +25,22 @@ def register(sub) -> None:
     from oac_drake.commands import birth
     from oac_drake.commands._common import HelpFormatter
 
-    p = sub.add_parser("run", help="run the main job (the OAC diagram: birth of an object) on a "
-                                   "scenario", description=__doc__.split("\n\n")[0],
-                       formatter_class=HelpFormatter)
+    p = sub.add_parser("run", help="run the main job (the OAC life cycle) on a scenario",
+                       description=__doc__.split("\n\n")[0], formatter_class=HelpFormatter)
     birth.add_arguments(p, "run")
-    p.add_argument("--pipeline", choices=["birth", "station"], default="birth",
-                   help="birth (grasp reflex + accumulation) or station (scripted grasp, lift)")
+    p.add_argument("--until", choices=["cycle", "born"], default="cycle",
+                   help="cycle: explore, remember, recognise, re-grasp, plan; born: the birth "
+                        "episode only")
+    p.add_argument("--memory", default=None, metavar="DIR",
+                   help="object memory to start from (skips exploring) and to extend")
+    p.add_argument("--recognise-seed", type=int, default=None,
+                   help="seed of the experiment's new scene (default: the scenario's "
+                        "recognise.seed)")
+    p.add_argument("--max-objects", type=int, default=6, help="births at most when exploring")
+    p.add_argument("--no-baseline", action="store_true",
+                   help="skip the reflex-from-scratch baseline on the new scene")
+    p.add_argument("--pipeline", choices=["oac", "station"], default="oac",
+                   help="oac (the OAC diagram) or station (scripted grasp and lift)")
     p.set_defaults(func=run)
 
 
@@ -32,18 +50,140 @@ def run(args) -> int:
 
     sc = birth.scenario_for(args)
     out = Path(args.out)
-    if args.pipeline == "birth":
-        print(f"oac-drake run: simulating the OAC diagram on {sc.source}: the birth-of-the-object "
-              f"episode (paper E: observe, propose and reduce EGAs, grasp reflex judged by the jaw "
-              f"width, rotate and accumulate); outputs in {out}/", flush=True)
-        return birth.handler(args)
-    from oac_drake.commands.station import summary_lines
-    from oac_drake.oac.station_episode import run_station_episode
+    if args.pipeline == "station":
+        from oac_drake.commands.station import summary_lines
+        from oac_drake.oac.station_episode import run_station_episode
 
-    print(f"oac-drake run: running the station episode (a top-down grasp scripted from ground "
-          f"truth, force-limited close, lift of the first object) on {sc.source}")
-    r = run_station_episode(sc, out, meshcat=not args.no_meshcat, progress=not args.quiet)
+        print(f"oac-drake run: running the station episode (a top-down grasp scripted from "
+              f"ground truth, force-limited close, lift of the first object) on {sc.source}")
+        r = run_station_episode(sc, out, meshcat=not args.no_meshcat, progress=not args.quiet)
+        if not args.quiet:
+            print("\n".join(summary_lines(r)))
+        return finish(args, r, ok=r["lifted"], reason=f"the object was not lifted: "
+                                                      f"{r['outcome']}")
+    if args.until == "born":
+        print(f"oac-drake run: simulating the OAC diagram on {sc.source}: the birth-of-the-"
+              f"object episode (paper E: observe, propose and reduce EGAs, grasp reflex judged "
+              f"by the jaw width, rotate and accumulate); outputs in {out}/", flush=True)
+        return birth.handler(args)
+    print(f"oac-drake run: the OAC life cycle on {sc.source}: explore (birth after birth, "
+          f"learning each object), then a new scene: recognise, localise, plan and re-grasp; "
+          f"outputs in {out}/", flush=True)
+    return run_cycle(args, sc, out)
+
+
+def run_cycle(args, sc, out: Path) -> int:
+    from oac_drake.commands._common import finish
+    from oac_drake.errors import InputError
+    from oac_drake.jsonio import write_json
+    from oac_drake.oac.knowledge import load_knowledge, save_knowledge
+    from oac_drake.oac.lifecycle import run_lifecycle
+
+    if args.max_objects < 1:
+        raise InputError(f"--max-objects: expected >= 1, got {args.max_objects}")
+    kb = None
+    if args.memory and (Path(args.memory) / "index.json").is_file():
+        kb = load_knowledge(args.memory)
+        if not args.quiet:
+            print(f"starting from the object memory {args.memory}: {', '.join(kb.ids)}",
+                  file=sys.stderr)
+    meshcats = []
+
+    def new_meshcat():
+        from pydrake.geometry import Meshcat
+
+        mc = Meshcat()
+        meshcats.append(mc)
+        if not args.quiet:
+            print(f"Meshcat (live): {mc.web_url()}", file=sys.stderr, flush=True)
+        return mc
+
+    say = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
+    res = run_lifecycle(sc, knowledge=kb, recognise_seed=args.recognise_seed,
+                        meshcat_factory=None if args.no_meshcat else new_meshcat, progress=say,
+                        baseline=not args.no_baseline, max_objects=args.max_objects)
+    out.mkdir(parents=True, exist_ok=True)
+    m = res.metrics
+    m["scenario"] = sc.source
+    files = write_cycle_files(res, out, args)
+    mem_dir = save_knowledge(res.knowledge, out / "memory", command="oac-drake run")
+    if args.memory:
+        save_knowledge(res.knowledge, args.memory, command="oac-drake run")
+    m["files"] = sorted(files + ["memory/", "lifecycle.json"])
+    write_json(out / "lifecycle.json", m)
     if not args.quiet:
-        print("\n".join(summary_lines(r)))
-        print(f"outputs in {out}/ (station.json, left.png, right.png, depth.npy, meshcat.html)")
-    return finish(args, r, ok=r["lifted"], reason=f"the object was not lifted: {r['outcome']}")
+        print(cycle_summary(m, out), flush=True)
+    ok = bool(m["objects_born"] or kb is not None) and bool(m.get("plan_success"))
+    return finish(args, m, ok=ok, reason="the plan's goal was not reached in the simulator"
+                  if m["objects_born"] or kb is not None else "no object was born")
+
+
+def cycle_summary(m: dict, out: Path) -> str:
+    def f(v, p=2):
+        return "-" if v is None else (f"{v:.{p}f}" if isinstance(v, float) else str(v))
+
+    return (f"life cycle: {m['objects_born']}/{m['objects_on_table']} objects born "
+            f"({', '.join(m['born']) or 'none'}), {m['false_successes']} false successes; "
+            f"recognition {f(m['recognition_accuracy'])}; pose median "
+            f"{f(None if m['pose_translation_error_m'] is None else m['pose_translation_error_m'] * 1000, 1)} mm / "
+            f"{f(m['pose_rotation_error_deg'], 1)}°; re-grasp first attempt "
+            f"{f(m['regrasp_first_attempt_success'])} vs reflex "
+            f"{f(m['reflex_first_attempt_success'])}; plan of {m['plan_length']} steps, goal "
+            f"{m['goal']} {'reached' if m['plan_success'] else 'not reached'}; wall "
+            f"{', '.join(f'{k} {v:.0f} s' for k, v in m['phase_wall_seconds'].items())}; "
+            f"files in {out}")
+
+
+def write_cycle_files(res, out: Path, args) -> list[str]:
+    """Today's birth files (of the explore phase), the PDDL, the plan, the episode page and the
+    report; returns the file names written."""
+    import html
+
+    from oac_drake.commands.birth import write_birth_files
+    from oac_drake.oac import pddl
+    from oac_drake.oac.episode import birth_summary, save_meshcat_html
+    from oac_drake.report import write_report
+
+    files = []
+    ex = res.phases.get("explore")
+    rec = res.phases.get("recognise")
+    if ex is not None:
+        summary = birth_summary(ex.run.result, ex.run.evaluation)
+        summary["scenario"] = ex.scenario.source
+        write_birth_files(ex.run, out, summary)
+        files += ["birth.json", "attempts.json", "reduction_table.txt", "summary.png"]
+        if ex.run.result.object_born is not None:
+            files += ["model.ply", "model.png"]
+    (out / "domain.pddl").write_text(pddl.DOMAIN)
+    (out / "problem.pddl").write_text(res.problem or "")
+    (out / "plan.txt").write_text("\n".join(res.plan) + ("\n" if res.plan else ""))
+    from oac_drake.jsonio import write_json
+
+    write_json(out / "oac_records.json", pddl.oac_records(
+        res.knowledge, {oid for oid, _, _ in (rec.run.oac.episode(rec.run.context).poses
+                                              if rec else ())}))
+    files += ["domain.pddl", "problem.pddl", "plan.txt", "oac_records.json"]
+    pages = []
+    for name, ph in res.phases.items():
+        if ph.run.oac.meshcat is not None:
+            p = save_meshcat_html(ph.run.oac, out / f"episode_{name}.html")
+            pages.append((name, Path(p).read_text()))
+            Path(p).unlink()
+    if pages:
+        body = "".join(f"<h2>{html.escape(n)}</h2><iframe srcdoc=\"{html.escape(t)}\" "
+                       f"style='width:100%;height:520px;border:0'></iframe>" for n, t in pages)
+        (out / "episode.html").write_text(
+            "<!doctype html><html><head><meta charset='utf-8'><title>oac-drake life cycle: "
+            "Meshcat recordings</title></head><body style='font-family:sans-serif'>"
+            "<h1>The OAC life cycle, phase by phase (Meshcat recordings)</h1>" + body
+            + "</body></html>")
+        files.append("episode.html")
+    cam = (ex or rec).run.oac.info.stereo.left
+    table = ""
+    if ex is not None and ex.run.result.observations:
+        table = ex.run.result.observations[0].table.format()
+    write_report(out / "report.html", res.metrics, kb=res.knowledge,
+                 explore=ex.run if ex else None, recognise=rec.run if rec else None,
+                 plan=res.plan, cam=cam, reduction_table=table)
+    files.append("report.html")
+    return files

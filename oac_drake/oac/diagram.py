@@ -11,8 +11,11 @@ them, all connected through ports::
     station cameras ─► frame_grabber ─► stereo_primitives ─► ega_proposer ─► oac_supervisor
     station jaw width ─► grasp_success_monitor ─► oac_supervisor
     stereo_primitives + frame_grabber (X_WG, width) ─► accumulator ─► oac_supervisor
-    accumulator (object_model_O) ─► mvbb_planner;  stereo_primitives ─► pose_estimator
-    frame_grabber (left image) ─► gaze_controller, gng_memory
+    accumulator (object_model_O) ─► mvbb_planner
+    frame + mvbb_planner + supervisor (learning: the born model) ─► object_memory (knowledge base)
+    frame + stereo_primitives + object_memory + supervisor (attention) ─► attention
+    attention (masked region) ─► gaze_controller (NIM-CLASS^TD), gng_memory (GNG recall)
+    attention (the region's primitives, the object's pose model) ─► pose_estimator
     oac_supervisor ─► station (arm.desired_state, gripper.width_command), grab_request, ...
 
 Time advances only inside a ``Simulator``::
@@ -43,8 +46,8 @@ from oac_drake.station.planning import IkFeasibility
 from oac_drake.systems.supervisor import OacSupervisor, SupervisorConfig
 
 SUBSYSTEMS = ("station", "frame_grabber", "stereo_primitives", "ega_proposer",
-              "grasp_success_monitor", "accumulator", "mvbb_planner", "gaze_controller",
-              "gng_memory", "pose_estimator", "oac_supervisor")
+              "grasp_success_monitor", "accumulator", "mvbb_planner", "object_memory",
+              "attention", "gaze_controller", "gng_memory", "pose_estimator", "oac_supervisor")
 STATION_OUTPUTS = ("left.rgb_image", "right.rgb_image", "rgbd.rgb_image", "rgbd.depth_image",
                    "rgbd.point_cloud_W", "gripper.width_measured", "arm.position_measured",
                    "X_WG", "query_object", "body_poses", "plant_state")
@@ -72,12 +75,17 @@ class OacSystems:
 
 def add_oac_systems(builder: DiagramBuilder, scenario: Scenario, *,
                     config: SupervisorConfig | None = None, meshcat: Meshcat | None = None,
-                    frame_period: float = 0.05, grasp_candidates=None,
+                    frame_period: float = 0.05, grasp_candidates=None, knowledge=None,
                     progress: Callable[[str], None] | None = None) -> OacSystems:
     """Add the station and the OAC systems (named as in :data:`SUBSYSTEMS`) to ``builder`` and
     connect them; returns their handles. ``frame_period``: the frame grabber's period (s);
     ``grasp_candidates``: :class:`~oac_drake.grasping.ega.Egas` fed to the supervisor's
-    ``grasp_candidates`` input (used with ``config.grasp_source="given"``)."""
+    ``grasp_candidates`` input (used with ``config.grasp_source="given"``); ``knowledge``: the
+    object memory's initial :class:`~oac_drake.oac.knowledge.KnowledgeBase` (e.g. loaded from a
+    directory)."""
+    from oac_drake.oac.knowledge import default_nim_feature_params
+    from oac_drake.systems.attention import AttentionWindow
+    from oac_drake.systems.object_memory import ObjectMemory
     from oac_drake.systems.accumulator import Accumulator
     from oac_drake.systems.ega_proposer import EgaProposer
     from oac_drake.systems.frame_grabber import FrameGrabber
@@ -105,9 +113,13 @@ def add_oac_systems(builder: DiagramBuilder, scenario: Scenario, *,
                                          min_observations=cfg.model_min_observations,
                                          offset=0.001))
     mvbb = add("mvbb_planner", MvbbPlanner(MvbbParams(table_z=None), source="model"))
-    gaze = add("gaze_controller", GazeController(None))
+    memory = add("object_memory", ObjectMemory(stereo, knowledge, period=cfg.period))
+    attention = add("attention", AttentionWindow(stereo))
+    gaze = add("gaze_controller", GazeController(None, default_nim_feature_params(),
+                                                 top_down=True, period=cfg.saccade_period,
+                                                 seed=scenario.seed, max_classes=16))
     gng = add("gng_memory", GngMemory())
-    pose = add("pose_estimator", PoseEstimator(None))
+    pose = add("pose_estimator", PoseEstimator(None, refine_planar=True))
     sup = add("oac_supervisor", OacSupervisor(info.ik, info.q_home, stereo, cfg, progress))
 
     c = builder.Connect
@@ -133,9 +145,29 @@ def add_oac_systems(builder: DiagramBuilder, scenario: Scenario, *,
     c(acc.GetOutputPort("accumulation_state"), sup.GetInputPort("accumulation_state"))
     c(acc.GetOutputPort("reports"), sup.GetInputPort("accumulation_reports"))
     c(acc.GetOutputPort("object_model_O"), mvbb.GetInputPort("object_model_O"))
-    c(extractor.GetOutputPort("primitives_3d_W"), pose.GetInputPort("primitives_3d_W"))
-    c(grab.GetOutputPort("left.rgb_image"), gaze.GetInputPort("color_image"))
-    c(grab.GetOutputPort("left.rgb_image"), gng.GetInputPort("color_image"))
+    # the object memory learns from the frames, the accumulation and the boxes
+    c(grab.GetOutputPort("frame"), memory.GetInputPort("frame"))
+    c(mvbb.GetOutputPort("box_tree_O"), memory.GetInputPort("box_tree_O"))
+    c(mvbb.GetOutputPort("box_grasps_O"), memory.GetInputPort("box_grasps_O"))
+    c(sup.GetOutputPort("learning"), memory.GetInputPort("learning"))
+    c(memory.GetOutputPort("knowledge"), sup.GetInputPort("knowledge"))
+    c(memory.GetOutputPort("view_memory"), gng.GetInputPort("view_memory"))
+    c(memory.GetOutputPort("nim_memory"), gaze.GetInputPort("nim_memory"))
+    # attention: one object hypothesis of the held frame, for recognition and pose
+    c(grab.GetOutputPort("frame"), attention.GetInputPort("frame"))
+    c(extractor.GetOutputPort("primitives_3d_W"), attention.GetInputPort("primitives_3d_W"))
+    c(memory.GetOutputPort("knowledge"), attention.GetInputPort("knowledge"))
+    c(sup.GetOutputPort("attention"), attention.GetInputPort("attention"))
+    c(attention.GetOutputPort("color_image"), gaze.GetInputPort("color_image"))
+    c(attention.GetOutputPort("color_image"), gng.GetInputPort("color_image"))
+    c(attention.GetOutputPort("primitives_3d_W"), pose.GetInputPort("primitives_3d_W"))
+    c(attention.GetOutputPort("pose_model"), pose.GetInputPort("pose_model"))
+    c(extractor.GetOutputPort("primitives_3d_W"), sup.GetInputPort("primitives_3d_W"))
+    c(st.GetOutputPort("rgbd.point_cloud_W"), sup.GetInputPort("rgbd.point_cloud_W"))
+    c(gaze.GetOutputPort("gaze_state"), sup.GetInputPort("gaze_state"))
+    c(gng.GetOutputPort("candidates"), sup.GetInputPort("gng_candidates"))
+    c(pose.GetOutputPort("X_WO"), sup.GetInputPort("X_WO"))
+    c(pose.GetOutputPort("spread"), sup.GetInputPort("pose_spread"))
     c(grab.GetOutputPort("frame"), sup.GetInputPort("frame"))
     c(st.GetOutputPort("gripper.width_measured"), sup.GetInputPort("gripper.width_measured"))
     c(sup.GetOutputPort("arm.desired_state"), st.GetInputPort("arm.desired_state"))
@@ -194,6 +226,11 @@ class OacDiagram:
         """The supervisor's state: mode, observations, attempts, the born object, ..."""
         return self.supervisor.state(self.subsystem_context("oac_supervisor", root_context))
 
+    def knowledge(self, root_context):
+        """The object memory's knowledge base now."""
+        m = self.diagram.GetSubsystemByName("object_memory")
+        return m.knowledge(m.GetMyContextFromRoot(root_context))
+
     def accumulator_state(self, root_context):
         acc = self.diagram.GetSubsystemByName("accumulator")
         return acc.accumulation_state(acc.GetMyContextFromRoot(root_context))
@@ -221,7 +258,7 @@ class OacDiagram:
 
 def build_oac_diagram(scenario: Scenario, *, config: SupervisorConfig | None = None,
                       meshcat: Meshcat | None = None, frame_period: float = 0.05,
-                      grasp_candidates=None, evaluation_logger: bool = False,
+                      grasp_candidates=None, knowledge=None, evaluation_logger: bool = False,
                       progress: Callable[[str], None] | None = None) -> OacDiagram:
     """The whole OAC diagram of ``scenario`` (see the module docstring); ``config`` is the
     supervisor's :class:`~oac_drake.systems.supervisor.SupervisorConfig`, ``progress`` a
@@ -231,7 +268,7 @@ def build_oac_diagram(scenario: Scenario, *, config: SupervisorConfig | None = N
     builder = DiagramBuilder()
     S = add_oac_systems(builder, scenario, config=config, meshcat=meshcat,
                         frame_period=frame_period, grasp_candidates=grasp_candidates,
-                        progress=progress)
+                        knowledge=knowledge, progress=progress)
     if evaluation_logger:
         from oac_drake.station.ground_truth import GroundTruth, StationLogger
 

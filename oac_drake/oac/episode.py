@@ -233,14 +233,17 @@ class EpisodeRun:
 
 
 def run_episode(scenario, config=None, *, meshcat=None, t_max: float = 240.0,
-                progress=None, evaluate: bool = True, grasp_candidates=None) -> EpisodeRun:
-    """Build the OAC diagram of ``scenario`` (with the evaluation logger), simulate it to a
-    terminal mode and evaluate it against ground truth (``evaluate``): the ``touched`` objects
-    of every attempt and, when an object was born, :func:`evaluate_birth`."""
+                progress=None, evaluate: bool = True, grasp_candidates=None,
+                knowledge=None) -> EpisodeRun:
+    """Build the OAC diagram of ``scenario`` (with the evaluation logger; ``knowledge``: the
+    object memory's initial knowledge base), simulate it to a terminal mode and evaluate it
+    against ground truth (``evaluate``): the ``touched`` objects of every attempt and, when an
+    object was born, :func:`evaluate_birth`."""
     from oac_drake.oac.diagram import build_oac_diagram
 
     oac = build_oac_diagram(scenario, config=config, meshcat=meshcat, progress=progress,
-                            evaluation_logger=True, grasp_candidates=grasp_candidates)
+                            evaluation_logger=True, grasp_candidates=grasp_candidates,
+                            knowledge=knowledge)
     sim, res = simulate_episode(oac, t_max, record=meshcat is not None)
     ev = {}
     if evaluate:

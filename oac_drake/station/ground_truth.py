@@ -110,6 +110,7 @@ class StationLogger(LeafSystem):
         self.DeclareVectorInputPort("gripper.width_measured", 1)
         self.times: list[float] = []
         self.positions: list[np.ndarray] = []     # (n_objects, 3) per sample
+        self.rotations: list[np.ndarray] = []     # (n_objects, 3, 3) per sample
         self.X_WG: list[np.ndarray] = []
         self.width: list[float] = []
         self.DeclarePeriodicPublishEvent(period, 0.0, self._log)
@@ -118,6 +119,8 @@ class StationLogger(LeafSystem):
         poses = self.get_input_port(0).Eval(context)
         self.times.append(float(context.get_time()))
         self.positions.append(np.array([poses[i].translation() for i in self._idx]).reshape(-1, 3))
+        self.rotations.append(np.array([poses[i].rotation().matrix() for i in self._idx]
+                                       ).reshape(-1, 3, 3))
         self.X_WG.append(self.get_input_port(1).Eval(context).GetAsMatrix4())
         self.width.append(float(self.get_input_port(2).Eval(context)[0]))
 
@@ -128,6 +131,19 @@ class StationLogger(LeafSystem):
         if not self.times:
             return {}
         return dict(zip(self._names, self.positions[self.index_at(t)]))
+
+    def poses_at(self, t: float) -> dict[str, np.ndarray]:
+        """True X_WO (4×4) of every object at the sample nearest ``t``."""
+        if not self.times:
+            return {}
+        k = self.index_at(t)
+        out = {}
+        for i, n in enumerate(self._names):
+            X = np.eye(4)
+            X[:3, :3] = self.rotations[k][i]
+            X[:3, 3] = self.positions[k][i]
+            out[n] = X
+        return out
 
     def moved_between(self, t0: float, t1: float, tolerance: float = 0.005) -> list[str]:
         a, b = self.positions_at(t0), self.positions_at(t1)

@@ -1,8 +1,11 @@
 """``GazeController``: saccade-based classification (NIM-CLASS / NIM-CLASS^TD, paper B) as a
 Drake LeafSystem.
 
-Input port
+Input ports
   ``color_image``     ImageRgba8U (e.g. a station camera's ``color_image``).
+  ``nim_memory``      optional :class:`NimMemory` (or None): when connected, saccades use this
+                      memory (e.g. the object memory's, learned during the simulation) instead
+                      of the constructor's; its classes must be at most ``max_classes``.
 Output ports
   ``fixation_px``     BasicVector(2): the current fixation (u, v) in pixels ((−1, −1) only before
                       the initialisation event has made the first saccade).
@@ -72,11 +75,14 @@ class GazeController(LeafSystem):
         period: seconds between saccades.
         seed: seed of the tie-break priority and random choices (per image).
         camera_intrinsics: optional (fx, fy, cx, cy) → adds the ``head_pan_tilt`` output.
+        max_classes: size of ``class_beliefs`` when ``memory`` is None (the memory then comes
+            from the ``nim_memory`` input; extra classes are cut, missing ones 0).
     """
 
-    def __init__(self, memory: NimMemory, feature_params: FeatureParams = FeatureParams(),
+    def __init__(self, memory: NimMemory | None, feature_params: FeatureParams = FeatureParams(),
                  top_down: bool = True, period: float = 0.2, seed: int = 0,
-                 camera_intrinsics: tuple[float, float, float, float] | None = None):
+                 camera_intrinsics: tuple[float, float, float, float] | None = None,
+                 max_classes: int | None = None):
         super().__init__()
         if memory is not None and not isinstance(memory, NimMemory):
             raise InputError(f"memory: expected a NimMemory, got {type(memory).__name__}")
@@ -90,10 +96,12 @@ class GazeController(LeafSystem):
         self.top_down = bool(top_down)
         self.seed = int(seed)
         self._features: dict[bytes, ImageFeatures] = {}
-        n = memory.n_classes if memory is not None else 0
+        n = memory.n_classes if memory is not None else int(max_classes or 0)
+        self._n_out = n
         empty = GazeState(b"", np.zeros(n), np.zeros(0, np.int64), np.zeros((0, 2)),
                           np.full(n, 1.0 / max(n, 1)), -1)
         self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U(2, 2)))
+        self._mem_in = self.DeclareAbstractInputPort("nim_memory", AbstractValue.Make(None))
         self._state = self.DeclareAbstractState(AbstractValue.Make(empty))
         self.DeclareVectorOutputPort("fixation_px", 2, self._calc_fixation)
         self.DeclareVectorOutputPort("class_beliefs", n, self._calc_beliefs)
@@ -126,21 +134,29 @@ class GazeController(LeafSystem):
     def _rng(self, key: bytes) -> np.random.Generator:
         return np.random.default_rng([self.seed, int.from_bytes(key[:8], "little")])
 
+    def memory_in_use(self, context) -> NimMemory | None:
+        """The ``nim_memory`` input if connected, else the constructor's memory."""
+        if self._mem_in.HasValue(context):
+            return self._mem_in.Eval(context)
+        return self.memory
+
     def _saccade(self, context, state):
-        if self.memory is None:
+        memory = self.memory_in_use(context)
+        if memory is None:
             return EventStatus.DidNothing()       # nothing learned yet: no class to look for
         rgb = _image_rgb(self.get_input_port(0).Eval(context))
         if not rgb.any():
-            return EventStatus.DidNothing()       # a blank frame (no camera frame yet)
+            return EventStatus.DidNothing()       # a blank frame (nothing attended)
         key, feats = self.image_features(rgb)
+        key = key + bytes([memory.n_classes % 256])
         prev: GazeState = context.get_abstract_state(self._state).get_value()
         if prev.image_key == key:
             if prev.n_fixations >= len(feats):
                 return EventStatus.DidNothing()     # every contour location was fixated
-            sess = NimSession.restore(self.memory, feats, self.top_down, self._rng(key),
+            sess = NimSession.restore(memory, feats, self.top_down, self._rng(key),
                                       prev.beliefs, prev.fixations)
         else:
-            sess = NimSession(self.memory, feats, self.top_down, self._rng(key))
+            sess = NimSession(memory, feats, self.top_down, self._rng(key))
         sess.step()
         fix = np.asarray(sess.fixations, np.int64)
         new = GazeState(key, sess.beliefs.copy(), fix, feats.xy[fix].copy(),
@@ -157,7 +173,10 @@ class GazeController(LeafSystem):
                              np.array([-1.0, -1.0]))
 
     def _calc_beliefs(self, context, output: BasicVector):
-        output.SetFromVector(self._gs(context).probabilities)
+        p = np.zeros(self._n_out)
+        q = self._gs(context).probabilities[:self._n_out]
+        p[:len(q)] = q
+        output.SetFromVector(p)
 
     def _calc_state(self, context, output):
         output.set_value(self._gs(context))

@@ -4,6 +4,9 @@ Input ports
   ``color_image``   ImageRgba8U (e.g. an RgbdSensor ``color_image`` port) — a view of one object
                     on a black background (a ViewRenderer camera, or a segmented crop).
   ``object_label``  str — the name of the object in view (read in learning mode only).
+  ``view_memory``   optional :class:`ViewMemory` (or None) — when connected, recall uses this
+                    memory (e.g. the object memory's, learned during the simulation) instead of
+                    the one given to the constructor.
 Output port
   ``candidates``    :class:`oac_drake.memory.view_memory.Candidates` — the objects stored at the
                     nearest keyframe (Eq. 8) with their activations a_{i,x} (Eqs. 5–7); an empty
@@ -59,6 +62,7 @@ class GngMemory(LeafSystem):
         self.mode = mode
         self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U(2, 2)))
         self.DeclareAbstractInputPort("object_label", AbstractValue.Make(""))
+        self._vm_in = self.DeclareAbstractInputPort("view_memory", AbstractValue.Make(None))
         self.DeclareAbstractOutputPort("candidates", lambda: AbstractValue.Make(EMPTY),
                                        self._calc_candidates)
         self._log = self.DeclareAbstractState(AbstractValue.Make(((), ())))
@@ -98,9 +102,19 @@ class GngMemory(LeafSystem):
         return self.memory
 
     # -- recall ------------------------------------------------------------------------------
+    def recall_memory(self, context) -> ViewMemory | None:
+        """The memory recall uses: the ``view_memory`` input if connected, else the own one."""
+        if self._vm_in.HasValue(context):
+            return self._vm_in.Eval(context)
+        return self.memory
+
     def _calc_candidates(self, context, output):
-        if self.memory.nodes is None:
+        mem = self.recall_memory(context)
+        if mem is None or mem.nodes is None:
             output.set_value(EMPTY)
             return
         img = image_to_rgb(self.get_input_port(0).Eval(context))
-        output.set_value(self.memory.classify(img))
+        if not img.any():                      # a blank frame: nothing in view
+            output.set_value(EMPTY)
+            return
+        output.set_value(mem.classify(img))

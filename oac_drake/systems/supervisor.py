@@ -49,6 +49,8 @@ from typing import Callable
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.perception import PointCloud
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from oac_drake import gripper as pg70
@@ -58,14 +60,22 @@ from oac_drake.grasping import ega as E
 from oac_drake.oac.records import AttemptRecord, ObjectBorn, OacRecord, Observation
 from oac_drake.perception.types import Primitives2D, Primitives3D
 from oac_drake.station import planning as plan
+from oac_drake.systems.supervisor_lifecycle import LifecycleModes
 
-TERMINAL = ("born", "failed", "grasped")
+TERMINAL = ("born", "failed", "grasped", "explored", "done")
+# the known-objects area: free spots at the table's right side, reachable, outside the workspace
+PARKING = ((0.34, -0.25), (0.34, -0.13), (0.34, -0.01), (0.34, 0.09), (0.26, -0.28),
+           (0.42, -0.19))
 
 
 @dataclass(frozen=True)
 class SupervisorConfig:
     """Parameters of the episode (distances m, angles deg, times s)."""
 
+    # "birth": paper E's episode (until "born" or "grasped"); "explore": birth after birth,
+    # learning and placing each object, until no EGA succeeds; "recognise": recognise, localise,
+    # plan and execute with the object memory (supervisor_lifecycle.py)
+    task: str = "birth"
     until: str = "born"                   # "born" (B1 + B2) or "grasped" (B1 only)
     # "egas": grasp the reflex's EGAs (paper E); "given": the ``grasp_candidates`` input (e.g. a
     # scripted grasp, or a grasp transferred from memory), tried in its order
@@ -105,8 +115,23 @@ class SupervisorConfig:
     proposal: E.ProposalParams = E.ProposalParams()
     rules: E.SuccessRules = E.SuccessRules()
     accumulation: AccumulationParams = AccumulationParams()
+    # the life cycle
+    max_objects: int = 6                  # explore: births at most
+    parking_spots: tuple = PARKING        # explore: where born objects are put down ("bin")
+    place_clearance: float = 0.004        # G this much higher than at the grasp when placing
+    place_approach: float = 0.08          # placing: from this high above, straight down
+    place_speed: float = 0.05
+    saccades: int = 12                    # recognise: NIM-CLASS^TD fixations per hypothesis
+    saccade_period: float = 0.05          # (the gaze controller's period in the diagram)
+    goal: str = "all-in:bin"              # recognise: the planner's goal (oac_drake.oac.pddl)
+    locations: dict = field(default_factory=lambda: {
+        "bin": PARKING, "left": ((-0.22, -0.22), (-0.30, -0.12)),
+        "right": ((0.20, -0.24), (0.12, -0.28))})
 
     def __post_init__(self):
+        if self.task not in ("birth", "explore", "recognise"):
+            raise InputError(f"SupervisorConfig.task: expected 'birth', 'explore' or "
+                             f"'recognise', got {self.task!r}")
         if self.grasp_source not in ("egas", "given"):
             raise InputError(f"SupervisorConfig.grasp_source: expected 'egas' or 'given', got "
                              f"{self.grasp_source!r}")
@@ -173,6 +198,30 @@ class SupervisorState:
     outcome: str = ""
     log: tuple = ()                       # (time, message)
     timings: tuple = ()                   # (name, wall seconds)
+    # the life cycle (supervisor_lifecycle.py)
+    learning: object = None               # LearnCommand (output to the object memory)
+    learning_id: str = ""
+    known: tuple = ()                     # ids committed by this episode
+    births: tuple = ()                    # (object id, index of the attempt that picked it)
+    attempts_base: int = 0                # attempts / observations before the current object
+    observations_base: int = 0
+    place_grasp: object = None            # X_WG at the grasp of the held object
+    place_pose: object = None
+    spots_used: tuple = ()
+    hypotheses: tuple = ()                # recognise: object hypotheses of the scene
+    scene: object = None                  # the scene's 3D primitives
+    hyp_index: int = 0
+    recognitions: tuple = ()
+    attention: object = None              # AttentionCommand (output)
+    to_localise: tuple = ()
+    localising: str = ""
+    poses: tuple = ()                     # (object id, X_WO, spread)
+    problem: str = ""
+    plan_steps: tuple = ()
+    step_index: int = 0
+    step_results: tuple = ()              # (object id, picked, attempts)
+    picking: object = None                # object id being picked
+    holding: object = None
 
     def __deepcopy__(self, memo):
         return self
@@ -182,7 +231,7 @@ class SupervisorState:
         return self.mode in TERMINAL
 
 
-class OacSupervisor(LeafSystem):
+class OacSupervisor(LifecycleModes, LeafSystem):
     """The mode machine of paper E's grasp-reflex and accumulation OACs (module docstring).
 
     Args:
@@ -230,6 +279,16 @@ class OacSupervisor(LeafSystem):
                                                      AbstractValue.Make(())),
             "given": self.DeclareAbstractInputPort("grasp_candidates",
                                                    AbstractValue.Make(E.Egas.empty())),
+            # the life cycle
+            "knowledge": self.DeclareAbstractInputPort("knowledge", AbstractValue.Make(None)),
+            "p3": self.DeclareAbstractInputPort("primitives_3d_W",
+                                                AbstractValue.Make(Primitives3D.empty("W"))),
+            "gaze": self.DeclareAbstractInputPort("gaze_state", AbstractValue.Make(None)),
+            "gng": self.DeclareAbstractInputPort("gng_candidates", AbstractValue.Make(None)),
+            "X_WO": self.DeclareAbstractInputPort("X_WO", AbstractValue.Make(RigidTransform())),
+            "pose_spread": self.DeclareVectorInputPort("pose_spread", 3),
+            "cloud": self.DeclareAbstractInputPort("rgbd.point_cloud_W",
+                                                   AbstractValue.Make(PointCloud(0))),
         }
         self.DeclarePeriodicUnrestrictedUpdateEvent(config.period, offset, self._update)
         state_only = {self.all_state_ticket()}
@@ -256,6 +315,15 @@ class OacSupervisor(LeafSystem):
                                      state_only)
         self.DeclareAbstractOutputPort("episode", lambda: AbstractValue.Make(SupervisorState()),
                                        lambda c, o: o.set_value(self.state(c)), state_only)
+        from oac_drake.systems.attention import AttentionCommand
+        from oac_drake.systems.object_memory import LearnCommand
+
+        self.DeclareAbstractOutputPort(
+            "learning", lambda: AbstractValue.Make(LearnCommand()),
+            lambda c, o: o.set_value(self.state(c).learning or LearnCommand()), state_only)
+        self.DeclareAbstractOutputPort(
+            "attention", lambda: AbstractValue.Make(AttentionCommand()),
+            lambda c, o: o.set_value(self.state(c).attention or AttentionCommand()), state_only)
 
     # ------------------------------------------------------------------ outputs
     @property
@@ -332,6 +400,8 @@ class OacSupervisor(LeafSystem):
         frame = self._in["frame"].Eval(context)
         if frame.frame_id < s.awaited_frame:
             return s
+        if self._cfg.task == "recognise":
+            return self._mode_segment(context, s, t)
         return self._enter(s, "propose", t)
 
     def _mode_propose(self, context, s, t):
@@ -366,9 +436,13 @@ class OacSupervisor(LeafSystem):
     def _next_ega(self, context, s, t):
         cfg = self._cfg
         obs = s.observations[-1]
-        if len(s.attempts) >= cfg.max_attempts or s.order_position >= len(obs.order):
-            return self._fail(s, t, f"every EGA failed ({len(s.attempts)} attempts, "
-                                    f"{len(s.observations)} observations)")
+        if (len(s.attempts) - s.attempts_base >= cfg.max_attempts
+                or s.order_position >= len(obs.order)):
+            if cfg.task == "recognise":
+                return self._pick_failed(context, s, t)
+            return self._fail(s, t, f"every EGA failed ({len(s.attempts) - s.attempts_base} "
+                                    f"attempts, {len(s.observations) - s.observations_base} "
+                                    f"observations)")
         i = int(obs.order[s.order_position])
         typ = int(obs.reduced.ega_type[i])
         delta = float(obs.reduced.opening[i])
@@ -471,13 +545,20 @@ class OacSupervisor(LeafSystem):
                                                        f"{w * 1000:.1f} mm)", s.grasp_width,
                                         s.width_trace)
         s = self._record_attempt(s, t, True, "holding", s.grasp_width, s.width_trace)
-        if cfg.until == "grasped":
+        if cfg.task == "recognise":
+            return self._picked(context, s, t)
+        if cfg.until == "grasped" and cfg.task == "birth":
             return self._finish(s, t, "grasped", "grasped and lifted (accumulation not run)")
         # B2: accumulation, a new session of the accumulator
         X_WG = self._ik.fk(self._commanded_q(s)).GetAsMatrix4()
         s = replace(s, session=s.session + 1, width0=w, frame_index=0, frames=(), images=(),
                     stop_reason="", schedule=tuple(plan.rotation_schedule(
                         X_WG[:3, :3], cfg.frames, cfg.step_deg, cfg.yaw_fraction)))
+        if cfg.task == "explore":             # the frames teach the object memory too
+            kb = self._kb(context)
+            s = replace(s, learning=self._learning(
+                s, mode="collect", session=s.session,
+                object_id=kb.next_id() if kb is not None else ""))
         return self._goto_frame(context, s, t, 0, "present")
 
     # -------------------------------------------------------------- B2: accumulate
@@ -550,6 +631,12 @@ class OacSupervisor(LeafSystem):
                         "features moving with the hand are confirmed", s.stop_reason, ok)
         s = replace(s, object_born=born, oac_records=s.oac_records + (rec,),
                     objects_born=s.objects_born + int(ok))
+        if cfg.task == "explore":
+            if ok:
+                return self._start_learning(context, s, t, born)
+            s = self._say(s, t, "grasped but no object: " + s.stop_reason + "; letting go")
+            s = replace(s, learning=self._learning(s, mode="idle"))
+            return self._start_retreat(context, s, t, att.ega_type)
         if ok:
             return self._finish(s, t, "born", "object born: " + s.stop_reason)
         return self._finish(s, t, "failed", "grasped but no object: " + s.stop_reason)
@@ -562,7 +649,7 @@ class OacSupervisor(LeafSystem):
                   f"object did not move with the hand)")
         att2 = replace(att, success=False, reason=reason, false_success=True)
         s = replace(s, attempts=s.attempts[:-1] + (att2,), false_successes=s.false_successes + 1,
-                    session=s.session)
+                    learning=self._learning(s, mode="idle") if s.learning is not None else None)
         s = self._say(s, t, f"attempt {att.index}: {reason}")
         return self._start_retreat(context, s, t, att.ega_type)
 
@@ -586,6 +673,8 @@ class OacSupervisor(LeafSystem):
     def _attempt_failed(self, context, s, t, reason, width, trace):
         typ, _, _ = self._ega(s)
         s = self._record_attempt(s, t, False, reason, width, trace)
+        if self._cfg.task == "recognise":
+            s = self._feedback(s, False)
         return self._start_retreat(context, s, t, typ)
 
     def _start_retreat(self, context, s, t, typ):
@@ -618,17 +707,23 @@ class OacSupervisor(LeafSystem):
         frame = self._in["frame"].Eval(context)
         if frame.frame_id < s.awaited_frame:
             return s
-        if len(s.attempts) >= cfg.max_attempts:
-            return self._fail(s, t, f"every EGA failed ({len(s.attempts)} attempts, "
-                                    f"{len(s.observations)} observations)")
+        if cfg.task == "recognise":           # the next transferred grasp of the same object
+            return self._next_ega(context, s, t)
+        if len(s.attempts) - s.attempts_base >= cfg.max_attempts:
+            return self._fail(s, t, f"every EGA failed ({len(s.attempts) - s.attempts_base} "
+                                    f"attempts, {len(s.observations) - s.observations_base} "
+                                    f"observations)")
         if (scene_changed(frame.left_rgb, s.observations[-1].left_rgb, cfg.scene_change_fraction)
-                and len(s.observations) < cfg.max_observations):
+                and len(s.observations) - s.observations_base < cfg.max_observations):
             s = self._say(s, t, "the scene changed: observing again")
             return self._enter(s, "propose", t)   # the frame just grabbed is the new observation
         return self._next_ega(context, s, t)
 
     # -------------------------------------------------------------- terminal
     def _fail(self, s, t, outcome):
+        if self._cfg.task == "explore":       # nothing more can be picked up: explored
+            return self._finish(s, t, "explored", f"explored: {s.objects_born} objects born; "
+                                                  f"then {outcome}")
         return self._finish(s, t, "failed", outcome)
 
     def _finish(self, s, t, mode, outcome):

@@ -1,0 +1,373 @@
+"""The object knowledge base: what the robot learned about each object it gave birth to.
+
+Paper E §5 closes with objects "as the basic entities that higher level reasoning is based on …
+used for object identification and pose estimation". Each born object (an :class:`ObjectRecord`,
+id ``object_1``, ``object_2``, …) keeps
+
+* its **model**: the accumulated 3D primitives in its frame O (= the gripper frame G at the grasp,
+  paper E §4) and the pose X_WO_ref of O in the world when it was grasped (O then stood on the
+  table: the reference instantiation of the pose model);
+* a **pose model** of paper A (:class:`~oac_drake.pose.model.HierarchicalModel`) fitted on the
+  model's primitives at X_WO_ref;
+* **view-memory entries** of paper D: its masked image regions in the frames seen while it
+  turned in the hand (the CCH quantiser and the GNG keyframes over all objects are learned from
+  them);
+* **NIM study samples** of paper B: a few masked, resized image regions (study images);
+* the **boxes** of paper C (fit-and-split MVBB tree of the model's points, in O) and box grasps;
+* **grasps** ``X_OG`` with their EGA type, opening, tries and successes (the reflex grasp that
+  worked, then box grasps as alternatives).
+
+:class:`KnowledgeBase` holds the records plus the memories learned over all of them
+(:class:`~oac_drake.memory.view_memory.ViewMemory`, :class:`~oac_drake.memory.nim_class.NimMemory`)
+and saves to / loads from a directory (``index.json`` + oac-drake model files, see
+docs/formats.md). It is immutable (a change makes a new one), so a Drake abstract state can hold
+it without copying. No pydrake import.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from oac_drake.errors import DataError, InputError
+from oac_drake.jsonio import write_json
+from oac_drake.perception.types import Primitives3D
+
+INDEX_FORMAT = "oac-drake-object-memory"
+INDEX_VERSION = 1
+STUDY_SIZE = 128            # NIM study images are resized to this square (pixels)
+
+
+@dataclass(frozen=True)
+class GraspRecord:
+    """A grasp of an object in its frame O, with what happened when it was tried."""
+
+    X_OG: np.ndarray            # 4×4
+    ega_type: int               # 1..4 (paper E), or 0 for a box grasp (paper C)
+    opening: float              # initial jaw opening δ (m)
+    source: str                 # "reflex" or "box"
+    tries: int = 0
+    successes: int = 0
+    quality: float = 0.0
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.tries if self.tries else 0.0
+
+    def as_dict(self) -> dict:
+        return dict(X_OG=np.round(self.X_OG, 6).tolist(), ega_type=int(self.ega_type),
+                    opening=float(self.opening), source=self.source, tries=int(self.tries),
+                    successes=int(self.successes), quality=float(self.quality))
+
+    @staticmethod
+    def from_dict(d: dict) -> "GraspRecord":
+        return GraspRecord(np.asarray(d["X_OG"], float), int(d["ega_type"]), float(d["opening"]),
+                           str(d["source"]), int(d["tries"]), int(d["successes"]),
+                           float(d.get("quality", 0.0)))
+
+
+@dataclass(frozen=True)
+class ObjectRecord:
+    """Everything known of one object (see the module docstring)."""
+
+    id: str
+    model_O: Primitives3D
+    X_WO_ref: np.ndarray
+    view_images: np.ndarray                   # (n, S, S, 3) uint8 masked views (S = STUDY_SIZE)
+    study_images: tuple = ()                  # NIM study images (STUDY_SIZE² × 3 uint8)
+    grasps: tuple = ()                        # GraspRecord, best first
+    pose_model: object = None                 # HierarchicalModel | None
+    boxes: dict = field(default_factory=dict)  # centers/rotations/extents (in O) of leaf boxes
+    born_at: float = 0.0                      # simulated time of the birth
+
+    def __deepcopy__(self, memo):
+        return self
+
+    @property
+    def model_W_ref(self) -> Primitives3D:
+        """The model where it stood when it was grasped (O at X_WO_ref)."""
+        return self.model_O.transformed(self.X_WO_ref, "W")
+
+    @property
+    def height(self) -> float:
+        """Top of the model above the table (z = 0) as it stood at the grasp (m)."""
+        return float(self.model_W_ref.X[:, 2].max()) if len(self.model_O) else 0.0
+
+    @property
+    def footprint(self) -> float:
+        """Largest horizontal extent of the model as it stood (m)."""
+        return horizontal_extent(self.model_W_ref.X)
+
+    def ranked_grasps(self) -> list[GraspRecord]:
+        """Grasps by (observed success rate, successes, reflex before box, quality)."""
+        return sorted(self.grasps, key=lambda g: (-(g.successes + 1) / (g.tries + 2),
+                                                  g.source != "reflex", -g.quality))
+
+    def summary(self) -> dict:
+        return dict(id=self.id, model_primitives=len(self.model_O),
+                    views=int(len(self.view_images)), study_images=len(self.study_images),
+                    boxes=int(len(self.boxes.get("extents", []))), pose_model=self.pose_model
+                    is not None, grasps=[g.as_dict() for g in self.grasps],
+                    X_WO_ref=np.round(self.X_WO_ref, 6).tolist(), born_at=self.born_at)
+
+
+@dataclass(frozen=True)
+class KnowledgeBase:
+    """The objects known so far and the memories learned over all of them."""
+
+    objects: tuple = ()                       # ObjectRecord
+    view_memory: object = None                # ViewMemory trained on every object's views
+    nim_memory: object = None                 # NimMemory over the study images (>= 2 objects)
+    nim_class_ids: tuple = ()                 # NIM class index → object id
+    nim_feature_params: object = None         # the NIM front-end the memory was built with
+    view_threshold: float = float("inf")      # GNG distance above which a view is "unknown"
+
+    def __deepcopy__(self, memo):
+        return self
+
+    def __len__(self) -> int:
+        return len(self.objects)
+
+    @property
+    def ids(self) -> list[str]:
+        return [o.id for o in self.objects]
+
+    def get(self, object_id: str) -> ObjectRecord:
+        for o in self.objects:
+            if o.id == object_id:
+                return o
+        raise InputError(f"object memory: no object {object_id!r}; known: {self.ids}")
+
+    def next_id(self) -> str:
+        return f"object_{len(self.objects) + 1}"
+
+    def with_object(self, rec: ObjectRecord, **learners) -> "KnowledgeBase":
+        """A new knowledge base with ``rec`` added (or replaced) and the shared memories learned
+        again (:func:`learn_memories`)."""
+        objs = tuple(o for o in self.objects if o.id != rec.id) + (rec,)
+        return learn_memories(objs, **learners)
+
+    def with_grasp_result(self, object_id: str, grasp_index: int, success: bool
+                          ) -> "KnowledgeBase":
+        """Count one more try (and success) of grasp ``grasp_index`` of ``object_id``."""
+        rec = self.get(object_id)
+        g = list(rec.grasps)
+        if not 0 <= grasp_index < len(g):
+            raise InputError(f"object memory: {object_id} has no grasp {grasp_index}")
+        g[grasp_index] = replace(g[grasp_index], tries=g[grasp_index].tries + 1,
+                                 successes=g[grasp_index].successes + int(bool(success)))
+        objs = tuple(replace(o, grasps=tuple(g)) if o.id == object_id else o
+                     for o in self.objects)
+        return replace(self, objects=objs)
+
+
+def horizontal_extent(X: np.ndarray) -> float:
+    """Largest distance between two points' (x, y) projections, via their convex hull (m)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    xy = np.asarray(X, float)[:, :2]
+    if len(xy) < 2:
+        return 0.0
+    try:
+        xy = xy[ConvexHull(xy).vertices] if len(xy) > 3 else xy
+    except QhullError:
+        pass
+    d = xy[:, None, :] - xy[None, :, :]
+    return float(np.sqrt((d ** 2).sum(-1)).max())
+
+
+# ------------------------------------------------------------------------------ learning
+def learn_memories(objects, *, nim_feature_params=None, nim_s: int = 60,
+                   seed: int = 0) -> KnowledgeBase:
+    """Learn the shared memories over ``objects``: the view memory of paper D (CCH quantiser,
+    GNG keyframes, labels) on every object's views, with the "unknown" threshold, and — with two
+    or more objects — the NIM-CLASS memory (paper B) of their study images."""
+    from oac_drake.memory.cch import CCHExtractor
+    from oac_drake.memory.gng import GrowingNeuralGas
+    from oac_drake.memory.view_memory import ViewMemory
+
+    objects = tuple(objects)
+    imgs = [o.view_images for o in objects if len(o.view_images)]
+    vm, thr = None, float("inf")
+    if imgs:
+        images = list(np.concatenate(imgs))
+        y = np.concatenate([np.full(len(o.view_images), k) for k, o in enumerate(objects)
+                            if len(o.view_images)])
+        names = [o.id for o in objects]
+        vm = ViewMemory(CCHExtractor(seed=seed), GrowingNeuralGas(random_state=seed))
+        F = vm.cch.fit_transform(images)
+        vm.fit_features(F, y, names)
+        thr = view_threshold(vm, F)
+    nim, ids, params = None, (), None
+    if sum(1 for o in objects if o.study_images) >= 2:
+        params = nim_feature_params or default_nim_feature_params()
+        nim, ids = _nim_memory(objects, params, nim_s, seed)
+    return KnowledgeBase(objects, vm, nim, ids, params if nim is not None else None, thr)
+
+
+def view_threshold(vm, F: np.ndarray, factor: float = 2.0) -> float:
+    """Squared distance to the nearest keyframe beyond which a view is not of a known object:
+    ``factor`` × the 95th percentile over the training views (a rule fixed before any test)."""
+    d2 = np.array([vm.classify_features(f).sq_distance for f in F])
+    return float(factor * np.percentile(d2, 95)) if len(d2) else float("inf")
+
+
+def default_nim_feature_params():
+    """Front-end of the NIM study images: the defaults for 128 px images, with colour."""
+    from oac_drake.memory.nim_features import FeatureParams
+
+    return FeatureParams(patch_size=32, n_scales=3, color_weight=0.5)
+
+
+def _nim_memory(objects, params, s, seed):
+    from oac_drake.memory.nim_class import store
+    from oac_drake.memory.nim_features import extract_image_features
+
+    study, labels = [], []
+    for k, o in enumerate(objects):
+        for img in o.study_images:
+            f = extract_image_features(np.asarray(img), params)
+            if len(f) >= 4:
+                study.append(f)
+                labels.append(k)
+    if len(set(labels)) < 2:
+        return None, ()
+    s_eff = int(min(s, min(len(f) for f in study)))
+    used = sorted(set(labels))
+    remap = {c: i for i, c in enumerate(used)}
+    mem = store(study, [remap[c] for c in labels], s_eff, rng=seed)
+    return mem, tuple(objects[c].id for c in used)
+
+
+def masked_region(rgb: np.ndarray, uv: np.ndarray, exclude_polygons=(), margin_px: int = 6,
+                  size: int | None = None) -> tuple[np.ndarray, tuple]:
+    """The image region of an object: the convex hull of its projected points ``uv`` (N, 2),
+    dilated by ``margin_px``, minus the ``exclude_polygons`` (e.g. the projected gripper boxes),
+    black elsewhere; cropped to its bounding box (and resized to ``size`` × ``size`` if given).
+    Returns (image, (u0, v0, u1, v1))."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    uv = uv[np.all(np.isfinite(uv), axis=1)]
+    uv = uv[(uv[:, 0] > -w) & (uv[:, 0] < 2 * w) & (uv[:, 1] > -h) & (uv[:, 1] < 2 * h)]
+    if len(uv) < 3:
+        raise InputError(f"masked_region: {len(uv)} projected points; need >= 3")
+    mask = np.zeros((h, w), np.uint8)
+    hull = cv2.convexHull(np.round(uv).astype(np.int32))
+    cv2.fillConvexPoly(mask, hull, 255)
+    if margin_px > 0:
+        k = 2 * int(margin_px) + 1
+        mask = cv2.dilate(mask, np.ones((k, k), np.uint8))
+    for poly in exclude_polygons:
+        cv2.fillConvexPoly(mask, np.round(np.asarray(poly)).astype(np.int32), 0)
+    ys, xs = np.nonzero(mask)
+    if len(xs) == 0:
+        raise InputError("masked_region: the region is empty (outside the image or masked)")
+    u0, u1, v0, v1 = int(xs.min()), int(xs.max()) + 1, int(ys.min()), int(ys.max()) + 1
+    out = np.where(mask[..., None] > 0, rgb[..., :3], 0).astype(np.uint8)[v0:v1, u0:u1]
+    if size is not None:
+        s = max(out.shape[:2])
+        pad = np.zeros((s, s, 3), np.uint8)
+        pad[(s - out.shape[0]) // 2:(s - out.shape[0]) // 2 + out.shape[0],
+            (s - out.shape[1]) // 2:(s - out.shape[1]) // 2 + out.shape[1]] = out
+        out = cv2.resize(pad, (size, size), interpolation=cv2.INTER_AREA)
+    return out, (u0, v0, u1, v1)
+
+
+def gripper_polygons(cam, X_WG: np.ndarray, opening: float, margin: float = 0.004) -> list:
+    """The PG 70's three boxes (paper E Fig. 7) at X_WG projected into ``cam``: one convex
+    polygon (pixels) per box in front of the camera, to mask the gripper out of a view."""
+    import cv2
+
+    from oac_drake.gripper import gripper_boxes_G
+
+    out = []
+    for b in gripper_boxes_G(opening):
+        he = b.half_extents + margin
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        P_G = b.center_G + corners * he
+        P_W = P_G @ np.asarray(X_WG)[:3, :3].T + np.asarray(X_WG)[:3, 3]
+        uv, z = cam.project(P_W)
+        if np.all(z > 0):
+            out.append(cv2.convexHull(np.round(uv).astype(np.int32)).reshape(-1, 2))
+    return out
+
+
+# ------------------------------------------------------------------------------ saving
+def save_knowledge(kb: KnowledgeBase, directory, command: str | None = None) -> Path:
+    """Write ``kb`` to ``directory``: ``index.json`` (objects, grasps with tries/successes,
+    reference poses, the unknown-view threshold) and per object ``<id>/model_O.npz``,
+    ``<id>/pose_model.npz``, ``<id>/views.npz`` (view images, study images, boxes); the shared
+    ``view_memory.npz`` (and ``nim_memory.npz`` with two or more objects)."""
+    from oac_drake import modelio
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    objs = []
+    for o in kb.objects:
+        od = d / o.id
+        od.mkdir(exist_ok=True)
+        modelio.save_primitives(od / "model_O.npz", o.model_O, command=command)
+        if o.pose_model is not None:
+            modelio.save_pose_model(od / "pose_model.npz", o.pose_model,
+                                    input_kind="primitives3d", command=command,
+                                    meta={"X_WO_reference": np.round(o.X_WO_ref, 9).tolist()})
+        study = (np.stack(o.study_images) if o.study_images
+                 else np.zeros((0, STUDY_SIZE, STUDY_SIZE, 3), np.uint8))
+        boxes = {f"box_{k}": np.asarray(v) for k, v in o.boxes.items()}
+        modelio.save_model(od / "views.npz", "object_views",
+                           dict(view_images=np.asarray(o.view_images, np.uint8),
+                                study_images=study, **boxes),
+                           meta={"object": o.id}, command=command)
+        objs.append(o.summary())
+    if kb.view_memory is not None:
+        modelio.save_view_memory(d / "view_memory.npz", kb.view_memory, command=command)
+    if kb.nim_memory is not None:
+        modelio.save_nim_memory(d / "nim_memory.npz", kb.nim_memory, kb.nim_feature_params,
+                                class_names=list(kb.nim_class_ids), command=command)
+    write_json(d / "index.json", dict(format=INDEX_FORMAT, version=INDEX_VERSION,
+                                      view_threshold=kb.view_threshold, objects=objs))
+    return d
+
+
+def load_knowledge(directory, relearn: bool = True) -> KnowledgeBase:
+    """Read a directory written by :func:`save_knowledge` (errors name the file). The shared
+    memories are learned again from the records (same data, same seed: the same memories)."""
+    from oac_drake import modelio
+
+    d = Path(directory)
+    idx = d / "index.json"
+    if not idx.is_file():
+        raise DataError(f"{d}: not an object memory (no index.json)")
+    try:
+        index = json.loads(idx.read_text())
+    except json.JSONDecodeError as e:
+        raise DataError(f"{idx}: not valid JSON ({e})") from None
+    if index.get("format") != INDEX_FORMAT:
+        raise DataError(f"{idx}: format is {index.get('format')!r}, expected {INDEX_FORMAT!r}")
+    if int(index.get("version", 0)) > INDEX_VERSION:
+        raise DataError(f"{idx}: version {index.get('version')} is newer than this oac-drake "
+                        f"reads ({INDEX_VERSION}); upgrade oac-drake")
+    recs = []
+    for item in index.get("objects", []):
+        oid = str(item["id"])
+        od = d / oid
+        model = modelio.load_primitives(od / "model_O.npz")
+        pose = None
+        if (od / "pose_model.npz").is_file():
+            pose = modelio.load_pose_model(od / "pose_model.npz")
+        _, arr = modelio.read_model(od / "views.npz", "object_views",
+                                    required=("view_images", "study_images"))
+        boxes = {k[4:]: np.asarray(v) for k, v in arr.items() if k.startswith("box_")}
+        recs.append(ObjectRecord(
+            oid, model, np.asarray(item["X_WO_ref"], float), np.asarray(arr["view_images"]),
+            tuple(np.asarray(a) for a in arr["study_images"]),
+            tuple(GraspRecord.from_dict(g) for g in item.get("grasps", [])), pose, boxes,
+            float(item.get("born_at", 0.0))))
+    if not relearn:
+        return KnowledgeBase(tuple(recs))
+    return learn_memories(recs)

@@ -1,0 +1,291 @@
+"""The OAC life cycle, run and measured: explore → remember → recognise → localise → re-grasp → plan.
+
+Two simulations of the OAC diagram, each one ``Simulator.AdvanceTo`` to a terminal mode of its
+supervisor (the time between them is the experimenter's: a new scene is set up):
+
+1. **explore** the scenario (``task="explore"``): every object the reflex can pick up is born,
+   learned into the object memory and put down in the known-objects area;
+2. **recognise** in a new scene (``task="recognise"``): the scenario's objects re-placed by the
+   experiment at random free spots and yaws (seeded; the robot is not told), plus the
+   ``recognise.objects`` distractors never seen before: the robot recognises, localises, plans
+   (PDDL → pyperplan) and executes the plan with its OACs.
+
+The **baseline** is the grasp reflex from scratch on the same new scene (``task="birth"``,
+``until="grasped"``): its first attempt's success beside the re-grasp's.
+
+Evaluation (ground truth, after the simulations, never seen by the robot): which true object each
+learned id is, recognition accuracy over the hypotheses, pose errors of the localised objects
+(rotation modulo the object's symmetry about its vertical axis), first-attempt successes, whether
+the plan's goal holds in the simulator.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from oac_drake.grasping.ega import ProposalParams
+from oac_drake.scenario import ObjectEntry, RecognisePart, Scenario
+from oac_drake.systems.supervisor import PARKING, SupervisorConfig
+
+#: the exploration's region of interest: the workspace, not the known-objects area (x > 0.25)
+EXPLORE_ROI_HI = (0.25, 0.35, 0.30)
+#: recognition looks at the whole workspace, where the experiment may put objects (their
+#: centres at |x| <= 0.25, so their sides reach 0.30)
+RECOGNISE_ROI_HI = (0.30, 0.35, 0.30)
+#: where the "bin" (the known-objects area) is, for the goal check (ground truth)
+BIN_LO, BIN_HI = (0.22, -0.36), (0.48, 0.16)
+
+
+def explore_config(max_objects: int = 6, **kw) -> SupervisorConfig:
+    """The supervisor of the explore phase (birth after birth, ROI off the known-objects area)."""
+    return SupervisorConfig(task="explore", max_objects=max_objects,
+                            proposal=ProposalParams(roi_hi=EXPLORE_ROI_HI), **kw)
+
+
+def recognise_config(goal: str = "all-in:bin", **kw) -> SupervisorConfig:
+    return SupervisorConfig(task="recognise", goal=goal,
+                            proposal=ProposalParams(roi_hi=RECOGNISE_ROI_HI), **kw)
+
+
+def recognise_scene(scenario: Scenario, seed: int | None = None) -> Scenario:
+    """The new scene of the recognise phase: every object of ``scenario`` at a free spot with a
+    random yaw (the experiment's, seeded), plus the ``recognise.objects`` distractors."""
+    part = scenario.recognise or RecognisePart()
+    seed = part.seed if seed is None else int(seed)
+    rng = np.random.default_rng(seed)
+    objs = [ObjectEntry(name=o.name, model=o.model, mesh=o.mesh, scale=o.scale, position=None,
+                        rpy_deg=[0.0, 0.0, float(rng.uniform(0, 360))], color=o.color,
+                        mass=o.mass) for o in list(scenario.objects) + list(part.objects)]
+    return replace(scenario, objects=objs, seed=seed, recognise=part,
+                   source=f"{scenario.source} (recognise scene, seed {seed})")
+
+
+# ------------------------------------------------------------------------------ evaluation
+def yaw_symmetry(mesh, tol: float = 0.002) -> int:
+    """Order of the object's symmetry about its vertical axis (z of O): n for n-fold (1: none),
+    0 for continuous (a body of revolution). Tested on the mesh vertices (nearest-vertex
+    distance ≤ ``tol`` after rotating)."""
+    from scipy.spatial import cKDTree
+
+    V = np.asarray(mesh.vertices, float)
+    c = np.r_[(V[:, :2].max(0) + V[:, :2].min(0)) / 2, 0.0]
+    tree = cKDTree(V - c)
+
+    def same(deg):
+        a = np.deg2rad(deg)
+        R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+        return float(tree.query((V - c) @ R.T)[0].max()) <= tol
+
+    if all(same(d) for d in (7.0, 13.0, 29.0, 61.0)):
+        return 0
+    for n in (8, 6, 4, 3, 2):
+        if same(360.0 / n):
+            return n
+    return 1
+
+
+def rotation_error_deg(R_est: np.ndarray, R_true: np.ndarray, order: int) -> float:
+    """Angle (deg) of R_true^T R_est, modulo the object's symmetry about its vertical (z of the
+    true object frame): ``order`` n: the nearest of the n rotations; 0: only the tilt counts."""
+    D = R_true.T @ R_est
+    if order == 0:
+        return float(np.degrees(np.arccos(np.clip(D[2, 2], -1, 1))))
+    best = np.inf
+    for k in range(max(order, 1)):
+        a = 2 * np.pi * k / max(order, 1)
+        Rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+        E = Rz.T @ D
+        best = min(best, float(np.degrees(np.arccos(np.clip((np.trace(E) - 1) / 2, -1, 1)))))
+    return best
+
+
+@dataclass
+class PhaseRun:
+    """One phase: its episode run (:class:`~oac_drake.oac.episode.EpisodeRun`) and wall time."""
+
+    name: str
+    run: object
+    scenario: Scenario
+    wall_seconds: float
+
+
+@dataclass
+class LifecycleResult:
+    phases: dict = field(default_factory=dict)        # name → PhaseRun
+    knowledge: object = None                          # the final KnowledgeBase
+    identities: dict = field(default_factory=dict)    # object id → true object name (evaluation)
+    reference_poses: dict = field(default_factory=dict)  # object id → X_W(true)_ref (evaluation)
+    metrics: dict = field(default_factory=dict)
+    plan: list = field(default_factory=list)
+    domain: str = ""
+    problem: str = ""
+
+
+def _identities(explore, kb) -> tuple[dict, dict]:
+    """Evaluation: which true object each born id is (nearest to the grasp when it was picked),
+    and its true pose then."""
+    ids, X_ref = {}, {}
+    if explore is None:
+        return ids, X_ref
+    oac, log = explore.run.oac, explore.run.oac.logger()
+    s = oac.episode(explore.run.context)
+    for oid, k in s.births:
+        att = explore.run.result.attempts[k]
+        poses = log.poses_at(att.t_judge)
+        p = np.asarray(att.params[:3], float)
+        name = min(poses, key=lambda n: np.linalg.norm(poses[n][:3, 3] - p))
+        ids[oid] = name
+        X_ref[oid] = poses[name]
+    return ids, X_ref
+
+
+def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
+    """The ``lifecycle.json`` figures (ground truth; evaluation only)."""
+    m = dict(objects_on_table=objects_on_table,
+             objects_born=len(res.identities), born=sorted(res.identities.values()),
+             false_successes=0, recognition_accuracy=None, recognitions=[],
+             pose_translation_error_m=None, pose_rotation_error_deg=None, poses=[],
+             regrasp_first_attempt_success=None, reflex_first_attempt_success=None,
+             plan_length=len(res.plan), plan_success=None, goal=None,
+             phase_wall_seconds={k: round(v.wall_seconds, 2) for k, v in res.phases.items()})
+    ex = res.phases.get("explore")
+    if ex is not None:
+        m["false_successes"] = int(ex.run.result.false_successes)
+    rec = res.phases.get("recognise")
+    if rec is not None:
+        oac, ctx = rec.run.oac, rec.run.context
+        s = oac.episode(ctx)
+        gt = oac.ground_truth()
+        log = oac.logger()
+        t_obs = s.observations[0].time if s.observations else 0.0
+        true0 = log.poses_at(t_obs)
+        known_names = {v: k for k, v in res.identities.items()}
+        correct = []
+        for r in s.recognitions:
+            h = s.hypotheses[r.hypothesis]
+            name = min(true0, key=lambda n: np.linalg.norm(true0[n][:2, 3] - h.centroid_W[:2]))
+            truth = known_names.get(name)
+            ok = (r.object_id == truth)
+            correct.append(ok)
+            m["recognitions"].append(dict(hypothesis=r.hypothesis, true_object=name,
+                                          true_id=truth, said=r.object_id, correct=bool(ok)))
+        # a known object in the new scene that no hypothesis was taken for is a miss too
+        seen = {x["true_object"] for x in m["recognitions"]}
+        lo, hi = rec.run.oac.supervisor.config.proposal.roi_lo, \
+            rec.run.oac.supervisor.config.proposal.roi_hi
+        for name in known_names:
+            p = true0.get(name)
+            if p is None or name in seen or not (lo[0] <= p[0, 3] <= hi[0]
+                                                 and lo[1] <= p[1, 3] <= hi[1]):
+                continue
+            correct.append(False)
+            m["recognitions"].append(dict(hypothesis=None, true_object=name,
+                                          true_id=known_names[name], said=None, correct=False))
+        if correct:
+            m["recognition_accuracy"] = float(np.mean(correct))
+        te, re_ = [], []
+        for oid, X, spread in s.poses:
+            name = res.identities.get(oid)
+            if name is None or name not in true0:
+                continue
+            X_TO = np.linalg.inv(res.reference_poses[oid]) @ res.knowledge.get(oid).X_WO_ref
+            X_true = true0[name] @ X_TO
+            order = yaw_symmetry(gt.object_mesh_O(name))
+            e_t = float(np.linalg.norm(X[:3, 3] - X_true[:3, 3]))
+            # rotation error of the object frame T (its symmetry is about T's own z axis)
+            R_WT_est = X[:3, :3] @ X_TO[:3, :3].T
+            e_r = rotation_error_deg(R_WT_est, true0[name][:3, :3], order)
+            if m["recognitions"] and not any(x["said"] == oid and x["correct"]
+                                             for x in m["recognitions"]):
+                continue                  # localised a wrong hypothesis: counted as misrecognised
+            te.append(e_t)
+            re_.append(e_r)
+            m["poses"].append(dict(object_id=oid, true_object=name, translation_error_m=e_t,
+                                   rotation_error_deg=e_r, symmetry_order=order,
+                                   explained=float(spread[2])))
+        if te:
+            m["pose_translation_error_m"] = float(np.median(te))
+            m["pose_rotation_error_deg"] = float(np.median(re_))
+        first = [a for a in s.step_results]
+        if first:
+            m["regrasp_first_attempt_success"] = float(np.mean(
+                [ok and n == 1 for _, ok, n in first]))
+        m["regrasp_attempts"] = [dict(object_id=o, picked=bool(ok), attempts=int(n))
+                                 for o, ok, n in first]
+        # the goal in the simulator
+        goal = rec.scenario.recognise.goal if rec.scenario.recognise else "all-in:bin"
+        m["goal"] = goal
+        posed = [oid for oid, _, _ in s.poses]
+        if res.plan or posed:
+            end = gt.poses(ctx)
+            targets = [res.identities.get(o) for o in res.identities]
+            ok_all = []
+            parts = goal.split(":")
+            if parts[0] == "all-in":
+                targets = [res.identities[o] for o in res.identities if o in posed
+                           or res.identities[o] in end]
+            else:
+                targets = [res.identities.get(parts[1])]
+            for name in targets:
+                if name is None or name not in end:
+                    ok_all.append(False)
+                    continue
+                p = end[name][:3, 3]
+                ok_all.append(bool(BIN_LO[0] <= p[0] <= BIN_HI[0] and BIN_LO[1] <= p[1]
+                                   <= BIN_HI[1]) if parts[-1] == "bin" else False)
+            m["plan_success"] = bool(ok_all and all(ok_all))
+    base = res.phases.get("reflex")
+    if base is not None:
+        atts = base.run.result.attempts
+        m["reflex_first_attempt_success"] = float(bool(atts and atts[0].success
+                                                       and not atts[0].false_success))
+    return m
+
+
+def run_lifecycle(scenario: Scenario, *, knowledge=None, recognise_seed: int | None = None,
+                  meshcat_factory=None, progress=None, baseline: bool = True,
+                  t_max_explore: float = 900.0, t_max_recognise: float = 600.0,
+                  max_objects: int = 6) -> LifecycleResult:
+    """Run the life cycle on ``scenario`` (module docstring). With ``knowledge`` (a loaded
+    memory holding objects) the explore phase is skipped: the robot starts knowing them.
+    ``meshcat_factory``: a callable returning a fresh ``Meshcat`` per phase (recordings)."""
+    from oac_drake.oac.episode import run_episode
+
+    res = LifecycleResult()
+    kb = knowledge
+    say = progress or (lambda m: None)
+    if kb is None or len(kb) == 0:
+        say("life cycle, phase 1: explore the table (birth after birth)")
+        t0 = time.perf_counter()
+        run = run_episode(scenario, explore_config(max_objects), t_max=t_max_explore,
+                          progress=progress, knowledge=kb,
+                          meshcat=meshcat_factory() if meshcat_factory else None)
+        res.phases["explore"] = PhaseRun("explore", run, scenario, time.perf_counter() - t0)
+        kb = run.oac.knowledge(run.context)
+    res.knowledge = kb
+    res.identities, res.reference_poses = _identities(res.phases.get("explore"), kb)
+    scene = recognise_scene(scenario, recognise_seed)
+    goal = scene.recognise.goal
+    say(f"life cycle, phase 2: recognise, localise, plan ({goal}) in a new scene")
+    t0 = time.perf_counter()
+    run = run_episode(scene, recognise_config(goal), t_max=t_max_recognise, progress=progress,
+                      knowledge=kb, meshcat=meshcat_factory() if meshcat_factory else None)
+    res.phases["recognise"] = PhaseRun("recognise", run, scene, time.perf_counter() - t0)
+    res.knowledge = run.oac.knowledge(run.context)
+    s = run.oac.episode(run.context)
+    res.plan = [str(x) for x in s.plan_steps]
+    from oac_drake.oac import pddl
+
+    res.domain, res.problem = pddl.DOMAIN, s.problem
+    if baseline:
+        say("life cycle, baseline: the grasp reflex from scratch on the same new scene")
+        t0 = time.perf_counter()
+        run = run_episode(scene, SupervisorConfig(until="grasped", max_attempts=3),
+                          t_max=240.0, evaluate=False)
+        res.phases["reflex"] = PhaseRun("reflex", run, scene, time.perf_counter() - t0)
+    res.metrics = evaluate_lifecycle(res, len(scenario.objects))
+    return res
