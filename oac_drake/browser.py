@@ -59,3 +59,26 @@ def _screenshot_once(exe, target, out, width, height, virtual_time_ms, timeout_s
         raise OacError(f"chromium wrote no screenshot of {target} (exit {proc.returncode}): "
                        f"{proc.stderr.strip()[-400:]}")
     return out
+
+
+def dump_dom(url_or_path: str | Path, *, virtual_time_ms: int = 3000,
+             timeout_s: float = 90.0) -> str:
+    """The DOM of a page after headless chromium loaded and ran it (``--dump-dom``): what a
+    browser made of the page, for tests. Raises OacError if chromium is missing or fails."""
+    exe = find_chromium()
+    if exe is None:
+        raise OacError("headless chromium is needed (apt-get install chromium)")
+    target = str(url_or_path)
+    if not target.startswith(("http://", "https://", "file://")):
+        target = Path(target).resolve().as_uri()
+    with tempfile.TemporaryDirectory(prefix="oac_chromium_") as profile:
+        cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu",
+               "--disable-background-networking", "--disable-component-update",
+               "--disable-sync", "--no-first-run", "--disable-quic",
+               f"--user-data-dir={profile}", f"--virtual-time-budget={virtual_time_ms}",
+               "--dump-dom", target]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+    if proc.returncode != 0 or "<html" not in proc.stdout.lower():
+        raise OacError(f"chromium could not load {target} (exit {proc.returncode}): "
+                       f"{proc.stderr.strip()[-400:]}")
+    return proc.stdout

@@ -58,7 +58,7 @@ class GraspRecord:
         return self.successes / self.tries if self.tries else 0.0
 
     def as_dict(self) -> dict:
-        return dict(X_OG=np.round(self.X_OG, 6).tolist(), ega_type=int(self.ega_type),
+        return dict(X_OG=np.asarray(self.X_OG, float).tolist(), ega_type=int(self.ega_type),
                     opening=float(self.opening), source=self.source, tries=int(self.tries),
                     successes=int(self.successes), quality=float(self.quality))
 
@@ -111,7 +111,7 @@ class ObjectRecord:
                     views=int(len(self.view_images)), study_images=len(self.study_images),
                     boxes=int(len(self.boxes.get("extents", []))), pose_model=self.pose_model
                     is not None, grasps=[g.as_dict() for g in self.grasps],
-                    X_WO_ref=np.round(self.X_WO_ref, 6).tolist(), born_at=self.born_at)
+                    X_WO_ref=np.asarray(self.X_WO_ref, float).tolist(), born_at=self.born_at)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,190 @@
+"""The OAC life cycle: the object memory round trip, grasp transfer through a known pose, the
+PDDL hand-off, the recognise-and-regrasp phase on a small scene, and the whole cycle through
+``oac-drake run`` with its report opened in a browser."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from oac_drake.jsonio import strict_loads
+from oac_drake.scenario import scenario_from_string
+
+BLOCK_SCENE = """seed: 0
+objects:
+  - {name: block, model: block, position: [0.0, -0.05, 0.0], rpy_deg: [0, 0, 20]}
+recognise:
+  seed: 7
+  goal: all-in:bin
+  objects:
+    - {name: duck, model: duck}
+"""
+
+
+@pytest.fixture(scope="module")
+def explored():
+    """One explore episode on a table with a block: the block is born and learned."""
+    from oac_drake.oac.episode import run_episode
+    from oac_drake.oac.lifecycle import explore_config
+
+    sc = scenario_from_string(BLOCK_SCENE, "<block scene>")
+    run = run_episode(sc, explore_config(max_objects=1), t_max=200.0)
+    return sc, run, run.oac.knowledge(run.context)
+
+
+def test_explore_births_learns_and_places_the_block(explored):
+    """Exploring: the block is born (object_1), its memory holds a model, views, a pose model,
+    boxes and the reflex grasp that worked (1 try, 1 success), and it was put down in the
+    known-objects area (ground truth, evaluation only)."""
+    sc, run, kb = explored
+    assert run.result.mode == "explored" and kb.ids == ["object_1"]
+    rec = kb.get("object_1")
+    assert len(rec.model_O) >= 20 and len(rec.view_images) >= 20
+    assert rec.pose_model is not None and len(rec.boxes["extents"]) >= 1
+    g0 = rec.grasps[0]
+    assert g0.source == "reflex" and (g0.tries, g0.successes) == (1, 1)
+    np.testing.assert_allclose(g0.X_OG, np.eye(4))
+    assert 0.045 < rec.height < 0.06                       # the 5 cm block, as it stood
+    p = run.oac.ground_truth().X_WO(run.context, "block")[:3, 3]
+    assert p[0] > 0.25 and abs(p[2]) < 0.01                # standing in the known-objects area
+
+
+def test_memory_save_load_round_trip(explored, tmp_path):
+    """A saved memory loads back with the same records, and its relearned view memory gives
+    the same answers (same data, same seed)."""
+    from oac_drake.oac.knowledge import load_knowledge, save_knowledge
+
+    _, _, kb = explored
+    d = save_knowledge(kb, tmp_path / "memory")
+    assert (d / "index.json").is_file() and (d / "object_1" / "model_O.npz").is_file()
+    strict_loads((d / "index.json").read_text())
+    kb2 = load_knowledge(d)
+    a, b = kb.get("object_1"), kb2.get("object_1")
+    np.testing.assert_allclose(a.model_O.X, b.model_O.X)
+    np.testing.assert_array_equal(a.view_images, b.view_images)
+    np.testing.assert_allclose(a.X_WO_ref, b.X_WO_ref)
+    assert [g.as_dict() for g in a.grasps] == [g.as_dict() for g in b.grasps]
+    for img in a.view_images[::7]:
+        ca, cb = kb.view_memory.classify(img), kb2.view_memory.classify(img)
+        assert ca.node == cb.node and ca.sq_distance == pytest.approx(cb.sq_distance)
+    assert kb2.view_threshold == pytest.approx(kb.view_threshold)
+
+
+def test_memory_load_errors_name_the_file(tmp_path):
+    from oac_drake.errors import OacError
+    from oac_drake.oac.knowledge import load_knowledge
+
+    with pytest.raises(OacError, match="no index.json"):
+        load_knowledge(tmp_path)
+    (tmp_path / "index.json").write_text('{"format": "something-else"}')
+    with pytest.raises(OacError, match="index.json: format"):
+        load_knowledge(tmp_path)
+
+
+def test_grasp_transfer_through_a_known_pose_lands_on_the_object():
+    """X_WG = X_WO · X_OG: a grasp planned on the block at one pose, carried through the block's
+    motion to another pose, closes on the block there at its width and lifts it."""
+    from stationkit import driven
+
+    from oac_drake.oac.station_episode import scripted_grasp
+    from oac_drake.station.builder import build_station
+    from oac_drake.station.planning import grasp_and_lift_plan
+
+    a = scenario_from_string("objects:\n  - {name: block, model: block, position: [0.0, 0.0, 0],"
+                             " rpy_deg: [0, 0, 0]}\n")
+    egas, _ = scripted_grasp(a, "block")
+    X_WO_a = np.eye(4)
+    X_OG = np.linalg.inv(X_WO_a) @ egas.X_WG[0]
+    yaw = np.deg2rad(35.0)
+    X_WO_b = np.eye(4)
+    X_WO_b[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
+    X_WO_b[:3, 3] = [0.08, 0.06, 0.0]
+    b = scenario_from_string("objects:\n  - {name: block, model: block, position: [0.08, 0.06, "
+                             "0], rpy_deg: [0, 0, 35]}\n")
+    _, info = build_station(b, cameras=False)
+    arm, w = grasp_and_lift_plan(info.ik, info.q_home, X_WO_b @ X_OG)
+    run = driven(b, arm, w)
+    z = np.array(run.logger.positions)[:, 0, 2]
+    assert z[-1] - z[0] > 0.08 and abs(run.logger.width[-1] - 0.05) < 0.003
+
+
+def test_pddl_is_plain_strips_and_the_planner_finds_a_plan(tmp_path):
+    """The domain uses only :strips and :typing; pyperplan parses domain and problem and finds
+    the pick/place plan putting every object in the bin (or one object on the left)."""
+    from oac_drake.oac import pddl
+
+    assert re.findall(r":requirements([^)]*)\)", pddl.DOMAIN)[0].split() == [":strips",
+                                                                             ":typing"]
+    problem = pddl.problem_pddl({"object_1": 3, "object_2": 1}, "all-in:bin")
+    steps = pddl.solve(pddl.DOMAIN, problem)
+    assert [s.action for s in steps] == ["pick", "place", "pick", "place"]
+    assert {s.object_id for s in steps} == {"object_1", "object_2"}
+    assert all(s.location == "bin" for s in steps if s.action == "place")
+    assert all(s.grasp_index == 0 for s in steps if s.action == "pick")   # the best grasp
+    one = pddl.solve(pddl.DOMAIN, pddl.problem_pddl({"object_1": 1, "object_2": 1},
+                                                    "on:object_2:left"))
+    assert [str(s) for s in one] == ["(pick object_2 table object_2-g0)",
+                                     "(place object_2 left)"]
+    with pytest.raises(Exception, match="unknown location"):
+        pddl.problem_pddl({"object_1": 1}, "all-in:kitchen")
+
+
+def test_recognise_and_regrasp_on_a_small_scene(explored):
+    """A new scene: the known block re-placed at random plus a duck never seen. The robot
+    recognises the block and calls the duck unknown, localises the block within 1 cm, plans
+    "all in the bin" and picks the block with its stored grasp on the first attempt; the memory
+    counts the try. Ground truth for the checks only."""
+    from oac_drake.oac.episode import run_episode
+    from oac_drake.oac.lifecycle import recognise_config, recognise_scene
+
+    sc, _, kb = explored
+    scene = recognise_scene(sc, seed=7)
+    run = run_episode(scene, recognise_config(), knowledge=kb, t_max=200.0)
+    s = run.oac.episode(run.context)
+    assert run.result.mode == "done", run.result.outcome
+    said = {r.object_id for r in s.recognitions}
+    assert "object_1" in said and None in said               # the block, and an unknown
+    (oid, X, _), = s.poses
+    log = run.oac.logger()
+    true = log.poses_at(s.observations[0].time)["block"]
+    assert np.linalg.norm(X[:2, 3] - true[:2, 3]) < 0.01
+    assert [str(x) for x in s.plan_steps][0].startswith("(pick object_1")
+    assert s.step_results[0][1] and s.step_results[0][2] == 1   # picked, first attempt
+    g = run.oac.knowledge(run.context).get("object_1").grasps[0]
+    assert (g.tries, g.successes) == (2, 2)
+    end = run.oac.ground_truth().X_WO(run.context, "block")[:3, 3]
+    assert end[0] > 0.25                                       # in the bin
+
+
+@pytest.mark.browser
+def test_run_cycle_writes_every_output_and_the_report_opens(tmp_path):
+    """`oac-drake run` on a small scenario runs the whole cycle, writes the outputs, strict
+    lifecycle.json with the promised keys, and a report page chromium loads with every
+    section."""
+    from oac_drake.browser import dump_dom
+    from oac_drake.cli import main
+
+    scen = tmp_path / "small.yaml"
+    scen.write_text(BLOCK_SCENE)
+    out = tmp_path / "cycle"
+    rc = main(["run", "--scenario", str(scen), "--out", str(out), "--quiet", "--max-objects",
+               "1"])
+    m = strict_loads((out / "lifecycle.json").read_text())
+    for k in ("objects_on_table", "objects_born", "false_successes", "recognition_accuracy",
+              "pose_translation_error_m", "pose_rotation_error_deg",
+              "regrasp_first_attempt_success", "reflex_first_attempt_success", "plan_length",
+              "plan_success", "phase_wall_seconds"):
+        assert k in m, k
+    assert m["objects_born"] == 1 and m["plan_length"] == 2 and m["plan_success"] is True
+    assert rc == 0
+    for f in ("memory/index.json", "domain.pddl", "problem.pddl", "plan.txt", "episode.html",
+              "report.html", "birth.json", "model.ply"):
+        assert (out / f).is_file(), f
+    assert (out / "plan.txt").read_text().startswith("(pick object_1")
+    dom = dump_dom(out / "report.html")
+    for sec in ("figures", "reduction", "models", "recognition", "plan"):
+        assert f'id="{sec}"' in dom, sec
+    assert dom.count("data:image/png;base64") >= 3
