@@ -32,6 +32,8 @@ the termination range ``r`` must be multiplied by k² too (see :mod:`oac_drake.m
 
 from __future__ import annotations
 
+import os
+import threading
 import warnings
 from dataclasses import dataclass
 
@@ -112,6 +114,19 @@ def _pairs(ch: np.ndarray, fg: np.ndarray):
     return np.concatenate(los), np.concatenate(his)
 
 
+_GRID = None
+
+
+def _pair_grid() -> np.ndarray:
+    """(65536, 2) float (lo, hi) of every cell of the pair grid, in code order."""
+    global _GRID
+    if _GRID is None:
+        g = np.stack(np.meshgrid(np.arange(256), np.arange(256), indexing="ij"), -1)
+        _GRID = g.reshape(-1, 2).astype(float)
+        _GRID.flags.writeable = False
+    return _GRID
+
+
 def _weights(counts: np.ndarray, weighting: str) -> np.ndarray:
     if weighting == "counts":
         return counts.astype(float)
@@ -122,8 +137,9 @@ def _weights(counts: np.ndarray, weighting: str) -> np.ndarray:
     raise InputError(f"weighting: expected 'counts', 'log' or 'occupied', got {weighting!r}")
 
 
-def pair_code_counts(rgb: np.ndarray, background_threshold: int = 10) -> list:
-    """Per channel, the occupied cells (lo·256 + hi) of the pair grid and their counts."""
+def pair_code_counts_reference(rgb: np.ndarray, background_threshold: int = 10) -> list:
+    """Plain-numpy :func:`pair_code_counts` (the reference the compiled kernel is tested
+    against, and the fallback without numba)."""
     chans, fg = channel_images(rgb, background_threshold)
     out = []
     for ch in chans:
@@ -132,6 +148,76 @@ def pair_code_counts(rgb: np.ndarray, background_threshold: int = 10) -> list:
         nz = np.flatnonzero(h)
         out.append((nz, h[nz]))
     return out
+
+
+def pair_code_counts(rgb: np.ndarray, background_threshold: int = 10) -> list:
+    """Per channel, the occupied cells (lo·256 + hi) of the pair grid and their counts.
+
+    The four channels (red, green and their Sobel gradient magnitudes, :func:`channel_images`)
+    and the counts over the 8-neighbourhood pairs (:data:`OFFSETS`) with at least one
+    foreground pixel are computed in one compiled pass over the image (numba; the result is
+    exactly :func:`pair_code_counts_reference`'s, integer arithmetic throughout)."""
+    kern = _kernel()
+    rgb = np.ascontiguousarray(rgb[..., :3], dtype=np.uint8)
+    if kern is None:
+        return pair_code_counts_reference(rgb, background_threshold)
+    bufs = _scratch()
+    n = kern(rgb, int(background_threshold), bufs)
+    codes, counts = bufs[1][:n], bufs[2][:n]  # sorted by code (channel, lo, hi)
+    cut = np.searchsorted(codes, np.arange(1, len(CHANNELS)) << 16)
+    bounds = np.concatenate([[0], cut, [n]])
+    return [(codes[bounds[c]:bounds[c + 1]] - (c << 16), counts[bounds[c]:bounds[c + 1]].copy())
+            for c in range(len(CHANNELS))]
+
+
+# -- the compiled kernel (numba, compiled on first use and cached on disk) -------------------
+_KERNEL = None
+_LOCAL = threading.local()
+
+
+def _scratch():
+    """Per-thread buffers: the (4·65536) count grid (all-zero between calls), the occupied cells
+    and their counts."""
+    bufs = getattr(_LOCAL, "bufs", None)
+    if bufs is None:
+        size = len(CHANNELS) * 256 * 256
+        bufs = _LOCAL.bufs = (np.zeros(size, np.int32), np.zeros(size, np.int64),
+                              np.zeros(size, np.int64))
+    return bufs
+
+
+def _workers() -> int:
+    """Threads for per-image and per-channel work: the cores this process may use, at most 4
+    (the channels); the compiled kernel and sklearn's k-means release the GIL."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        n = os.cpu_count() or 1
+    return max(1, min(4, n))
+
+
+def _map(fn, items, min_items: int = 8):
+    """``[fn(x) for x in items]``, in a thread pool when there are enough items."""
+    items = list(items)
+    n = _workers()
+    if n == 1 or len(items) < min_items:
+        return [fn(x) for x in items]
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="oac-cch") as ex:
+        return list(ex.map(fn, items))
+
+
+def _kernel():
+    global _KERNEL
+    if _KERNEL is None:
+        try:
+            from oac_drake.memory._cch_kernel import count_pairs
+        except ImportError:  # pragma: no cover - numba missing: numpy reference
+            _KERNEL = False
+        else:
+            _KERNEL = count_pairs
+    return _KERNEL or None
 
 
 @dataclass
@@ -169,43 +255,51 @@ class CCHExtractor:
     def fit(self, images) -> "CCHExtractor":
         """k-means (seeded) of each channel's (lo, hi) neighbour pairs over the training views."""
         imgs = _check_images(images)
-        return self._fit_codes([pair_code_counts(im, self.background_threshold) for im in imgs])
+        return self._fit_codes(self._codes(imgs))
+
+    def _codes(self, imgs: np.ndarray) -> list:
+        thr = self.background_threshold
+        return _map(lambda im: pair_code_counts(im, thr), imgs)
 
     def _fit_codes(self, codes: list) -> "CCHExtractor":
-        from scipy.spatial import cKDTree
-        from sklearn.cluster import KMeans
-        from sklearn.exceptions import ConvergenceWarning
-
         # All neighbouring pairs of all training views, as counts over the 256×256 (lo, hi)
         # grid: weighted k-means on the occupied cells equals k-means on every pair.
         counts = np.zeros((len(CHANNELS), 256 * 256), np.int64)
         for per_image in codes:
             for c, (nz, h) in enumerate(per_image):
                 counts[c][nz] += h
-        k = int(self.n_clusters)
-        centers = np.zeros((len(CHANNELS), k, 2))
-        luts = np.zeros((len(CHANNELS), 256, 256), np.int16)
-        grid = np.stack(np.meshgrid(np.arange(256), np.arange(256), indexing="ij"), -1)
-        grid = grid.reshape(-1, 2).astype(float)
         for c in range(len(CHANNELS)):
-            occupied = np.flatnonzero(counts[c])
-            if occupied.size == 0:
+            if not counts[c].any():
                 raise InputError("images: no foreground pixels in any training view (all "
                                  f"pixels ≤ background_threshold={self.background_threshold})")
-            pts, w = grid[occupied], _weights(counts[c][occupied], self.weighting)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", ConvergenceWarning)
-                km = KMeans(n_clusters=min(k, occupied.size), n_init=1,
-                            random_state=self.seed, max_iter=300)
-                km.fit(pts, sample_weight=w)
-            cc = km.cluster_centers_
-            if len(cc) < k:  # fewer distinct pairs than clusters: unused clusters stay empty
-                cc = np.concatenate([cc, np.full((k - len(cc), 2), 1e6)])
-            centers[c] = cc
-            luts[c] = cKDTree(cc).query(grid)[1].reshape(256, 256)
-        self.centers_ = centers
-        self._lut = luts
+        # the four channels' k-means are independent: one (single-threaded) fit per worker
+        fits = _map(lambda c: self._fit_channel(counts[c]), range(len(CHANNELS)), min_items=2)
+        self.centers_ = np.stack([f[0] for f in fits])
+        self._lut = np.stack([f[1] for f in fits])
         return self
+
+    def _fit_channel(self, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """k-means centres (k, 2) of one channel's occupied (lo, hi) cells and its lookup table
+        (256, 256) of the nearest centre of every cell."""
+        from scipy.spatial import cKDTree
+        from sklearn.cluster import KMeans
+        from sklearn.exceptions import ConvergenceWarning
+        from threadpoolctl import threadpool_limits
+
+        k = int(self.n_clusters)
+        grid = _pair_grid()
+        occupied = np.flatnonzero(counts)
+        pts, w = grid[occupied], _weights(counts[occupied], self.weighting)
+        with warnings.catch_warnings(), threadpool_limits(limits=1):
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            km = KMeans(n_clusters=min(k, occupied.size), n_init=1,
+                        random_state=self.seed, max_iter=300)
+            km.fit(pts, sample_weight=w)
+        cc = km.cluster_centers_
+        if len(cc) < k:  # fewer distinct pairs than clusters: unused clusters stay empty
+            cc = np.concatenate([cc, np.full((k - len(cc), 2), 1e6)])
+        lut = cKDTree(cc).query(grid)[1].reshape(256, 256).astype(np.int16)
+        return cc, lut
 
     def _require_fit(self):
         if self._lut is None:
@@ -230,13 +324,14 @@ class CCHExtractor:
 
     def transform(self, images) -> np.ndarray:
         """(N, 320) CCHs of (N, H, W, 3) images (or a list of same-size images)."""
+        self._require_fit()
         imgs = _check_images(images)
-        return np.stack([self.transform_one(im) for im in imgs])
+        return np.stack([self._transform_codes(c) for c in self._codes(imgs)])
 
     def fit_transform(self, images) -> np.ndarray:
         """fit + transform, extracting every image's neighbour pairs once."""
         imgs = _check_images(images)
-        codes = [pair_code_counts(im, self.background_threshold) for im in imgs]
+        codes = self._codes(imgs)
         self._fit_codes(codes)
         return np.stack([self._transform_codes(c) for c in codes])
 
