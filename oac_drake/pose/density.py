@@ -90,7 +90,25 @@ class SE3Density:
         return out
 
     def log_pdf(self, p, q) -> np.ndarray:
-        """log density at query poses (M,), w.r.t. Lebesgue × surface measure on S³."""
+        """log density at query poses (M,), w.r.t. Lebesgue × surface measure on S³.
+
+        Computed by the compiled kernel (:func:`oac_drake.pose._kernels.log_pdf`, the same sum
+        without the (M, N) matrix) when numba is available; :meth:`log_pdf_reference` is the
+        numpy version."""
+        k = _kernels()
+        if k is None:
+            return self.log_pdf_reference(p, q)
+        p = np.ascontiguousarray(np.asarray(p, float).reshape(-1, 3))
+        q = np.ascontiguousarray(np.asarray(q, float).reshape(-1, 4))
+        s2 = self.sigma ** 2
+        const = -1.5 * np.log(2 * np.pi * s2) + float(qt.vmf_log_normalizer(self.kappa))
+        lw = np.log(np.maximum(self.weights, 1e-300))
+        return k.log_pdf(np.ascontiguousarray(self.positions),
+                         np.ascontiguousarray(self.quaternions), lw, self.sigma, self.kappa,
+                         const, p, q)
+
+    def log_pdf_reference(self, p, q) -> np.ndarray:
+        """:meth:`log_pdf` in numpy (log-sum-exp of :meth:`log_kernel_matrix`)."""
         return logsumexp(self.log_kernel_matrix(p, q), axis=1)
 
     def pdf(self, p, q) -> np.ndarray:
@@ -173,6 +191,45 @@ def _pair_weights(a: SE3Density, b: SE3Density):
     return logw, lp, lm
 
 
+def _pair_log_weights(a: SE3Density, b: SE3Density) -> np.ndarray:
+    """The log weights of :func:`_pair_weights` only (compiled kernel when available)."""
+    k = _kernels()
+    if k is None:
+        return _pair_weights(a, b)[0]
+    s2 = a.sigma ** 2 + b.sigma ** 2
+    const = (-1.5 * np.log(2 * np.pi * s2)
+             + float(qt.vmf_log_normalizer(a.kappa) + qt.vmf_log_normalizer(b.kappa)) - _LOG2)
+    return k.pair_log_weights(
+        np.ascontiguousarray(a.positions), np.ascontiguousarray(a.quaternions),
+        np.log(np.maximum(a.weights, 1e-300)), np.ascontiguousarray(b.positions),
+        np.ascontiguousarray(b.quaternions), np.log(np.maximum(b.weights, 1e-300)),
+        float(s2), float(a.kappa), float(b.kappa), float(const))
+
+
+def _pair_sign_logs(a: SE3Density, b: SE3Density, i: np.ndarray, j: np.ndarray):
+    """lp, lm of :func:`_pair_weights` for the kernel pairs (i, j) only."""
+    dot = np.einsum("nk,nk->n", a.quaternions[i], b.quaternions[j])
+    ka, kb = a.kappa, b.kappa
+    r_plus = np.sqrt(np.maximum(ka * ka + kb * kb + 2 * ka * kb * dot, 0.0))
+    r_minus = np.sqrt(np.maximum(ka * ka + kb * kb - 2 * ka * kb * dot, 0.0))
+    return -qt.vmf_log_normalizer(r_plus), -qt.vmf_log_normalizer(r_minus)
+
+
+_KERNELS = None
+
+
+def _kernels():
+    """The compiled kernels (:mod:`oac_drake.pose._kernels`), or None without numba."""
+    global _KERNELS
+    if _KERNELS is None:
+        try:
+            from oac_drake.pose import _kernels as k
+        except ImportError:  # pragma: no cover - numba missing: numpy code
+            k = False
+        _KERNELS = k
+    return _KERNELS or None
+
+
 def sample_product_pair(a: SE3Density, b: SE3Density, n: int,
                         rng: np.random.Generator) -> ProductSample:
     """``n`` exact i.i.d. samples of the normalised product of two kernel densities.
@@ -183,7 +240,7 @@ def sample_product_pair(a: SE3Density, b: SE3Density, n: int,
     from VMF((κ_a q_i ± κ_b q_j)/|…|, |…|) — the exact sampler of Sudderth et al.'s NBP for two
     factors (cost Na·Nb).
     """
-    logw, lp, lm = _pair_weights(a, b)
+    logw = _pair_log_weights(a, b)
     flat = logw.ravel()
     w = np.exp(flat - flat.max())
     w /= w.sum()
@@ -195,7 +252,8 @@ def sample_product_pair(a: SE3Density, b: SE3Density, n: int,
     sd = np.sqrt(sa2 * sb2 / (sa2 + sb2))
     p = mean + rng.normal(0.0, sd, (int(n), 3))
     # sign: + with probability e^lp / (e^lp + e^lm)
-    prob_plus = 1.0 / (1.0 + np.exp(np.clip(lm[i, j] - lp[i, j], -700, 700)))
+    lp, lm = _pair_sign_logs(a, b, i, j)
+    prob_plus = 1.0 / (1.0 + np.exp(np.clip(lm - lp, -700, 700)))
     sgn = np.where(rng.random(int(n)) < prob_plus, 1.0, -1.0)
     v = a.kappa * a.quaternions[i] + sgn[:, None] * b.kappa * b.quaternions[j]
     r = np.linalg.norm(v, axis=1)
@@ -212,7 +270,18 @@ def product_pair_mean(a: SE3Density, b: SE3Density, mode_radius: float | None = 
     weighted by w_ij. With ``mode_radius`` the mean is restricted to the main mode: mean-shift
     of the pair means with a Gaussian window of that radius, started at ``start``.
     """
-    logw, lp, lm = _pair_weights(a, b)
+    logw = _pair_log_weights(a, b)
+    k = _kernels()
+    if k is not None:
+        use_start = mode_radius is not None and start is not None
+        pm, M = k.pair_mean(
+            np.ascontiguousarray(a.positions), np.ascontiguousarray(a.quaternions),
+            np.ascontiguousarray(b.positions), np.ascontiguousarray(b.quaternions), logw,
+            float(a.sigma ** 2), float(b.sigma ** 2), float(a.kappa), float(b.kappa),
+            float(mode_radius or 1.0), np.asarray(start if use_start else np.zeros(3), float),
+            use_start, mode_radius is not None, 8)
+        _, vecs = np.linalg.eigh(M)
+        return pm, qt.canonical(vecs[:, -1])
     w = np.exp(logw - logw.max())
     w /= w.sum()
     sa2, sb2 = a.sigma ** 2, b.sigma ** 2
@@ -222,7 +291,9 @@ def product_pair_mean(a: SE3Density, b: SE3Density, mode_radius: float | None = 
     if mode_radius is not None:
         w = _mean_shift_weights(pos, w, mode_radius, start)
     pm = w @ pos
-    sign = np.where(lp >= lm, 1.0, -1.0)
+    # the pair's VMF sign: + where lp >= lm, i.e. where |κ_a q_i + κ_b q_j| >= |κ_a q_i - κ_b q_j|
+    # (-log C₄ increases with its argument): where q_i · q_j >= 0
+    sign = np.where(a.quaternions @ b.quaternions.T >= 0.0, 1.0, -1.0)
     v = (a.kappa * a.quaternions[:, None, :] + sign[..., None] * b.kappa * b.quaternions[None])
     v /= np.maximum(np.linalg.norm(v, axis=2, keepdims=True), 1e-300)
     v = v.reshape(-1, 4)
@@ -245,6 +316,10 @@ def _mean_shift_weights(pos, w, radius, start=None, iters: int = 8) -> np.ndarra
 
 def density_mode(p: np.ndarray, radius: float) -> np.ndarray:
     """Position of the particle with the highest Gaussian-window density (radius ``radius``)."""
+    k = _kernels()
+    if k is not None:
+        p = np.ascontiguousarray(p, dtype=float)
+        return p[k.density_mode_index(p, float(radius))]
     d2 = np.sum(p * p, 1)[:, None] + np.sum(p * p, 1)[None] - 2 * p @ p.T
     return p[np.argmax(np.exp(-0.5 * np.maximum(d2, 0) / radius ** 2).sum(1))]
 
