@@ -52,6 +52,11 @@ def vmf_log_normalizer(k):  # pragma: no cover - compiled
     return math.log(k) - _LOG_4PI2 - (_log_i1e(k) + k)
 
 
+#: -log C₄(40), the largest -log C₄(r) for r < 40 (it increases with r)
+_F40 = float(-(math.log(40.0) - _LOG_4PI2 - (-0.5 * math.log(2.0 * math.pi * 40.0) + math.log1p(
+    -0.375 / 40.0 - 0.1171875 / 1600.0 - 0.1025390625 / 64000.0) + 40.0)))
+
+
 @nb.njit(cache=True, nogil=True)
 def pair_log_weights(Pa, Qa, lwa, Pb, Qb, lwb, s2, ka, kb, const):  # pragma: no cover
     na, nb_ = Pa.shape[0], Pb.shape[0]
@@ -70,12 +75,22 @@ def pair_log_weights(Pa, Qa, lwa, Pb, Qb, lwb, s2, ka, kb, const):  # pragma: no
             dot = qa0 * Qb[j, 0] + qa1 * Qb[j, 1] + qa2 * Qb[j, 2] + qa3 * Qb[j, 3]
             rp = math.sqrt(max(kk + k2 * dot, 0.0))
             rm = math.sqrt(max(kk - k2 * dot, 0.0))
-            lp = -vmf_log_normalizer(rp)
-            lm = -vmf_log_normalizer(rm)
-            if lp >= lm:
-                la = lp + math.log1p(math.exp(lm - lp))
+            if rp < rm:
+                rp, rm = rm, rp
+            lp = -vmf_log_normalizer(rp)  # the larger of the two terms (-log C₄ increases)
+            # logaddexp(lp, lm) = lp + log1p(e^(lm - lp)): skipped (and lm not evaluated) where
+            # lm - lp < -41 for sure, i.e. the correction is below 2e-18 (under half an ulp of
+            # lp, which is then > 38): for rm >= 40, -log C₄(r) = r - 1.5 log r + c + O(1e-2),
+            # so rp - rm > 43 suffices; for rm < 40, lm <= -log C₄(40)
+            if rm >= 40.0:
+                skip = rp - rm > 43.0
             else:
-                la = lm + math.log1p(math.exp(lp - lm))
+                skip = lp > _F40 + 41.0
+            if skip:
+                la = lp
+            else:
+                lm = -vmf_log_normalizer(rm)
+                la = lp + math.log1p(math.exp(lm - lp))
             out[i, j] = h * (d0 * d0 + d1 * d1 + d2 * d2) + ci + la + lwb[j]
     return out
 
@@ -95,8 +110,10 @@ def log_pdf(P, Q, lw, sigma, kappa, const, p, q):  # pragma: no cover - compiled
             d1 = p1 - P[j, 1]
             d2 = p2 - P[j, 2]
             x = abs(kappa * (q0 * Q[j, 0] + q1 * Q[j, 1] + q2 * Q[j, 2] + q3 * Q[j, 3]))
-            v = h * (d0 * d0 + d1 * d1 + d2 * d2) + x + math.log1p(math.exp(-2.0 * x)) \
-                - _LOG2 + lw[j]
+            # log cosh x = x + log1p(e^-2x) - log 2; the log1p term is < 5e-18 for x > 20
+            v = h * (d0 * d0 + d1 * d1 + d2 * d2) + x - _LOG2 + lw[j]
+            if x < 20.0:
+                v += math.log1p(math.exp(-2.0 * x))
             row[j] = v
             if v > mx:
                 mx = v
@@ -105,7 +122,9 @@ def log_pdf(P, Q, lw, sigma, kappa, const, p, q):  # pragma: no cover - compiled
             continue
         s = 0.0
         for j in range(n):
-            s += math.exp(row[j] - mx)
+            d = row[j] - mx
+            if d > -746.0:  # exp underflows to 0 below
+                s += math.exp(d)
         out[i] = mx + math.log(s) + const
     return out
 
