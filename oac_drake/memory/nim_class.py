@@ -147,6 +147,22 @@ class NimMemory:
         d2 = self._cache["vsq"] - 2.0 * (self.vectors @ x) + float(x @ x)
         return np.maximum(d2, 0.0)
 
+    def nearest_labels(self, X: np.ndarray) -> np.ndarray:
+        """(t,) labels of the stored vectors nearest to the rows of ``X`` (t, d)."""
+        return self.labels[np.argmin(self._sq_dists(X), axis=1)]
+
+    def class_log_likelihoods(self, X: np.ndarray) -> np.ndarray:
+        """(t, n) :meth:`class_log_likelihood` of the rows of ``X``."""
+        d2 = self._sq_dists(X)
+        dmin = np.minimum.reduceat(d2, self._cache["starts"], axis=1)
+        return -dmin / (2.0 * self.sigma ** 2)
+
+    def _sq_dists(self, X: np.ndarray) -> np.ndarray:
+        self._sq_dist(X[0])  # fills the cache
+        d2 = (self._cache["vsq"][None, :] - 2.0 * (X @ self.vectors.T)
+              + np.einsum("ij,ij->i", X, X)[:, None])
+        return np.maximum(d2, 0.0)
+
     def nearest_label(self, x: np.ndarray) -> int:
         """Label of the stored vector nearest to the feature vector ``x`` (d,)."""
         return int(self.labels[int(np.argmin(self._sq_dist(x)))])
@@ -165,6 +181,48 @@ class NimMemory:
         return self.gist_labels[order]
 
     # -- step (ii)-(iv): the ratio-ordered pairs of two classes ---------------------------------
+    def lazy_pair_plan(self, p_class: int, q_class: int) -> "LazyPairPlan":
+        """:meth:`pair_plan` ordered and targeted only as far as sessions read it (cached)."""
+        a, b = sorted((int(p_class), int(q_class)))
+        key = ("lazy", a, b)
+        plan = self._cache.get(key)
+        if plan is None:
+            plan = self._cache[key] = LazyPairPlan(self, a, b)
+        return plan
+
+    def _pair_keys(self, a: int, b: int):
+        """Indices of the stored vectors of classes a, b, d(p, q), and the ratio key of step (ii)
+        (a zero spatial distance counts as +inf)."""
+        ia = np.nonzero(self.labels == a)[0]
+        ib = np.nonzero(self.labels == b)[0]
+        df = np.linalg.norm(self.vectors[ia][:, None, :] - self.vectors[ib][None, :, :], axis=2)
+        dxy = np.linalg.norm(self.xy[ia][:, None, :] - self.xy[ib][None, :, :], axis=2)
+        if self.min_spatial_distance > 0:
+            dxy = np.maximum(dxy, self.min_spatial_distance)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = df / dxy
+        zero = dxy <= 1e-12
+        key_main = np.where(zero.ravel(), np.inf, ratio.ravel())
+        return ia, ib, df, key_main
+
+    def _targets(self, a: int, b: int, ip: np.ndarray, iq: np.ndarray) -> np.ndarray:
+        """Step (iv): the contour location of the P / Q study images nearest to each midpoint."""
+        mid = 0.5 * (self.xy[ip] + self.xy[iq])
+        cand = []
+        for c in (a, b):
+            cont = self.contours[c]
+            memo = self._cache.get(("cmemo", c))    # shared by the memories of one sweep
+            if memo is not None:
+                dist, idx = memo.query(mid)
+            else:
+                tree = self._cache.get(("ctree", c))
+                if tree is None:
+                    tree = cKDTree(cont)
+                    self._cache[("ctree", c)] = tree
+                dist, idx = tree.query(mid)
+            cand.append((dist, cont[idx]))
+        return np.where((cand[0][0] <= cand[1][0])[:, None], cand[0][1], cand[1][1])
+
     def pair_plan(self, p_class: int, q_class: int) -> "PairPlan":
         """Pairs (p ∈ P, q ∈ Q) in decreasing ratio d(p,q)/d(xy_p,xy_q) with their targets."""
         a, b = sorted((int(p_class), int(q_class)))
@@ -212,6 +270,113 @@ class PairPlan:
     iq: np.ndarray
     ratio: np.ndarray
     target: np.ndarray
+
+
+class _MemoNearest:
+    """``cKDTree(points).query`` memoised on a grid: queries whose coordinates times ``scale``
+    are integers (pixel locations, or midpoints of two with ``scale`` 2) are answered from the
+    grid after their first evaluation — the tree's own answers, so results are unchanged."""
+
+    def __init__(self, points: np.ndarray, shape: tuple[int, int], scale: int = 1):
+        self.points = np.asarray(points, dtype=np.float64)
+        self.tree = cKDTree(self.points)
+        self.scale = int(scale)
+        h, w = (int(shape[0]) + 1) * self.scale, (int(shape[1]) + 1) * self.scale
+        self._idx = np.full((h, w), -1, np.int64)
+        self._dist = np.zeros((h, w))
+
+    def query(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        q = np.asarray(q, dtype=np.float64)
+        qs = q * self.scale
+        k = np.rint(qs).astype(np.int64)
+        h, w = self._idx.shape
+        if (q.size == 0 or not np.array_equal(k, qs) or k.min() < 0 or k[:, 0].max() >= w
+                or k[:, 1].max() >= h):
+            return self.tree.query(q)
+        u, v = k[:, 0], k[:, 1]
+        idx = self._idx[v, u]
+        miss = idx < 0
+        if miss.any():
+            d, i = self.tree.query(q[miss])
+            self._idx[v[miss], u[miss]] = i
+            self._dist[v[miss], u[miss]] = d
+            idx = self._idx[v, u]
+        return self._dist[v, u], idx
+
+
+class LazyPairPlan:
+    """:class:`PairPlan` of one class pair, ordered and targeted on demand.
+
+    Steps (ii)–(iii) order all s_P · s_Q pairs by decreasing ratio (ties: larger d(p, q), then
+    pair index — a stable lexicographic sort); a session reads the order from the top and
+    usually stops after a few hundred entries. :meth:`ensure` sorts only the first ``n`` (all
+    pairs whose ratio reaches the n-th largest, so ties at the cut are complete) and computes
+    their step (iv) targets; the entries are those of :meth:`NimMemory.pair_plan`.
+    """
+
+    def __init__(self, memory: "NimMemory", a: int, b: int):
+        self._memory, self._a, self._b = memory, a, b
+        self._ia, self._ib, self._df, self._key = memory._pair_keys(a, b)
+        self.n_pairs = int(self._key.size)
+        self.ip = self.iq = np.zeros(0, np.intp)
+        self.ratio = np.zeros(0)
+        self.target = np.zeros((0, 2))
+
+    def ensure(self, n: int) -> None:
+        """Make the first ``n`` entries (at least) available."""
+        if n <= self.ip.size or self.ip.size >= self.n_pairs:
+            return
+        n = min(self.n_pairs, max(int(n), 2 * self.ip.size, 256))
+        neg = -self._key
+        dfr = self._df.ravel()
+        if n >= self.n_pairs:
+            sel = np.arange(self.n_pairs)
+        else:
+            kth = np.partition(neg, n - 1)[n - 1]
+            sel = np.flatnonzero(neg <= kth)          # ascending pair index: a stable subset
+        order = sel[np.lexsort((-dfr[sel], neg[sel]))]
+        ra, rb = np.unravel_index(order, self._df.shape)
+        ip, iq = self._ia[ra], self._ib[rb]
+        old = self.ip.size          # a longer prefix starts with the shorter one
+        new_t = self._memory._targets(self._a, self._b, ip[old:], iq[old:])
+        self.ip, self.iq, self.ratio = ip, iq, self._key[order]
+        self.target = np.concatenate([self.target, new_t])
+
+
+class ImageGeometry:
+    """The test image's contour locations as a KD-tree with memoised inhibition balls (the
+    locations within a radius of a fixation), shared by every session on that image."""
+
+    def __init__(self, xy: np.ndarray, shape: tuple[int, int] | None = None):
+        self.xy = np.asarray(xy, dtype=np.float64)
+        self._shape = shape
+        self._tree = None
+        self._nearest = None
+        self._balls: dict = {}
+
+    @property
+    def tree(self):
+        """Nearest-location queries (``.query``): a KD-tree, memoised on the pixel grid when
+        the image shape is known."""
+        if self._tree is None:
+            if self._shape is not None:
+                self._tree = _MemoNearest(self.xy, self._shape)
+            else:
+                self._tree = cKDTree(self.xy)
+        return self._tree
+
+    @property
+    def kdtree(self) -> cKDTree:
+        t = self.tree
+        return t.tree if isinstance(t, _MemoNearest) else t
+
+    def ball(self, idx: int, r: float) -> np.ndarray:
+        key = (int(idx), float(r))
+        b = self._balls.get(key)
+        if b is None:
+            b = np.asarray(self.kdtree.query_ball_point(self.xy[idx], r), np.intp)
+            self._balls[key] = b
+        return b
 
 
 def _check_labels(labels, n: int, name: str) -> np.ndarray:
@@ -310,7 +475,8 @@ class NimSession:
     """
 
     def __init__(self, memory: NimMemory, test: ImageFeatures, top_down: bool,
-                 rng: np.random.Generator | int | None = 0, bu_order: np.ndarray | None = None):
+                 rng: np.random.Generator | int | None = 0, bu_order: np.ndarray | None = None,
+                 geometry: "ImageGeometry | None" = None):
         if len(test) == 0:
             raise InputError("test image: no contour locations (Canny found no edges); cannot "
                              "fixate along contours")
@@ -336,6 +502,7 @@ class NimSession:
                           else rng.permutation(len(test)))
         self._cursor: dict = {}
         self._mapped: dict = {}
+        self._geometry = geometry if geometry is not None else ImageGeometry(test.xy)
         self._tree = None
         self.beliefs = np.zeros(n)
         self.gist_classes = None
@@ -377,28 +544,29 @@ class NimSession:
     def next_top_down(self) -> int:
         """Steps (i)–(v) of §5.2: the next fixation (index into the test contour locations)."""
         if self._tree is None:
-            self._tree = cKDTree(self.test.xy)
+            self._tree = self._geometry.tree
         ranked = self._ranked()
         p_cls, q_cls = int(ranked[0]), int(ranked[1])                   # (i)
-        plan = self.memory.pair_plan(p_cls, q_cls)                       # (ii), (iii), (iv)
+        plan = self.memory.lazy_pair_plan(p_cls, q_cls)                  # (ii), (iii), (iv)
         key = (min(p_cls, q_cls), max(p_cls, q_cls))
         pos = self._cursor.get(key, 0)
         mapped = self._mapped.get(key, np.zeros(0, np.intp))
-        n_pairs = plan.ip.size
+        n_pairs = plan.n_pairs
         while pos < n_pairs:
             if pos >= mapped.size:                                       # (v): map lazily
                 end = min(n_pairs, max(64, 2 * mapped.size))
+                plan.ensure(end)
                 _, idx = self._tree.query(plan.target[mapped.size:end])
                 mapped = np.concatenate([mapped, np.asarray(idx, np.intp)])
                 self._mapped[key] = mapped
-            chunk = mapped[pos:]
-            free = np.nonzero(~self.blocked[chunk])[0]
+            stop = min(mapped.size, pos + 64)   # the first free entry from pos, 64 at a time
+            free = np.nonzero(~self.blocked[mapped[pos:stop]])[0]
             if free.size:
                 pos += int(free[0])
                 self._cursor[key] = pos      # every earlier entry leads to a visited location
                 self.pairs.append((int(plan.ip[pos]), int(plan.iq[pos])))
                 return int(mapped[pos])
-            pos = mapped.size
+            pos = stop
         self._cursor[key] = pos
         self.pairs.append(None)
         return self._random_unvisited()                                 # random fallback
@@ -437,9 +605,7 @@ class NimSession:
         self.blocked[idx] = True
         r = self.memory.inhibition_radius
         if r > 0:
-            if self._tree is None:
-                self._tree = cKDTree(self.test.xy)
-            self.blocked[self._tree.query_ball_point(self.test.xy[idx], r)] = True
+            self.blocked[self._geometry.ball(idx, r)] = True
             if self.blocked.all():          # inhibition exhausted: only exact visits remain
                 self.blocked[:] = self.visited
                 self._cursor.clear()
@@ -471,11 +637,41 @@ class NimSession:
     def run(self, t: int) -> np.ndarray:
         """Make ``t`` fixations; returns the (t,) decisions after each fixation."""
         check_t(t, len(self.test))
+        if not self.top_down:
+            return self._run_bottom_up(t)
         out = np.empty(t, np.int64)
         for k in range(t):
             self.step()
             out[k] = self.decision
         return out
+
+    def _run_bottom_up(self, t: int) -> np.ndarray:
+        """:meth:`run` for NIM-CLASS, batched: bottom-up fixations do not depend on the votes
+        (only on the random order, the inhibition and the random fallback), so the ``t``
+        locations are chosen first, then projected and matched in one matrix product each, and
+        the beliefs after every fixation are cumulative sums; the same decisions as ``t``
+        :meth:`step` calls."""
+        start = len(self.fixations)
+        for _ in range(t):
+            if self.visited.all():
+                raise InputError(f"t: all {len(self.test)} contour locations of the test image "
+                                 "were fixated; no location is left")
+            idx = self.next_bottom_up()
+            self._mark(idx)
+            self.fixations.append(idx)
+        fix = np.asarray(self.fixations[start:], np.intp)
+        X = self.memory.project(self.test.raw[fix])
+        n = self.memory.n_classes
+        if self.memory.rule == "bayes":
+            inc = self.memory.class_log_likelihoods(X)                  # (t, n)
+        else:
+            inc = np.zeros((t, n))
+            inc[np.arange(t), self.memory.nearest_labels(X)] = 1.0
+        B = np.cumsum(np.vstack([self.beliefs[None], inc]), axis=0)[1:]
+        self.beliefs = B[-1].copy()
+        # decision: the largest belief, ties by the larger priority (as _ranked)
+        top = B == B.max(axis=1, keepdims=True)
+        return np.argmax(np.where(top, self.priority[None], -np.inf), axis=1).astype(np.int64)
 
     @property
     def fixation_xy(self) -> np.ndarray:
@@ -534,15 +730,22 @@ def evaluate(study: Sequence[ImageFeatures], study_labels: Sequence[int],
 
 def _evaluate_into(out, study, study_labels, test, tl, s_values, t_max, top_down, base, picks,
                    params, progress) -> None:
+    geometry = [ImageGeometry(f.xy, f.shape) for f in test]
+    memos: dict = {}
     for si, s in enumerate(s_values):
         mem = store(study, study_labels, s, picks=picks, params=params)
+        for c, cont in enumerate(mem.contours):  # step (iv) memo, shared by every s
+            if c not in memos:
+                shape = max((f.shape for f in study), key=lambda sh: sh[0] * sh[1])
+                memos[c] = _MemoNearest(cont, shape, scale=2)
+            mem._cache[("cmemo", c)] = memos[c]
         for j, f in enumerate(test):
             # one random fixation order per test image (shared by every s: nested over t), and
             # a generator per (s, image) for tie-breaks and random fallbacks — keyed by the s
             # value, so a cell does not depend on which other s values are evaluated
             bu_order = np.random.default_rng(base + [1, j]).permutation(len(f))
             rng = np.random.default_rng(base + [2, s, j])
-            sess = NimSession(mem, f, top_down, rng, bu_order=bu_order)
+            sess = NimSession(mem, f, top_down, rng, bu_order=bu_order, geometry=geometry[j])
             out[si, j] = sess.run(t_max) == tl[j]
             if progress is not None:
                 progress.update(1)
