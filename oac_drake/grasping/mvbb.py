@@ -23,7 +23,8 @@ dimensions", J. Algorithms 2001). :func:`mvbb` follows that algorithm:
    time", also used by ApproxMVBB): keep one box axis, re-solve the minimum-area rectangle
    of all hull vertices in the orthogonal plane, accept if the volume drops; repeat over the three
    axes until no axis improves.
-6. Points outside the core set's box are added to the hull and step 5 is repeated (<= 3 times).
+6. Points outside the core set's box are added to the hull and step 5 is repeated (<= 3 times);
+   on a curved input, a last step 5 on a finer hull (all points, or a 64-cell core set).
 
 The final extents are always computed from *all* input points in float64, so every point lies in
 its box up to rounding. :func:`mvbb_reference` is the near-exact reference used by tests and the
@@ -459,7 +460,8 @@ def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
 def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optimise: bool = True,
          face_candidates: int = 32, coreset_cells: int = 16, coreset_min_points: int = 1500,
          starts: int = 3, exact_polish: bool = True, seed: int = 0,
-         stats: MvbbStats | None = None) -> OrientedBox:
+         stats: MvbbStats | None = None, fine_cells: int = 64,
+         fine_min_hull_vertices: int = 300, fine_all_points: int = 20000) -> OrientedBox:
     """Approximate minimum-volume bounding box of ``points`` (N, 3) after Barequet & Har-Peled.
 
     ``grid`` and ``samples`` are the two approximation parameters of [15] (paper C §V: 3 and 200).
@@ -468,6 +470,12 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
     float64 pass (gains ~1e-7 relative volume; fit-and-split skips it below the root). Inputs
     larger than ``coreset_min_points`` are first reduced to the grid core set
     (:func:`grid_coreset`). Deterministic for a given ``seed``.
+
+    Curved inputs (the core set's hull has more than ``fine_min_hull_vertices`` vertices) get,
+    with ``exact_polish``, a last local optimisation on a finer hull: of all points up to
+    ``fine_all_points`` points, else of the ``fine_cells`` grid core set in the best frame (the
+    16-cell core set's hull misses a round surface's extreme points in most directions; the
+    finer kernel's error is ~1/64²). Box-like inputs (few hull vertices) skip it.
     """
     pts = _as_points(points)
     if not isinstance(grid, (int, np.integer)) or grid < 1:
@@ -543,6 +551,15 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
                         if vj < vol:
                             R, vol = Rj, vj
             st.extra["refined_hull_vertices"] = len(h)
+        if (exact_polish and fine_cells and core is not q
+                and st.num_hull_vertices > fine_min_hull_vertices):
+            # a round surface: polish on a finer hull (module docstring, step 6)
+            fine = q if len(q) <= fine_all_points else np.vstack(
+                [h, q[grid_coreset(q, R, fine_cells)]])
+            h, hull = _hull_vertices(fine)
+            R, vol, sw = _local_optimise(h, R, _frame_volume(h, R), exact=True)
+            st.optimisation_sweeps += sw
+            st.extra["fine_hull_vertices"] = len(h)
         if exact_polish:  # last polish with float64 rotating calipers (OpenCV is float32)
             R, vol, sw = _local_optimise(h, R, _frame_volume(h, R), max_sweeps=3, exact=True,
                                          rtol=1e-13)
