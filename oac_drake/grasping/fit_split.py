@@ -245,7 +245,8 @@ def fit_and_split(points, gain: float = 0.90, min_points: int = 5, grid: int = D
     def vol(b: OrientedBox) -> float:
         return float(np.prod(np.maximum(b.extent, thick)))
 
-    root = mvbb(pts, grid=grid, samples=samples, seed=seed)
+    # the root as in paper C (no fine polish on curved inputs: the tree stays as tuned)
+    root = mvbb(pts, grid=grid, samples=samples, seed=seed, fine_cells=0)
     add(root, np.arange(len(pts)), -1, 0)
     leaf_volume = {0: vol(root)}
     queue = deque([0])

@@ -551,14 +551,30 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
                         if vj < vol:
                             R, vol = Rj, vj
             st.extra["refined_hull_vertices"] = len(h)
-        if (exact_polish and fine_cells and core is not q
+        if (exact_polish and fine_cells
                 and st.num_hull_vertices > fine_min_hull_vertices):
             # a round surface: polish on a finer hull (module docstring, step 6)
-            fine = q if len(q) <= fine_all_points else np.vstack(
-                [h, q[grid_coreset(q, R, fine_cells)]])
-            h, hull = _hull_vertices(fine)
+            if core is not q:
+                fine = q if len(q) <= fine_all_points else np.vstack(
+                    [h, q[grid_coreset(q, R, fine_cells)]])
+                h, hull = _hull_vertices(fine)
+                n_faces = face_candidates
+            else:  # the hull is already exact: try all its faces (up to 2000) instead
+                n_faces = 2000
             R, vol, sw = _local_optimise(h, R, _frame_volume(h, R), exact=True)
             st.optimisation_sweeps += sw
+            # and from the best of the fine hull's largest faces (as in step 6)
+            normals = _largest_face_normals(hull, n_faces)
+            if len(normals):
+                fr = _frames_with_axes(h, normals)
+                fv = _frame_volumes(h, fr)
+                for j in np.argsort(fv)[:starts]:
+                    if fv[j] > 1.03 * vol:
+                        break
+                    Rj, vj, sw = _local_optimise(h, _proper(fr[j]), float(fv[j]), exact=True)
+                    st.optimisation_sweeps += sw
+                    if vj < vol:
+                        R, vol = Rj, vj
             st.extra["fine_hull_vertices"] = len(h)
         if exact_polish:  # last polish with float64 rotating calipers (OpenCV is float32)
             R, vol, sw = _local_optimise(h, R, _frame_volume(h, R), max_sweeps=3, exact=True,
