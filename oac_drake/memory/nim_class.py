@@ -41,6 +41,7 @@ features computed once per image).
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -377,6 +378,31 @@ class ImageGeometry:
             b = np.asarray(self.kdtree.query_ball_point(self.xy[idx], r), np.intp)
             self._balls[key] = b
         return b
+
+
+_IMAGE_CACHES: dict = {}
+
+
+def _image_cache(f: ImageFeatures) -> dict:
+    """A dict living as long as the feature object ``f`` (memos shared by every sweep over the
+    same features: test-image geometry, study-contour nearest-location tables)."""
+    key = id(f)
+    hit = _IMAGE_CACHES.get(key)
+    if hit is not None and hit[0]() is f:
+        return hit[1]
+    for k in [k for k, (ref, _) in _IMAGE_CACHES.items() if ref() is None]:
+        del _IMAGE_CACHES[k]
+    d: dict = {}
+    _IMAGE_CACHES[key] = (weakref.ref(f), d)
+    return d
+
+
+def _geometry(f: ImageFeatures) -> "ImageGeometry":
+    c = _image_cache(f)
+    g = c.get("geometry")
+    if g is None:
+        g = c["geometry"] = ImageGeometry(f.xy, f.shape)
+    return g
 
 
 def _check_labels(labels, n: int, name: str) -> np.ndarray:
@@ -730,15 +756,18 @@ def evaluate(study: Sequence[ImageFeatures], study_labels: Sequence[int],
 
 def _evaluate_into(out, study, study_labels, test, tl, s_values, t_max, top_down, base, picks,
                    params, progress) -> None:
-    geometry = [ImageGeometry(f.xy, f.shape) for f in test]
-    memos: dict = {}
+    geometry = [_geometry(f) for f in test]
+    lab = np.asarray(study_labels)
+    shape = max((f.shape for f in study), key=lambda sh: sh[0] * sh[1])
     for si, s in enumerate(s_values):
         mem = store(study, study_labels, s, picks=picks, params=params)
-        for c, cont in enumerate(mem.contours):  # step (iv) memo, shared by every s
-            if c not in memos:
-                shape = max((f.shape for f in study), key=lambda sh: sh[0] * sh[1])
-                memos[c] = _MemoNearest(cont, shape, scale=2)
-            mem._cache[("cmemo", c)] = memos[c]
+        for c, cont in enumerate(mem.contours):  # step (iv) memo, shared by every s and sweep
+            imgs = [study[i] for i in np.flatnonzero(lab == c)]
+            cache = _image_cache(imgs[0])
+            key = ("cmemo", tuple(id(f) for f in imgs))
+            if key not in cache:
+                cache[key] = _MemoNearest(cont, shape, scale=2)
+            mem._cache[("cmemo", c)] = cache[key]
         for j, f in enumerate(test):
             # one random fixation order per test image (shared by every s: nested over t), and
             # a generator per (s, image) for tie-breaks and random fallbacks — keyed by the s
