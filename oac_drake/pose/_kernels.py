@@ -9,6 +9,10 @@ or (particle, particle) pairs, so no (N, M) temporaries are written and read a d
   + log w_i + log w_j``;
 * :func:`log_pdf` — log-sum-exp over the particles of ``log K(x; x_j) + log w_j``
   (``SE3Density.log_pdf``);
+* :func:`pair_mean` — the Rao–Blackwellised mean pose of such a product
+  (``density.product_pair_mean``) with its mean-shift window; pairs below e^-40 of the largest
+  weight (< 4e-18 each) are left out of its sums;
+* :func:`density_mode_index` — the densest particle under a Gaussian window;
 * :func:`vmf_log_normalizer` — log C₄(κ) = log κ − log 4π² − log I₁(κ): the asymptotic series of
   ``geometry.quaternion.vmf_log_normalizer`` above κ = 40, below it the power series of I₁
   (positive terms, summed to float64 precision; scipy's ``ive`` is used by the numpy code).
@@ -27,10 +31,22 @@ _LOG2 = math.log(2.0)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
+def _log1p_small(x):  # pragma: no cover - compiled
+    """log(1 + x) for -0.0096 <= x <= 0 (the asymptotic series' range, k > 40): 12 terms of
+    its Taylor series, |error| < 1e-25."""
+    s = 0.0
+    t = x
+    for n in range(1, 13):
+        s += t / n if n % 2 else -t / n
+        t *= x
+    return s
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def _log_i1e(k):  # pragma: no cover - compiled
     """log(I₁(k) e^{-k}) for k > 0."""
     if k > 40.0:
-        return -0.5 * math.log(2.0 * math.pi * k) + math.log1p(
+        return -0.5 * math.log(2.0 * math.pi * k) + _log1p_small(
             -0.375 / k - 0.1171875 / (k * k) - 0.1025390625 / (k * k * k))
     h2 = 0.25 * k * k
     t = 0.5 * k
@@ -99,8 +115,8 @@ def pair_log_weights(Pa, Qa, lwa, Pb, Qb, lwb, s2, ka, kb, const):  # pragma: no
 def log_pdf(P, Q, lw, sigma, kappa, const, p, q):  # pragma: no cover - compiled
     n, m = P.shape[0], p.shape[0]
     out = np.empty(m)
-    row = np.empty(n)
     h = -0.5 / (sigma * sigma)
+    row = np.empty(n)
     for i in range(m):
         p0, p1, p2 = p[i, 0], p[i, 1], p[i, 2]
         q0, q1, q2, q3 = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
@@ -119,14 +135,19 @@ def log_pdf(P, Q, lw, sigma, kappa, const, p, q):  # pragma: no cover - compiled
                 mx = v
         if mx == -np.inf:
             out[i] = -np.inf
-            continue
-        s = 0.0
-        for j in range(n):
-            d = row[j] - mx
-            if d > -746.0:  # exp underflows to 0 below
-                s += math.exp(d)
-        out[i] = mx + math.log(s) + const
+        else:
+            out[i] = mx + math.log(_sum_exp(row, mx)) + const
     return out
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _sum_exp(row, mx):  # pragma: no cover - compiled
+    s = 0.0
+    for j in range(row.shape[0]):
+        d = row[j] - mx
+        if d > -746.0:  # exp underflows to 0 below
+            s += math.exp(d)
+    return s
 
 
 @nb.njit(cache=True, nogil=True)
@@ -146,14 +167,24 @@ def pair_mean(Pa, Qa, Pb, Qb, logw, sa2, sb2, ka, kb, radius, start, use_start, 
                 mx = logw[i, j]
     tot = 0.0
     fa, fb = sb2 / (sa2 + sb2), sa2 / (sa2 + sb2)
+    # pairs below e^-40 of the largest weight (< 4e-18 each) are left out of the sums
+    pi = np.empty(n, np.int64)
+    pj = np.empty(n, np.int64)
+    k = 0
     for i in range(na):
         for j in range(nb_):
-            k = i * nb_ + j
-            v = math.exp(logw[i, j] - mx)
+            d = logw[i, j] - mx
+            if d < -40.0:
+                continue
+            v = math.exp(d)
             w[k] = v
             tot += v
-            for d in range(3):
-                pos[k, d] = fa * Pa[i, d] + fb * Pb[j, d]
+            pi[k] = i
+            pj[k] = j
+            for dd in range(3):
+                pos[k, dd] = fa * Pa[i, dd] + fb * Pb[j, dd]
+            k += 1
+    n = k
     for k in range(n):
         w[k] /= tot
     if use_window:
@@ -161,7 +192,7 @@ def pair_mean(Pa, Qa, Pb, Qb, logw, sa2, sb2, ka, kb, radius, start, use_start, 
         if use_start:
             c[:] = start
         else:
-            c[:] = pos[np.argmax(w)]
+            c[:] = pos[np.argmax(w[:n])]
         h = -0.5 / (radius * radius)
         for it in range(iters + 1):
             ks = 0.0
@@ -206,25 +237,24 @@ def pair_mean(Pa, Qa, Pb, Qb, logw, sa2, sb2, ka, kb, radius, start, use_start, 
     pm = np.zeros(3)
     M = np.zeros((4, 4))
     v = np.empty(4)
-    for i in range(na):
-        for j in range(nb_):
-            k = i * nb_ + j
-            wk = w[k]
-            for d in range(3):
-                pm[d] += wk * pos[k, d]
-            dot = Qa[i, 0] * Qb[j, 0] + Qa[i, 1] * Qb[j, 1] + Qa[i, 2] * Qb[j, 2] \
-                + Qa[i, 3] * Qb[j, 3]
-            sg = 1.0 if dot >= 0.0 else -1.0
-            nn = 0.0
-            for d in range(4):
-                v[d] = ka * Qa[i, d] + sg * kb * Qb[j, d]
-                nn += v[d] * v[d]
-            nn = max(math.sqrt(nn), 1e-300)
-            for d in range(4):
-                v[d] /= nn
-            for r in range(4):
-                for s in range(4):
-                    M[r, s] += wk * v[r] * v[s]
+    for k in range(n):
+        i, j = pi[k], pj[k]
+        wk = w[k]
+        for d in range(3):
+            pm[d] += wk * pos[k, d]
+        dot = Qa[i, 0] * Qb[j, 0] + Qa[i, 1] * Qb[j, 1] + Qa[i, 2] * Qb[j, 2] \
+            + Qa[i, 3] * Qb[j, 3]
+        sg = 1.0 if dot >= 0.0 else -1.0
+        nn = 0.0
+        for d in range(4):
+            v[d] = ka * Qa[i, d] + sg * kb * Qb[j, d]
+            nn += v[d] * v[d]
+        nn = max(math.sqrt(nn), 1e-300)
+        for d in range(4):
+            v[d] /= nn
+        for r in range(4):
+            for s in range(4):
+                M[r, s] += wk * v[r] * v[s]
     return pm, M
 
 
@@ -233,7 +263,7 @@ def density_mode_index(p, radius):  # pragma: no cover - compiled
     """Index of the particle with the highest Gaussian-window density (``density.density_mode``)."""
     n = p.shape[0]
     h = -0.5 / (radius * radius)
-    best, bi = -1.0, 0
+    dens = np.empty(n)
     for i in range(n):
         s = 0.0
         for j in range(n):
@@ -241,6 +271,5 @@ def density_mode_index(p, radius):  # pragma: no cover - compiled
             d1 = p[i, 1] - p[j, 1]
             d2 = p[i, 2] - p[j, 2]
             s += math.exp(h * (d0 * d0 + d1 * d1 + d2 * d2))
-        if s > best:
-            best, bi = s, i
-    return bi
+        dens[i] = s
+    return np.argmax(dens)

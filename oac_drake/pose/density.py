@@ -191,8 +191,24 @@ def _pair_weights(a: SE3Density, b: SE3Density):
     return logw, lp, lm
 
 
+_PAIR_MEMO: list = []  # [(a, b, logw)]: the last few products (a belief is sampled, then its
+#                         mean taken for two modes: the same pair weights three times)
+
+
 def _pair_log_weights(a: SE3Density, b: SE3Density) -> np.ndarray:
-    """The log weights of :func:`_pair_weights` only (compiled kernel when available)."""
+    """The log weights of :func:`_pair_weights` only (compiled kernel when available; the last
+    few results are remembered by the identity of the two densities, which are frozen)."""
+    for ma, mb, lw in _PAIR_MEMO:
+        if ma is a and mb is b:
+            return lw
+    lw = _pair_log_weights_uncached(a, b)
+    lw.flags.writeable = False
+    _PAIR_MEMO.insert(0, (a, b, lw))
+    del _PAIR_MEMO[4:]
+    return lw
+
+
+def _pair_log_weights_uncached(a: SE3Density, b: SE3Density) -> np.ndarray:
     k = _kernels()
     if k is None:
         return _pair_weights(a, b)[0]
