@@ -82,6 +82,24 @@ def test_cch_features_equal_with_and_without_kernel(monkeypatch):
 # ---------------------------------------------------------------------------------------------
 # MVBB and fit-and-split (paper C)
 
+@pytest.mark.parametrize("cells", [3, 16, 64])
+def test_grid_coreset_kernel_equals_numpy(cells):
+    """The compiled core set keeps exactly the points the numpy selection keeps (ties on a
+    rounded grid included)."""
+    from oac_drake.grasping import mvbb as M
+
+    rng = np.random.default_rng(cells)
+    for p in (rng.normal(size=(5000, 3)), np.round(rng.normal(size=(8000, 3)), 1),
+              rng.uniform(-1, 1, (300, 3)) * [1.0, 0.2, 0.01]):
+        q = p - p.mean(0)
+        R = M.pca_frame(q)
+        loc = R.T @ q.T
+        lo = loc.min(axis=1, keepdims=True)
+        span = np.maximum(loc.max(axis=1, keepdims=True) - lo, 1e-300)
+        assert np.array_equal(M.grid_coreset(q, R, cells),
+                              M._grid_coreset_numpy(loc, lo, span, cells))
+
+
 #: (shape, t, leaves, sha256 of point_leaf, summed leaf volume) with the code of 8b8468d
 FIT_SPLIT_BEFORE = [("bunny", 0.98, 7, "39bd53dbdc31e9c4", 0.0019520746574672922),
                     ("mug", 0.94, 3, "257939ef672533b7", 0.0005706722601262915),

@@ -418,6 +418,15 @@ def grid_coreset(q: np.ndarray, R: np.ndarray, cells: int) -> np.ndarray:
     loc = R.T @ q.T  # (3, N)
     lo = loc.min(axis=1, keepdims=True)
     span = np.maximum(loc.max(axis=1, keepdims=True) - lo, 1e-300)
+    kern = _kernels()
+    if kern is not None:  # the same cells and extremes in one compiled pass per plane
+        return np.flatnonzero(kern.coreset_mask(np.ascontiguousarray(loc), lo[:, 0].copy(),
+                                                span[:, 0].copy(), int(cells)))
+    return _grid_coreset_numpy(loc, lo, span, cells)
+
+
+def _grid_coreset_numpy(loc, lo, span, cells) -> np.ndarray:
+    """:func:`grid_coreset`'s selection in numpy (the reference of the compiled kernel)."""
     cell = np.minimum((cells * (loc - lo) / span).astype(np.int64), cells - 1)
     keep = []
     for a, b, c in ((0, 1, 2), (1, 2, 0), (0, 2, 1)):
@@ -432,6 +441,21 @@ def grid_coreset(q: np.ndarray, R: np.ndarray, cells: int) -> np.ndarray:
         keep.append(order[v == vmax])
         keep.append(order[v == vmin])
     return np.unique(np.concatenate(keep))
+
+
+_KERNELS = None
+
+
+def _kernels():
+    """:mod:`oac_drake.grasping._kernels` (numba), or None without numba."""
+    global _KERNELS
+    if _KERNELS is None:
+        try:
+            from oac_drake.grasping import _kernels as k
+        except ImportError:  # pragma: no cover - numba missing: numpy code
+            k = False
+        _KERNELS = k
+    return _KERNELS or None
 
 
 def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
