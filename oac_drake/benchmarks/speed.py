@@ -108,6 +108,7 @@ def timed_pair(ours: Callable[[], object], peer: Callable[[], object] | None, re
                warmup: bool = True):
     """Median wall seconds of ``ours`` and ``peer`` run interleaved ``repeats`` times, ours' median
     process CPU seconds, and the last results: (t_ours, t_peer, cpu_ours, out_ours, out_peer)."""
+    out_o = out_p = None
     if warmup:  # imports, JIT compilation, caches
         out_o = ours()
         out_p = peer() if peer is not None else None
@@ -174,7 +175,7 @@ def row_mvbb(ctx: SpeedContext) -> dict:
             lambda: mvbb(pts, seed=ctx.seed), lambda: trimesh.bounds.oriented_bounds(pts),
             ctx.repeats)
         v_p = float(np.prod(ext))
-        cases.append({"input": name, "points": int(len(pts)), "seconds": t_o,
+        cases.append({"input": name, "points": int(len(pts)), "seconds": t_o, "cpu_seconds": c_o,
                       "trimesh_seconds": t_p, "time_ratio": t_o / t_p,
                       "volume_ratio": box.volume / v_p if v_p > 0 else None})
     tr = [c["time_ratio"] for c in cases]
@@ -186,6 +187,7 @@ def row_mvbb(ctx: SpeedContext) -> dict:
                     "time ratio <= 1.0 (median), volume ratio <= 1.00", ok,
                     peer="trimesh oriented_bounds", peer_seconds=med_p,
                     accuracy="max volume / trimesh", accuracy_value=max(vr),
+                    cpu_seconds=statistics.median(c["cpu_seconds"] for c in cases),
                     details={"median_time_ratio": statistics.median(tr),
                              "max_time_ratio": max(tr), "cases": cases})
 
@@ -382,11 +384,12 @@ def _fmt(v, spec):
     return "—" if v is None else format(v, spec)
 
 
-def print_table(rows: list[dict]) -> None:
-    hdr = (f"{'row':<52}{'peer':<30}{'peer s':>9}{'ours s':>9}{'ratio':>8}  "
+def print_table(rows: list[dict], header: bool = True, file=None) -> None:
+    hdr = (f"{'row':<52}{'peer':<30}{'peer s':>9}{'ours s':>9}{'ratio':>8}{'CPU s':>8}  "
            f"{'goal':<38}{'pass':>5}  accuracy (ours / peer)")
-    print(hdr)
-    print("-" * len(hdr))
+    if header:
+        print(hdr, file=file)
+        print("-" * len(hdr), file=file)
     for r in rows:
         acc = f"{r['accuracy']}: {_fmt(r['accuracy_value'], '.4g')}"
         if r.get("peer_accuracy_value") is not None:
@@ -394,7 +397,8 @@ def print_table(rows: list[dict]) -> None:
         ok = {True: "yes", False: "NO", None: "—"}[r["passed"]]
         print(f"{r['row'][:51]:<52}{(r['peer'] or '—')[:29]:<30}"
               f"{_fmt(r['peer_seconds'], '.4f'):>9}{_fmt(r['seconds'], '.4f'):>9}"
-              f"{_fmt(r['ratio'], '.3f'):>8}  {r['goal'][:37]:<38}{ok:>5}  {acc}")
+              f"{_fmt(r['ratio'], '.3f'):>8}{_fmt(r.get('cpu_seconds'), '.3f'):>8}  "
+              f"{r['goal'][:37]:<38}{ok:>5}  {acc}", file=file)
 
 
 def main(argv: list[str]) -> int:
@@ -425,6 +429,7 @@ def main(argv: list[str]) -> int:
         rows.append(r)
         print(f"[{n}: {r['row_wall_seconds']:.1f} s, load {os.getloadavg()[0]:.2f}]",
               file=sys.stderr)
+        print_table([r], header=False, file=sys.stderr)
     load1 = os.getloadavg()
     print()
     print_table(rows)
