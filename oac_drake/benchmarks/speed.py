@@ -391,9 +391,9 @@ def print_table(rows: list[dict], header: bool = True, file=None) -> None:
         print(hdr, file=file)
         print("-" * len(hdr), file=file)
     for r in rows:
-        acc = f"{r['accuracy']}: {_fmt(r['accuracy_value'], '.4g')}"
+        acc = f"{r['accuracy']}: {_fmt(r['accuracy_value'], '.6g')}"
         if r.get("peer_accuracy_value") is not None:
-            acc += f" / {_fmt(r['peer_accuracy_value'], '.4g')}"
+            acc += f" / {_fmt(r['peer_accuracy_value'], '.6g')}"
         ok = {True: "yes", False: "NO", None: "—"}[r["passed"]]
         print(f"{r['row'][:51]:<52}{(r['peer'] or '—')[:29]:<30}"
               f"{_fmt(r['peer_seconds'], '.4f'):>9}{_fmt(r['seconds'], '.4f'):>9}"

@@ -583,8 +583,8 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
                     [h, q[grid_coreset(q, R, fine_cells)]])
                 h, hull = _hull_vertices(fine)
                 n_faces = face_candidates
-            else:  # the hull is already exact: try all its faces (up to 2000) instead
-                n_faces = 2000
+            else:  # the hull is already exact: try more of its faces instead (4x)
+                n_faces = 4 * face_candidates
             R, vol, sw = _local_optimise(h, R, _frame_volume(h, R), exact=True)
             st.optimisation_sweeps += sw
             # and from the best of the fine hull's largest faces (as in step 6)
