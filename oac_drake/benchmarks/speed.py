@@ -10,7 +10,8 @@ machine load hits both; the load (``os.getloadavg``) is printed and stored with 
 Where the peer is a published figure (paper C's 30 s) it is not re-measured.
 
 Rows are a registry (:data:`ROWS`, name → function ``(SpeedContext) -> dict``) so other modules
-can add theirs::
+can add theirs — e.g. a plug-in ``oac_drake/benchmarks/_speed_station.py`` (imported by
+:func:`load_row_modules` before the arguments are parsed)::
 
     from oac_drake.benchmarks.speed import SpeedContext, make_row, register_row
 
@@ -401,7 +402,24 @@ def print_table(rows: list[dict], header: bool = True, file=None) -> None:
               f"{r['goal'][:37]:<38}{ok:>5}  {acc}", file=file)
 
 
+def load_row_modules() -> list[str]:
+    """Import the row plug-ins ``oac_drake/benchmarks/_speed_*.py`` (their ``@register_row``
+    functions join :data:`ROWS`; the leading underscore keeps them out of ``oac-drake bench``'s
+    list). Returns the module names."""
+    import importlib
+    import pkgutil
+
+    import oac_drake.benchmarks as pkg
+
+    names = sorted(m.name for m in pkgutil.iter_modules(pkg.__path__)
+                   if m.name.startswith("_speed_"))
+    for n in names:
+        importlib.import_module(f"oac_drake.benchmarks.{n}")
+    return names
+
+
 def main(argv: list[str]) -> int:
+    load_row_modules()
     ap = argparse.ArgumentParser(prog="oac-drake bench speed", description=__doc__.splitlines()[0])
     ap.add_argument("--rows", default=",".join(ROWS),
                     help=f"comma-separated rows (default all: {', '.join(ROWS)})")
