@@ -23,7 +23,8 @@ dimensions", J. Algorithms 2001). :func:`mvbb` follows that algorithm:
    time", also used by ApproxMVBB): keep one box axis, re-solve the minimum-area rectangle
    of all hull vertices in the orthogonal plane, accept if the volume drops; repeat over the three
    axes until no axis improves.
-6. Points outside the core set's box are added to the hull and step 5 is repeated (<= 3 times).
+6. Points outside the core set's box are added to the hull and step 5 is repeated (<= 3 times);
+   on a curved input, a last step 5 on a finer hull (all points, or a 64-cell core set).
 
 The final extents are always computed from *all* input points in float64, so every point lies in
 its box up to rounding. :func:`mvbb_reference` is the near-exact reference used by tests and the
@@ -417,6 +418,15 @@ def grid_coreset(q: np.ndarray, R: np.ndarray, cells: int) -> np.ndarray:
     loc = R.T @ q.T  # (3, N)
     lo = loc.min(axis=1, keepdims=True)
     span = np.maximum(loc.max(axis=1, keepdims=True) - lo, 1e-300)
+    kern = _kernels()
+    if kern is not None:  # the same cells and extremes in one compiled pass per plane
+        return np.flatnonzero(kern.coreset_mask(np.ascontiguousarray(loc), lo[:, 0].copy(),
+                                                span[:, 0].copy(), int(cells)))
+    return _grid_coreset_numpy(loc, lo, span, cells)
+
+
+def _grid_coreset_numpy(loc, lo, span, cells) -> np.ndarray:
+    """:func:`grid_coreset`'s selection in numpy (the reference of the compiled kernel)."""
     cell = np.minimum((cells * (loc - lo) / span).astype(np.int64), cells - 1)
     keep = []
     for a, b, c in ((0, 1, 2), (1, 2, 0), (0, 2, 1)):
@@ -431,6 +441,21 @@ def grid_coreset(q: np.ndarray, R: np.ndarray, cells: int) -> np.ndarray:
         keep.append(order[v == vmax])
         keep.append(order[v == vmin])
     return np.unique(np.concatenate(keep))
+
+
+_KERNELS = None
+
+
+def _kernels():
+    """:mod:`oac_drake.grasping._kernels` (numba), or None without numba."""
+    global _KERNELS
+    if _KERNELS is None:
+        try:
+            from oac_drake.grasping import _kernels as k
+        except ImportError:  # pragma: no cover - numba missing: numpy code
+            k = False
+        _KERNELS = k
+    return _KERNELS or None
 
 
 def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
@@ -459,7 +484,8 @@ def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
 def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optimise: bool = True,
          face_candidates: int = 32, coreset_cells: int = 16, coreset_min_points: int = 1500,
          starts: int = 3, exact_polish: bool = True, seed: int = 0,
-         stats: MvbbStats | None = None) -> OrientedBox:
+         stats: MvbbStats | None = None, fine_cells: int = 64,
+         fine_min_hull_vertices: int = 300, fine_all_points: int = 20000) -> OrientedBox:
     """Approximate minimum-volume bounding box of ``points`` (N, 3) after Barequet & Har-Peled.
 
     ``grid`` and ``samples`` are the two approximation parameters of [15] (paper C §V: 3 and 200).
@@ -468,6 +494,12 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
     float64 pass (gains ~1e-7 relative volume; fit-and-split skips it below the root). Inputs
     larger than ``coreset_min_points`` are first reduced to the grid core set
     (:func:`grid_coreset`). Deterministic for a given ``seed``.
+
+    Curved inputs (the core set's hull has more than ``fine_min_hull_vertices`` vertices) get,
+    with ``exact_polish``, a last local optimisation on a finer hull: of all points up to
+    ``fine_all_points`` points, else of the ``fine_cells`` grid core set in the best frame (the
+    16-cell core set's hull misses a round surface's extreme points in most directions; the
+    finer kernel's error is ~1/64²). Box-like inputs (few hull vertices) skip it.
     """
     pts = _as_points(points)
     if not isinstance(grid, (int, np.integer)) or grid < 1:
@@ -543,6 +575,31 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
                         if vj < vol:
                             R, vol = Rj, vj
             st.extra["refined_hull_vertices"] = len(h)
+        if (exact_polish and fine_cells
+                and st.num_hull_vertices > fine_min_hull_vertices):
+            # a round surface: polish on a finer hull (module docstring, step 6)
+            if core is not q:
+                fine = q if len(q) <= fine_all_points else np.vstack(
+                    [h, q[grid_coreset(q, R, fine_cells)]])
+                h, hull = _hull_vertices(fine)
+                n_faces = face_candidates
+            else:  # the hull is already exact: try more of its faces instead (4x)
+                n_faces = 4 * face_candidates
+            R, vol, sw = _local_optimise(h, R, _frame_volume(h, R), exact=True)
+            st.optimisation_sweeps += sw
+            # and from the best of the fine hull's largest faces (as in step 6)
+            normals = _largest_face_normals(hull, n_faces)
+            if len(normals):
+                fr = _frames_with_axes(h, normals)
+                fv = _frame_volumes(h, fr)
+                for j in np.argsort(fv)[:starts]:
+                    if fv[j] > 1.03 * vol:
+                        break
+                    Rj, vj, sw = _local_optimise(h, _proper(fr[j]), float(fv[j]), exact=True)
+                    st.optimisation_sweeps += sw
+                    if vj < vol:
+                        R, vol = Rj, vj
+            st.extra["fine_hull_vertices"] = len(h)
         if exact_polish:  # last polish with float64 rotating calipers (OpenCV is float32)
             R, vol, sw = _local_optimise(h, R, _frame_volume(h, R), max_sweeps=3, exact=True,
                                          rtol=1e-13)
