@@ -335,12 +335,13 @@ def test_station_exports_the_robot_interface():
     assert st2.HasInputPort("arm.position_command") and not st2.HasInputPort("arm.desired_state")
 
 
-def test_run_command_runs_the_birth_pipeline(tmp_path, capsys):
-    """The README's main job: `oac-drake run` on the default scenario, and it says what it ran."""
+def test_run_until_born_runs_the_birth_episode(tmp_path, capsys):
+    """`oac-drake run --until born`: the birth episode of paper E on the default scenario, and it
+    says what it ran; the block is born accurately."""
     from oac_drake.cli import main
 
     out = tmp_path / "run"
-    assert main(["run", "--out", str(out), "--quiet"]) == 0
+    assert main(["run", "--until", "born", "--out", str(out), "--quiet"]) == 0
     said = capsys.readouterr().out
     assert "birth-of-the-object" in said and "default.yaml" in said
     r = json.loads((out / "birth.json").read_text())
@@ -348,4 +349,25 @@ def test_run_command_runs_the_birth_pipeline(tmp_path, capsys):
     assert r["model_within_5mm_fraction"] >= 0.95      # the default block, born accurately
     assert r["realtime_factor"] > 0 and r["sim_seconds"] > 5
     for f in ("model.ply", "summary.png", "episode.html", "attempts.json", "reduction_table.txt"):
+        assert (out / f).is_file(), f
+
+
+def test_run_main_job_lives_the_cycle_on_the_default_table(tmp_path, capsys):
+    """The README's main job, `oac-drake run` on the default scenario (here without the
+    baseline and at most two births, to keep it short): it says it runs the life cycle, births
+    the block, and in the new scene recognises it and localises it within 1 cm (ground truth,
+    evaluation only)."""
+    from oac_drake.cli import main
+
+    out = tmp_path / "cycle"
+    main(["run", "--out", str(out), "--quiet", "--no-baseline", "--max-objects", "2",
+          "--no-meshcat"])
+    assert "life cycle" in capsys.readouterr().out
+    m = json.loads((out / "lifecycle.json").read_text())
+    assert "block" in m["born"]
+    block = [x for x in m["recognitions"] if x["true_object"] == "block"]
+    assert block and block[0]["correct"]
+    pose = [p for p in m["poses"] if p["true_object"] == "block"]
+    assert pose and pose[0]["translation_error_m"] < 0.01
+    for f in ("lifecycle.json", "report.html", "plan.txt", "memory/index.json"):
         assert (out / f).is_file(), f

@@ -162,6 +162,7 @@ def add_oac_systems(builder: DiagramBuilder, scenario: Scenario, *,
     c(attention.GetOutputPort("color_image"), gng.GetInputPort("color_image"))
     c(attention.GetOutputPort("primitives_3d_W"), pose.GetInputPort("primitives_3d_W"))
     c(attention.GetOutputPort("pose_model"), pose.GetInputPort("pose_model"))
+    c(attention.GetOutputPort("points_W"), pose.GetInputPort("extent_points_W"))
     c(extractor.GetOutputPort("primitives_3d_W"), sup.GetInputPort("primitives_3d_W"))
     c(st.GetOutputPort("rgbd.point_cloud_W"), sup.GetInputPort("rgbd.point_cloud_W"))
     c(gaze.GetOutputPort("gaze_state"), sup.GetInputPort("gaze_state"))

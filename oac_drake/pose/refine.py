@@ -8,8 +8,11 @@ the motion between them is a rotation about the vertical plus a horizontal trans
 numbers. :func:`refine_planar` finds them by trimmed ICP (nearest model point for each scene
 point, 2D Procrustes on the closest ``keep`` fraction, repeated), started from the hierarchical
 estimate and from ``n_starts`` yaw angles about the scene centroid, and keeps the start whose
-result explains the scene points best (fraction within ``inlier_distance``, then the mean
-distance). No pydrake import.
+result explains the scene best: the fraction of scene points within ``inlier_distance`` of the
+moved model, plus — given the object's dense points seen by a depth camera (``extent_points``)
+— the fraction of moved model points that fall on that seen extent (within ``extent_distance``
+horizontally). The second term settles a few occluded contour points, which alone fit several
+poses equally well. No pydrake import.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ class PlanarFit:
     inlier_fraction: float        # scene points within inlier_distance of the moved model
     mean_distance: float          # over the kept (trimmed) points (m)
     start: str                    # "estimate" or "yaw <deg>"
+    extent_fraction: float = 0.0  # moved model points on the seen extent (if given)
 
 
 def _T(theta: float, t_xy) -> np.ndarray:
@@ -53,7 +57,8 @@ def _procrustes_2d(a: np.ndarray, b: np.ndarray) -> tuple[float, np.ndarray]:
 
 def refine_planar(model_ref: np.ndarray, scene: np.ndarray, T_init: np.ndarray | None = None,
                   *, n_starts: int = 12, iterations: int = 30, keep: float = 0.8,
-                  inlier_distance: float = 0.005) -> PlanarFit:
+                  inlier_distance: float = 0.005, extent_points: np.ndarray | None = None,
+                  extent_distance: float = 0.012) -> PlanarFit:
     """Refine the motion reference → scene of an object on a table (module docstring).
 
     Args:
@@ -61,6 +66,7 @@ def refine_planar(model_ref: np.ndarray, scene: np.ndarray, T_init: np.ndarray |
         scene: (K, 3) the object's points in the new scene (W).
         T_init: optional initial motion (e.g. paper A's); only its yaw and horizontal
             translation are used.
+        extent_points: optional (M, 3) dense points of the object in the new scene (W).
     """
     M = np.asarray(model_ref, float).reshape(-1, 3)
     S = np.asarray(scene, float).reshape(-1, 3)
@@ -68,6 +74,9 @@ def refine_planar(model_ref: np.ndarray, scene: np.ndarray, T_init: np.ndarray |
         raise InputError(f"refine_planar: need >= 3 model and scene points, got {len(M)}, "
                          f"{len(S)}")
     tree_cache = {}
+    ext = None
+    if extent_points is not None and len(extent_points) >= 3:
+        ext = cKDTree(np.asarray(extent_points, float).reshape(-1, 3)[:, :2])
     starts = []
     if T_init is not None:
         T0 = np.asarray(T_init, float)
@@ -77,7 +86,7 @@ def refine_planar(model_ref: np.ndarray, scene: np.ndarray, T_init: np.ndarray |
         th = 2 * np.pi * k / n_starts
         c, s = np.cos(th), np.sin(th)
         starts.append((f"yaw {np.degrees(th):.0f}", th, cs - np.array([[c, -s], [s, c]]) @ cm))
-    best = None
+    best, best_key = None, None
     n_keep = max(3, int(round(keep * len(S))))
     for name, th, t in starts:
         for _ in range(int(iterations)):
@@ -96,8 +105,13 @@ def refine_planar(model_ref: np.ndarray, scene: np.ndarray, T_init: np.ndarray |
         d, _ = tree_cache["m"].query(S @ Tinv[:3, :3].T + Tinv[:3, 3])
         inl = float(np.mean(d <= inlier_distance))
         mean_kept = float(np.sort(d)[:n_keep].mean())
-        cand = PlanarFit(_T(th, t), float(np.degrees(th)), inl, mean_kept, name)
-        if best is None or (cand.inlier_fraction, -cand.mean_distance) > (
-                best.inlier_fraction, -best.mean_distance):
-            best = cand
+        on = 0.0
+        if ext is not None:
+            T = _T(th, t)
+            on = float(np.mean(ext.query((M @ T[:3, :3].T + T[:3, 3])[:, :2])[0]
+                               <= extent_distance))
+        cand = PlanarFit(_T(th, t), float(np.degrees(th)), inl, mean_kept, name, on)
+        key = (round(cand.inlier_fraction + cand.extent_fraction, 6), -cand.mean_distance)
+        if best is None or key > best_key:
+            best, best_key = cand, key
     return best

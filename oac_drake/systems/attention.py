@@ -13,6 +13,7 @@ Output ports
   ``primitives_3d_W``  the attended hypothesis's primitives (for the ``pose_estimator``)
   ``pose_model``       the :class:`~oac_drake.systems.pose_estimator.PoseModelRef` of the object
                        the supervisor asks about (None when none)
+  ``points_W``         the hypothesis's RGBD points (its seen extent; None when none)
 
 All outputs are computed when pulled (the supervisor pulls what it needs), from the inputs only.
 """
@@ -71,6 +72,8 @@ class AttentionWindow(LeafSystem):
                                        lambda c, o: o.set_value(self.attended(c)))
         self.DeclareAbstractOutputPort("pose_model", lambda: AbstractValue.Make(None),
                                        self._calc_model)
+        self.DeclareAbstractOutputPort("points_W", lambda: AbstractValue.Make(None),
+                                       lambda c, o: o.set_value(self._command(c).points_W))
 
     def _command(self, context) -> AttentionCommand:
         return self._cmd.Eval(context) if self._cmd.HasValue(context) else AttentionCommand()

@@ -8,6 +8,8 @@ Ports:
     input ``primitives_3d_W`` (abstract :class:`~oac_drake.perception.types.Primitives3D`, frame
         "W"); each primitive's class comes from the model's appearance codebook (colour/phase),
         its orientation from :func:`oac_drake.pose.primitives.primitive_poses`.
+    input ``extent_points_W`` (abstract (M, 3) array or None, optional): the object's dense
+        points (e.g. its RGBD segment) for the planar refinement's extent term.
     input ``pose_model`` (abstract :class:`PoseModelRef` or None, optional): when connected, the
         model (and its reference pose) to use instead of the constructor's — e.g. the model of
         the object the supervisor attends to, from the object memory.
@@ -77,6 +79,8 @@ class PoseEstimator(LeafSystem):
         self._in = self.DeclareAbstractInputPort("primitives_3d_W",
                                                  AbstractValue.Make(Primitives3D.empty()))
         self._model_in = self.DeclareAbstractInputPort("pose_model", AbstractValue.Make(None))
+        self._extent_in = self.DeclareAbstractInputPort("extent_points_W",
+                                                        AbstractValue.Make(None))
         self._cache = self.DeclareCacheEntry(
             "pose_estimate",
             ValueProducer(allocate=AbstractValue.Make((np.eye(4), np.inf, np.inf, 0.0)).Clone,
@@ -114,7 +118,8 @@ class PoseEstimator(LeafSystem):
         if self._refine and pts is not None and len(prims) >= 3 and len(pts) >= 3:
             from oac_drake.pose.refine import refine_planar
 
-            fit = refine_planar(pts, prims.X, T)
+            ext = self._extent_in.Eval(context) if self._extent_in.HasValue(context) else None
+            fit = refine_planar(pts, prims.X, T, extent_points=ext)
             result = (fit.T @ X_ref, fit.mean_distance, result[2], fit.inlier_fraction)
         value.set_value(result)
 
