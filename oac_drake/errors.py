@@ -30,3 +30,7 @@ class IkError(OacError):
 
 class DataError(OacError):
     """A data set (views, dataset directory, memory file) is missing or malformed."""
+
+
+class MeshError(ModelError):
+    """A mesh file is missing, not a mesh, or holds no usable faces (names the file)."""

@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from oac_drake.geometry.convex_decomposition import tube_arc
+
 OUT = Path(__file__).resolve().parent / "objects"
 
 
@@ -21,14 +23,12 @@ def main():
     ro, ri, h, b = 0.040, 0.036, 0.090, 0.006
     mug = revolve([[0, 0], [ro, 0], [ro, h], [ri, h], [ri, b], [0, b]])
     mug.export(OUT / "mug_body.obj", include_normals=True)
-    handle = trimesh.creation.torus(major_radius=0.022, minor_radius=0.006,
-                                    major_sections=48, minor_sections=16)
-    handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
+    # Handle: a closed tube (radius 6 mm) on an arc of radius 22 mm centred 6 mm outside the
+    # wall, its capped ends inside the wall (x = 39 mm), so it is a closed solid of its own
+    # (volume, convex decomposition) and looks joined to the body.
+    a = np.arccos((ro - 0.001 - (ro + 0.006)) / 0.022)
+    handle = tube_arc(0.022, 0.006, -a, a, n_arc=32, n_ring=16)
     handle.apply_translation([ro + 0.006, 0, h / 2])
-    # keep only the outer half of the torus (the part outside the mug wall)
-    keep = handle.triangles_center[:, 0] > ro - 0.003
-    handle.update_faces(keep)
-    handle.remove_unreferenced_vertices()
     handle.export(OUT / "mug_handle.obj", include_normals=True)
     # Bottle shoulder: from the 30 mm body radius at z=0.14 to the 13 mm neck at z=0.165.
     shoulder = revolve([[0, 0.14], [0.03, 0.14], [0.013, 0.165], [0, 0.165]])
