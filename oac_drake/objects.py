@@ -172,11 +172,13 @@ def get_object(name: str) -> ObjectSpec:
 
 def mesh_object_spec(name: str, mesh_path: str | Path, color=None, mass: float | None = None,
                      density: float | None = None, mesh_collision: str = "convex",
-                     decomposition: DecompositionParams | None = None) -> ObjectSpec:
+                     decomposition: DecompositionParams | None = None,
+                     scale: float = 1.0) -> ObjectSpec:
     """An object made of one user mesh file (OBJ, PLY, STL, OFF, GLB/glTF), used for visual and
     collision (convex pieces, see :class:`ObjectSpec`) in its own frame and units (the
-    scenario's ``scale`` converts them). ``color`` None keeps the file's colours (grey if it has
-    none). ``mass`` (kg) None: ``density`` × the mesh's volume at the object's scale.
+    scenario's ``scale`` converts them; ``scale`` here is built into the spec, for callers
+    without a later scale). ``color`` None keeps the file's colours (grey if it has none).
+    ``mass`` (kg) None: ``density`` × the mesh's volume at the object's scale.
 
     Raises :class:`~oac_drake.errors.MeshError` (a :class:`ModelError`) if the file is missing,
     not a mesh, or has no faces.
@@ -189,7 +191,9 @@ def mesh_object_spec(name: str, mesh_path: str | Path, color=None, mass: float |
         raise ModelError(f"mesh_collision: expected one of {', '.join(MESH_COLLISION_MODES)}, "
                          f"got {mesh_collision!r}")
     col = None if color is None else _rgb(color)
-    return ObjectSpec(name, (Part("mesh", (1.0,), mesh=str(p.resolve()), color=col),),
+    if not (float(scale) > 0 and math.isfinite(float(scale))):
+        raise ModelError(f"mesh '{p}': scale must be > 0, got {scale!r}")
+    return ObjectSpec(name, (Part("mesh", (float(scale),), mesh=str(p.resolve()), color=col),),
                       None if mass is None else float(mass), f"user mesh {p.name}",
                       density=density, mesh_collision=mesh_collision,
                       decomposition=decomposition)

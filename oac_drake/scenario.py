@@ -4,7 +4,7 @@ Every field has a default, so a file holding only an ``objects:`` list is a vali
 
     objects:
       - {name: red_box, model: box, position: [0.05, 0.0, 0.0]}
-      - {name: my_part, mesh: parts/bracket.obj, scale: 0.001, color: [0.2, 0.4, 0.9]}
+      - {name: my_part, mesh: parts/bracket.stl, scale: 0.001, color: [0.2, 0.4, 0.9]}
       - {name: can, model: can}            # no position: the station finds a free spot
 
 World frame W: origin at the centre of the table top, z up; the **table top is at z = 0**
@@ -19,11 +19,13 @@ and what was expected.
 
 import dataclasses
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import List, Optional
 
-from oac_drake.errors import ScenarioError
+from oac_drake.errors import OacError, ScenarioError
+from oac_drake.geometry.mesh_import import MESH_SUFFIXES, MeshUnitsWarning, import_mesh
 from oac_drake.resources import scenarios_dir
 
 SCENARIOS_DIR = scenarios_dir()
@@ -33,7 +35,10 @@ TABLE_SIZE = (1.2, 0.8)
 
 @dataclass
 class ObjectEntry:
-    """One object on the table: a built-in ``model`` or a user ``mesh`` (.obj path)."""
+    """One object on the table: a built-in ``model`` or a user ``mesh`` (path of an OBJ, PLY,
+    STL, OFF, GLB or glTF file, relative to the scenario file; used in its own frame, ``scale``
+    converts its units to metres, e.g. 0.001 for millimetres). ``mass`` (kg) None: from the
+    mesh volume at a density of 600 kg/m³."""
 
     name: str = ""
     model: Optional[str] = None
@@ -124,7 +129,7 @@ def validate(sc: Scenario, base_dir: Path | None = None) -> Scenario:
         names.add(o.name)
         if (o.model is None) == (o.mesh is None):
             raise ScenarioError(f"{_loc(src, where)} ({o.name}): give exactly one of 'model' "
-                                f"(a built-in object) or 'mesh' (path to an .obj)")
+                                f"(a built-in object) or 'mesh' (path to a mesh file)")
         if o.model is not None and o.model not in BUILTIN_OBJECTS:
             raise ScenarioError(f"{_loc(src, where + '.model')}: unknown built-in object "
                                 f"{o.model!r}; expected one of {', '.join(sorted(BUILTIN_OBJECTS))}")
@@ -134,9 +139,20 @@ def validate(sc: Scenario, base_dir: Path | None = None) -> Scenario:
                 p = (base_dir / p)
             if not p.is_file():
                 raise ScenarioError(f"{_loc(src, where + '.mesh')}: mesh file '{p}' does not exist")
-            if p.suffix.lower() != ".obj":
-                raise ScenarioError(f"{_loc(src, where + '.mesh')}: expected an .obj file, got '{p.name}'")
+            if p.suffix.lower() not in MESH_SUFFIXES:
+                raise ScenarioError(f"{_loc(src, where + '.mesh')}: expected a mesh file "
+                                    f"({', '.join(MESH_SUFFIXES)}), got '{p.name}'")
             o.mesh = str(p.resolve())
+            if isinstance(o.scale, (int, float)) and o.scale > 0:
+                try:   # read now: a broken file is reported with its field; units checked
+                    with warnings.catch_warnings(record=True) as caught:
+                        warnings.simplefilter("always", MeshUnitsWarning)
+                        import_mesh(p, scale=float(o.scale))
+                except OacError as e:
+                    raise ScenarioError(f"{_loc(src, where + '.mesh')}: {e}") from None
+                for w in caught:
+                    warnings.warn(f"{_loc(src, where)} ({o.name}): {w.message}",
+                                  MeshUnitsWarning, stacklevel=2)
         if not (isinstance(o.scale, (int, float)) and o.scale > 0 and math.isfinite(o.scale)):
             raise ScenarioError(f"{_loc(src, where + '.scale')}: expected a positive number, got {o.scale!r}")
         _check_vec(o.position, 3, src, where + ".position")

@@ -19,8 +19,9 @@ and one fixed RgbdSensor per render engine. A view is rendered by moving the req
 (and occluder) in front of the camera in the context — every other body is parked far outside
 the view frustum — and evaluating the colour and label ports. Objects are normalised (centred on
 their bounding box and scaled to a fixed bounding-sphere radius) so any mesh, in any units,
-fills the view; built-ins keep their own colours; a user ``.obj`` without a material gets a
-distinct colour per object.
+fills the view; built-ins keep their own colours; a user mesh (any format of
+:mod:`oac_drake.geometry.mesh_import`, the station's import path) without colours of its own
+gets a distinct colour per object.
 
 Layout written by :func:`render_aloi` / :func:`render_ar13` (``DIR/index.json``)::
 
@@ -38,7 +39,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -106,147 +106,17 @@ class ViewObject:
     hull_O: np.ndarray  # (K, 3) convex-hull vertices (scaled), for sizing the occluder bands
 
 
-def _mesh_has_material(path: Path) -> bool:
-    """True if the OBJ references an existing .mtl with a diffuse colour or texture."""
-    try:
-        text = path.read_text(errors="replace")
-    except OSError as e:
-        raise ModelError(f"mesh file '{path}' is unreadable: {e}") from None
-    for line in text.splitlines():
-        if line.startswith("mtllib"):
-            mtl = path.parent / line.split(None, 1)[1].strip()
-            if mtl.is_file():
-                mt = mtl.read_text(errors="replace")
-                if "Kd" in mt or "map_Kd" in mt:
-                    return True
-    return False
-
-
-def _add_obj_normals(text: str) -> str:
-    """OBJ text with smooth vertex normals added (area-weighted face normals per vertex).
-
-    Everything else (groups, ``usemtl``, texture coordinates) is kept; face corners ``a`` and
-    ``a/b`` become ``a//a`` and ``a/b/a`` (one normal per vertex).
-    """
-    lines = text.splitlines()
-    verts = []
-    faces = []
-    for ln in lines:
-        if ln.startswith("v "):
-            verts.append([float(x) for x in ln.split()[1:4]])
-        elif ln.startswith("f "):
-            idx = []
-            for tok in ln.split()[1:]:
-                k = int(tok.split("/")[0])
-                idx.append(k - 1 if k > 0 else len(verts) + k)
-            faces.append(idx)
-    V = np.asarray(verts, float).reshape(-1, 3)
-    N = np.zeros_like(V)
-    for f in faces:
-        for j in range(1, len(f) - 1):           # fan triangulation
-            a, b, c = f[0], f[j], f[j + 1]
-            n = np.cross(V[b] - V[a], V[c] - V[a])
-            N[[a, b, c]] += n
-    norm = np.linalg.norm(N, axis=1, keepdims=True)
-    N = np.divide(N, norm, out=np.tile([0.0, 0.0, 1.0], (len(N), 1)), where=norm > 0)
-    out = [f"vn {n[0]:.6f} {n[1]:.6f} {n[2]:.6f}" for n in N]
-    nv = 0
-    for ln in lines:
-        if ln.startswith("v "):
-            nv += 1
-        if ln.startswith("f "):
-            toks = []
-            for tok in ln.split()[1:]:
-                parts = tok.split("/")
-                k = int(parts[0])
-                vi = k if k > 0 else nv + k + 1
-                vt = parts[1] if len(parts) > 1 else ""
-                toks.append(f"{vi}/{vt}/{vi}")
-            ln = "f " + " ".join(toks)
-        out.append(ln)
-    return "\n".join(out) + "\n"
-
-
-def _obj_with_normals(path: Path) -> Path:
-    """``path`` if the OBJ has vertex normals, else a cached copy with normals added
-    (RenderEngineVtk refuses an OBJ without normals). The copy sits next to copies of the
-    OBJ's material files and the textures they name, so colours and textures are kept."""
-    import hashlib
-    import shutil
-    import tempfile
-
-    data = path.read_bytes()
-    if re.search(rb"^vn\s", data, re.M):
-        return path
-    cache = Path(tempfile.gettempdir()) / "oac_drake_meshes" / hashlib.sha1(data).hexdigest()[:16]
-    out = cache / path.name
-    if out.is_file():
-        return out
-    cache.mkdir(parents=True, exist_ok=True)
-    text = data.decode("utf-8", errors="replace")
-    try:
-        new = _add_obj_normals(text)
-    except (ValueError, IndexError) as e:
-        raise ModelError(f"mesh file '{path}': cannot parse OBJ ({e})") from None
-    for ln in text.splitlines():                 # materials and their textures, same layout
-        if ln.startswith("mtllib"):
-            for name in ln.split()[1:]:
-                mtl = path.parent / name
-                if not mtl.is_file():
-                    continue
-                (cache / name).parent.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(mtl, cache / name)
-                for ml in mtl.read_text(errors="replace").splitlines():
-                    if ml.strip().startswith("map_"):
-                        tex = ml.split()[-1]
-                        src = mtl.parent / tex
-                        if src.is_file():
-                            dst = (cache / name).parent / tex
-                            dst.parent.mkdir(parents=True, exist_ok=True)
-                            shutil.copyfile(src, dst)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(new)
-    tmp.replace(out)
-    return out
-
-
-def _fix_mesh_uris(sdf: str) -> str:
-    """Point every ``file://`` mesh URI of ``sdf`` at a copy with normals where needed."""
-    def sub(mt):
-        return f"<uri>file://{_obj_with_normals(Path(mt.group(1)))}</uri>"
-    return re.sub(r"<uri>file://([^<]+)</uri>", sub, sdf)
-
-
-def _user_mesh_sdf(name: str, path: Path, scale: float, color) -> str:
-    mat = ("" if color is None else
-           f"<material><diffuse>{color[0]:.3f} {color[1]:.3f} {color[2]:.3f} 1</diffuse></material>")
-    return f"""<?xml version="1.0"?>
-<sdf version="1.9">
-  <model name="{name}">
-    <link name="body">
-      <inertial><mass>0.1</mass><inertia><ixx>1e-4</ixx><iyy>1e-4</iyy><izz>1e-4</izz>
-        <ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial>
-      <visual name="visual">
-        <geometry><mesh><uri>file://{path.resolve()}</uri>
-          <scale>{scale:.9g} {scale:.9g} {scale:.9g}</scale></mesh></geometry>
-        {mat}
-      </visual>
-    </link>
-  </model>
-</sdf>
-"""
-
-
 def _model_name(i: int, name: str) -> str:
     safe = "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in name)
     return f"view_obj_{i}_{safe}"
 
 
 def resolve_objects(items: list[str] | str, color=None) -> list[ViewObject]:
-    """Built-in object names or ``.obj`` paths → normalised :class:`ViewObject` list.
+    """Built-in object names or mesh paths → normalised :class:`ViewObject` list.
 
-    ``items`` may be a list or a comma-separated string. A path is recognised by its ``.obj``
-    suffix (or an existing file). Names must be unique (a repeated mesh file name gets a suffix).
+    ``items`` may be a list or a comma-separated string. A path is recognised by its suffix
+    (OBJ, PLY, STL, OFF, GLB/glTF: read through :mod:`oac_drake.geometry.mesh_import`, like the
+    station's) or as an existing file. Names must be unique (a repeated mesh file name gets a suffix).
     ``color`` (r, g, b in 0..1) paints every object in one colour (shape-only view sets).
     """
     if color is not None:
@@ -258,7 +128,8 @@ def resolve_objects(items: list[str] | str, color=None) -> list[ViewObject]:
             raise InputError(f"color: expected (r, g, b) in 0..1, got {color!r}")
     import trimesh
 
-    from oac_drake.objects import BUILTIN_OBJECTS, object_mesh, object_sdf
+    from oac_drake.geometry.mesh_import import MESH_SUFFIXES, import_mesh
+    from oac_drake.objects import BUILTIN_OBJECTS, mesh_object_spec, object_mesh, object_sdf
 
     if isinstance(items, str):
         items = [s.strip() for s in items.split(",")]
@@ -273,28 +144,29 @@ def resolve_objects(items: list[str] | str, color=None) -> list[ViewObject]:
             spec = BUILTIN_OBJECTS[item]
             m = object_mesh(spec, 1.0)
             name = item
-            mk_sdf = (lambda s, spec=spec, i=i, name=name:
-                      object_sdf(spec, _model_name(i, name), scale=s, color=color))
-        elif p.suffix.lower() == ".obj" or p.is_file():
+            ocol = color
+        elif p.suffix.lower() in MESH_SUFFIXES or p.is_file():
             if not p.is_file():
                 raise ModelError(f"objects[{i}]: mesh file '{item}' does not exist")
-            if p.suffix.lower() != ".obj":
-                raise ModelError(f"objects[{i}]: '{item}': expected a built-in name or an .obj "
-                                 f"mesh; built-ins: {', '.join(sorted(BUILTIN_OBJECTS))}")
-            try:
-                m = trimesh.load(p, force="mesh", process=False)
-            except Exception as e:  # trimesh raises many kinds
-                raise ModelError(f"objects[{i}]: cannot read mesh '{item}': {e}") from None
-            if len(getattr(m, "vertices", [])) < 4:
-                raise ModelError(f"objects[{i}]: mesh '{item}' has no usable geometry")
+            if p.suffix.lower() not in MESH_SUFFIXES:
+                raise ModelError(f"objects[{i}]: '{item}': expected a built-in name or a mesh "
+                                 f"file ({', '.join(MESH_SUFFIXES)}); built-ins: "
+                                 f"{', '.join(sorted(BUILTIN_OBJECTS))}")
+            try:   # the station's import path: normals added, colours kept, cached copy
+                spec = mesh_object_spec(p.stem, p)
+                imported = import_mesh(p, warn_units=False)
+            except ModelError as e:
+                raise ModelError(f"objects[{i}]: {e}") from None
+            m = object_mesh(spec, 1.0)
             name = p.stem
-            mcol = color if color is not None else (
-                None if _mesh_has_material(p) else _PALETTE[i % len(_PALETTE)])
-            mk_sdf = (lambda s, p=p, i=i, name=name, mcol=mcol:
-                      _user_mesh_sdf(_model_name(i, name), p, s, mcol))
+            ocol = color if color is not None else (
+                None if imported.has_colors else _PALETTE[i % len(_PALETTE)])
         else:
             raise ModelError(f"objects[{i}]: unknown object '{item}'; expected a built-in name "
-                             f"({', '.join(sorted(BUILTIN_OBJECTS))}) or a path to an .obj mesh")
+                             f"({', '.join(sorted(BUILTIN_OBJECTS))}) or a path to a mesh file "
+                             f"({', '.join(MESH_SUFFIXES)})")
+        mk_sdf = (lambda s, spec=spec, i=i, name=name, ocol=ocol:
+                  object_sdf(spec, _model_name(i, name), scale=s, color=ocol, collision=False))
         base, k = name, 2
         while name in used:
             name, k = f"{base}_{k}", k + 1
@@ -310,7 +182,7 @@ def resolve_objects(items: list[str] | str, color=None) -> list[ViewObject]:
             hull = np.asarray(trimesh.convex.convex_hull(v).vertices, float)
         except Exception:  # degenerate (flat) meshes: fall back to all vertices
             hull = v
-        out.append(ViewObject(name, _fix_mesh_uris(mk_sdf(s)), c * s, (hi - lo) * s,
+        out.append(ViewObject(name, mk_sdf(s), c * s, (hi - lo) * s,
                               TARGET_RADIUS, hull * s))
     return out
 

@@ -3,7 +3,8 @@
     oac-drake mvbb FILE [--gain 0.9] [--min-points 5] [--json OUT] [--html OUT]
     oac-drake grasp-boxes [FILE] [--object NAME] [--gain 0.9] [--simulate] [--json OUT]
 
-FILE is .obj/.ply/.stl/.npy/.xyz (mesh vertices or point rows, in the file's units, no rescaling).
+FILE is a mesh (.obj .ply .stl .off .glb .gltf: its vertices, read through the station's mesh
+import) or a point cloud (.ply .pcd .npy .xyz .txt .pts .csv), in the file's units times --scale.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from oac_drake.errors import InputError
 def register(subparsers) -> None:
     p = subparsers.add_parser("mvbb", help="MVBB fit-and-split decomposition of a point/mesh file "
                                            "(paper C)")
-    p.add_argument("file", help="points: .obj .ply .stl .npy .xyz (vertices / rows)")
+    p.add_argument("file", help="mesh (.obj .ply .stl .off .glb .gltf: vertices) or point cloud "
+                                "(.ply .pcd .npy .xyz .txt .pts .csv)")
     _common(p)
     p.add_argument("--html", metavar="OUT", help="write a Meshcat HTML page of points and boxes")
     p.set_defaults(func=_mvbb)
@@ -56,6 +58,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grid", type=int, default=3, help="MVBB direction grid (paper: 3)")
     p.add_argument("--samples", type=int, default=200, help="MVBB sample size (paper: 200)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--scale", type=float, default=1.0,
+                   help="multiply the file's coordinates by this (e.g. 0.001 for millimetres)")
     p.add_argument("--json", metavar="OUT", help="write the result as JSON")
 
 
@@ -95,7 +99,7 @@ def _print_tree(points, tree, seconds) -> None:
 def _mvbb(args) -> int:
     from oac_drake.geometry.pointcloud_io import load_points
 
-    points = load_points(args.file)
+    points = load_points(args.file, args.scale)
     tree, seconds = _decompose(points, args)
     _print_tree(points, tree, seconds)
     if args.json:
@@ -135,7 +139,6 @@ def write_html(path, points, tree, hyps=None) -> Path:
 def _grasp_boxes(args) -> int:
     import numpy as np
 
-    from oac_drake.geometry.pointcloud_io import load_points
     from oac_drake.grasping.box_grasps import REASONS, STRATEGY_NAMES, box_grasp_hypotheses
 
     spec = None
@@ -146,14 +149,17 @@ def _grasp_boxes(args) -> int:
 
         spec = get_object(args.object)
     if args.file:
-        points = load_points(args.file)
+        from oac_drake.geometry.pointcloud_io import load_geometry
+
+        geom = load_geometry(args.file, args.scale)
+        points = geom.points
         if spec is None and args.simulate:
-            if Path(args.file).suffix.lower() != ".obj":
-                raise InputError(f"{args.file}: --simulate needs a mesh (.obj) or --object NAME "
-                                 "to know the body to simulate")
+            if not geom.is_mesh:
+                raise InputError(f"{args.file}: --simulate needs a mesh file or --object NAME "
+                                 "to know the body to simulate (a point cloud has no surface)")
             from oac_drake.objects import mesh_object_spec
 
-            spec = mesh_object_spec(Path(args.file).stem, args.file)
+            spec = mesh_object_spec(Path(args.file).stem, args.file, scale=args.scale)
             zmin = float(points[:, 2].min())
             X_WO[2, 3] = -zmin  # rest the mesh on the table
             points = points - [0.0, 0.0, zmin]

@@ -1,24 +1,50 @@
-"""Reading and writing 3D point sets (.obj, .ply, .stl, .off, .glb, .npy, .xyz/.txt/.pts/.csv).
+"""Reading and writing 3D point sets (.obj, .ply, .stl, .off, .glb/.gltf meshes; .ply, .pcd, .npy,
+.xyz/.txt/.pts/.csv point clouds).
 
-``load_points(path)`` returns the file's points as an ``(N, 3)`` float64 array in the file's own
-units, with no rescaling: the vertices of a mesh file, or the rows of a point file (``.npy`` holds
-an ``(N, 3)`` or ``(N, >=3)`` array; ``.xyz``-like text files hold whitespace or comma separated
-rows whose first three columns are x, y, z). ``save_ply(path, points, colors=None, segments=None)``
+``load_points(path, scale=1.0)`` returns the file's points as an ``(N, 3)`` float64 array in the
+file's units times ``scale``: the vertices of a mesh file (read through
+:mod:`oac_drake.geometry.mesh_import`, the station's import path), or the points of a cloud
+(``.npy`` holds an ``(N, 3)`` or ``(N, >=3)`` array; ``.xyz``-like text files hold whitespace or
+comma separated rows whose first three columns are x, y, z; ``.pcd`` is the Point Cloud
+Library's format, ascii or binary here, binary_compressed through Open3D, the ``baseline``
+extra; a ``.ply`` without faces is a cloud). ``load_geometry`` also returns the mesh and colours. ``save_ply(path, points, colors=None, segments=None)``
 writes a binary little-endian PLY point cloud, optionally with per-point RGB colours and an
 integer ``segment`` label per point (readable by :func:`load_points` and by trimesh/MeshLab).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from oac_drake.errors import InputError, ModelError
 
-MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
+from oac_drake.geometry.mesh_import import MESH_SUFFIXES
+
 TEXT_SUFFIXES = (".xyz", ".txt", ".pts", ".csv")
-SUPPORTED_SUFFIXES = MESH_SUFFIXES + (".npy",) + TEXT_SUFFIXES
+POINT_SUFFIXES = (".npy", ".pcd") + TEXT_SUFFIXES
+SUPPORTED_SUFFIXES = MESH_SUFFIXES + POINT_SUFFIXES
+OPEN3D_EXTRA = "pip install 'oac-drake[baseline]' (or pip install open3d)"
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What a point or mesh file holds, scaled to the caller's units.
+
+    ``points`` (N, 3): the mesh's (cleaned, merged) vertices or the cloud's points; ``mesh``: a
+    trimesh for mesh files (None for clouds); ``colors`` (N, 3) uint8 or None; ``source``.
+    """
+
+    points: np.ndarray
+    mesh: object | None
+    colors: np.ndarray | None
+    source: str
+
+    @property
+    def is_mesh(self) -> bool:
+        return self.mesh is not None
 
 
 def _finite_points(points: np.ndarray, source: str) -> np.ndarray:
@@ -33,26 +59,6 @@ def _finite_points(points: np.ndarray, source: str) -> np.ndarray:
         raise ModelError(f"{source}: {int(bad.sum())} of {len(pts)} points are not finite "
                          f"(first bad row {int(np.argmax(bad))})")
     return pts
-
-
-def _load_mesh_vertices(path: Path) -> np.ndarray:
-    import trimesh
-
-    try:
-        loaded = trimesh.load(str(path), process=False, force=None)
-    except Exception as e:  # trimesh raises many types on bad files
-        raise ModelError(f"{path}: cannot read as a mesh/point file "
-                         f"({type(e).__name__}: {e})") from e
-    if isinstance(loaded, trimesh.Scene):
-        geoms = [g for g in loaded.dump() if hasattr(g, "vertices")]
-        if not geoms:
-            raise ModelError(f"{path}: the file holds no geometry")
-        verts = np.vstack([np.asarray(g.vertices) for g in geoms])
-    elif hasattr(loaded, "vertices"):
-        verts = np.asarray(loaded.vertices)
-    else:
-        raise ModelError(f"{path}: unsupported content {type(loaded).__name__}")
-    return verts
 
 
 def _load_text(path: Path) -> np.ndarray:
@@ -75,13 +81,84 @@ def _load_text(path: Path) -> np.ndarray:
     return np.array(rows, dtype=np.float64).reshape(-1, 3)
 
 
-def load_points(path: str | Path) -> np.ndarray:
-    """Points of ``path`` as an ``(N, 3)`` float64 array (mesh vertices or point rows).
+_PCD_TYPES = {("F", 4): "<f4", ("F", 8): "<f8", ("I", 1): "i1", ("I", 2): "<i2",
+              ("I", 4): "<i4", ("I", 8): "<i8", ("U", 1): "u1", ("U", 2): "<u2",
+              ("U", 4): "<u4", ("U", 8): "<u8"}
 
-    Raises :class:`ModelError` if the file is missing, of an unknown type, empty or holds
-    non-finite values.
+
+def _load_pcd(path: Path) -> np.ndarray:
+    """x, y, z of a PCD file (Point Cloud Library format): ``ascii`` and ``binary`` data are
+    read here; ``binary_compressed`` through Open3D (the ``baseline`` extra)."""
+    raw = path.read_bytes()
+    header, fields, size, typ, count, npts, data_kind, offset = {}, [], [], [], [], None, None, 0
+    for _ in range(20):
+        end = raw.find(b"\n", offset)
+        if end < 0:
+            break
+        line = raw[offset:end].decode("ascii", errors="replace").strip()
+        offset = end + 1
+        if not line or line.startswith("#"):
+            continue
+        key, *vals = line.split()
+        header[key.upper()] = vals
+        if key.upper() == "DATA":
+            data_kind = vals[0].lower() if vals else None
+            break
+    try:
+        fields = header["FIELDS"]
+        size = [int(v) for v in header["SIZE"]]
+        typ = header["TYPE"]
+        count = [int(v) for v in header.get("COUNT", ["1"] * len(fields))]
+        npts = int(header["POINTS"][0]) if "POINTS" in header else \
+            int(header["WIDTH"][0]) * int(header.get("HEIGHT", ["1"])[0])
+    except (KeyError, ValueError, IndexError):
+        raise ModelError(f"{path}: not a PCD file (expected a header with FIELDS, SIZE, TYPE, "
+                         f"POINTS and DATA)") from None
+    if not all(f in fields for f in "xyz"):
+        raise ModelError(f"{path}: the PCD file has no x, y, z fields (has {' '.join(fields)})")
+    if data_kind == "ascii":
+        arr = np.loadtxt(raw[offset:].decode("ascii", errors="replace").splitlines(),
+                         ndmin=2) if npts else np.zeros((0, sum(count)))
+        cols = np.cumsum([0] + count)
+        return np.c_[[arr[:, cols[fields.index(f)]] for f in "xyz"]].T
+    if data_kind == "binary":
+        try:
+            dt = np.dtype([(f"{f}_{k}" if f == "_" else f, _PCD_TYPES[(t, z)],
+                            (c,) if c > 1 else ())
+                           for k, (f, z, t, c) in enumerate(zip(fields, size, typ, count))])
+        except KeyError:
+            raise ModelError(f"{path}: unsupported PCD field types {typ} / sizes {size}") from None
+        rec = np.frombuffer(raw, dtype=dt, count=npts, offset=offset)
+        return np.c_[rec["x"], rec["y"], rec["z"]].astype(np.float64)
+    if data_kind == "binary_compressed":
+        try:
+            import open3d as o3d
+        except ImportError:
+            raise ModelError(f"{path}: a binary_compressed PCD file needs Open3D to read; "
+                             f"install the 'baseline' extra: {OPEN3D_EXTRA}") from None
+        return np.asarray(o3d.io.read_point_cloud(str(path)).points, np.float64)
+    raise ModelError(f"{path}: unknown PCD DATA kind {data_kind!r} (expected ascii, binary or "
+                     f"binary_compressed)")
+
+
+def _check_scale(scale: float) -> float:
+    s = float(scale)
+    if not (s > 0 and np.isfinite(s)):
+        raise InputError(f"scale: expected a positive number, got {scale!r}")
+    return s
+
+
+def load_geometry(path: str | Path, scale: float = 1.0) -> Geometry:
+    """The points (and mesh, for mesh files) of ``path``, multiplied by ``scale``.
+
+    Mesh files (OBJ, PLY with faces, STL, OFF, GLB/glTF) go through
+    :func:`oac_drake.geometry.mesh_import.import_mesh` (cleaned, parts merged); a PLY without
+    faces is a point cloud (with its colours); ``.pcd``, ``.npy`` and text files are clouds.
+    Raises :class:`ModelError` (:class:`~oac_drake.errors.MeshError` for broken meshes) naming
+    the file if it is missing, of an unknown type, empty, or holds non-finite values.
     """
     p = Path(path)
+    s = _check_scale(scale)
     if not p.is_file():
         raise ModelError(f"{p}: no such file")
     suffix = p.suffix.lower()
@@ -93,10 +170,45 @@ def load_points(path: str | Path) -> np.ndarray:
             arr = np.load(p, allow_pickle=False)
         except Exception as e:
             raise ModelError(f"{p}: cannot read as .npy ({e})") from e
-        return _finite_points(arr, str(p))
+        return Geometry(_finite_points(arr, str(p)) * s, None, None, str(p))
     if suffix in TEXT_SUFFIXES:
-        return _finite_points(_load_text(p), str(p))
-    return _finite_points(_load_mesh_vertices(p), str(p))
+        return Geometry(_finite_points(_load_text(p), str(p)) * s, None, None, str(p))
+    if suffix == ".pcd":
+        return Geometry(_finite_points(_load_pcd(p), str(p)) * s, None, None, str(p))
+    if suffix == ".ply" and _ply_is_point_cloud(p):
+        import trimesh
+
+        try:
+            pc = trimesh.load(str(p), process=False)
+        except Exception as e:
+            raise ModelError(f"{p}: cannot read as a PLY point cloud ({type(e).__name__}: {e})") \
+                from None
+        colors = getattr(pc, "colors", None)
+        colors = None if colors is None or len(colors) == 0 else np.asarray(colors)[:, :3]
+        return Geometry(_finite_points(np.asarray(pc.vertices), str(p)) * s, None, colors, str(p))
+    from oac_drake.geometry.mesh_import import import_mesh
+
+    m = import_mesh(p, scale=s)
+    return Geometry(_finite_points(m.vertices, str(p)) * s, m.trimesh(s), None, str(p))
+
+
+def _ply_is_point_cloud(path: Path) -> bool:
+    """True if a PLY file's header declares no faces (or zero of them)."""
+    with open(path, "rb") as f:
+        head = f.read(4096)
+    end = head.find(b"end_header")
+    text = head[: end if end > 0 else len(head)].decode("ascii", errors="replace")
+    for line in text.splitlines():
+        parts = line.split()
+        if len(parts) >= 3 and parts[0] == "element" and parts[1] == "face":
+            return int(parts[2]) == 0 if parts[2].isdigit() else False
+    return text.startswith("ply")
+
+
+def load_points(path: str | Path, scale: float = 1.0) -> np.ndarray:
+    """Points of ``path`` as an ``(N, 3)`` float64 array (mesh vertices or point rows), times
+    ``scale`` (see :func:`load_geometry`)."""
+    return load_geometry(path, scale).points
 
 
 def save_ply(path: str | Path, points: np.ndarray, colors: np.ndarray | None = None,
