@@ -13,7 +13,8 @@ MVBB commands.
 * vertex normals are added (smooth within 30°, sharp across steeper creases), because
   ``RenderEngineVtk`` refuses an OBJ without normals ("OBJ has no normals");
 * the colours of the file are kept: one visual part per colour (diffuse from the material, the
-  glTF base colour, or the mean vertex/face colour), textured parts as OBJ + ``.mtl`` + image;
+  glTF base colour, or the vertex/face colours: a part with up to 16 distinct ones is split by
+  colour, else its mean colour is used), textured parts as OBJ + ``.mtl`` + image;
 * a copy Drake can render and collide is written once to the cache (OBJ files with normals),
   keyed by the SHA-256 of the file's bytes (and of its ``.mtl``, textures or glTF buffers) and
   the importer's version, so a changed file gets a new copy and an unchanged one is reused.
@@ -56,7 +57,7 @@ MIN_PLAUSIBLE_EXTENT = 0.002
 #: crease angle (degrees) of the vertex normals: smooth below, sharp edges above
 CREASE_ANGLE_DEG = 30.0
 #: bump when the importer's output changes, so old cache entries are not reused
-IMPORT_VERSION = "mesh-import-1"
+IMPORT_VERSION = "mesh-import-2"
 
 
 class MeshUnitsWarning(UserWarning):
@@ -207,6 +208,28 @@ def _part_color(g):
         c = np.asarray(v.vertex_colors if v.kind == "vertex" else v.face_colors, float)
         return tuple(c.mean(axis=0) / 255.0), False
     return None, False
+
+
+def _split_by_color(g, max_colors: int = 16) -> list:
+    """[(mesh, RGBA or None, textured)]: a part with per-vertex/per-face colours of at most
+    ``max_colors`` distinct values is split into one sub-mesh per colour (Drake colours a
+    visual with one diffuse colour); any other part stays whole with :func:`_part_color`."""
+    import trimesh
+
+    v = g.visual
+    if isinstance(v, trimesh.visual.ColorVisuals) and v.defined:
+        fc = np.asarray(v.face_colors, float)
+        keys, inv = np.unique(np.round(fc / 255.0, 2), axis=0, return_inverse=True)
+        inv = np.asarray(inv).ravel()
+        if 1 < len(keys) <= max_colors:
+            out = []
+            for k in range(len(keys)):
+                sub = trimesh.Trimesh(g.vertices, g.faces[inv == k], process=False)
+                sub.remove_unreferenced_vertices()
+                out.append((sub, tuple(fc[inv == k].mean(axis=0) / 255.0), False))
+            return out
+    c, t = _part_color(g)
+    return [(g, c, t)]
 
 
 def _clean_part(g, notes: list, name: str):
@@ -363,10 +386,10 @@ def _import(p: Path) -> ImportedMesh:
         if len(g.faces) == 0:
             notes.append(f"{name}: no faces left after cleaning; skipped")
             continue
-        c, t = _part_color(g)
-        parts.append(g)
-        colors.append(c)
-        textured.append(t)
+        for sub, c, t in _split_by_color(g):
+            parts.append(sub)
+            colors.append(c)
+            textured.append(t)
     if not parts:
         raise MeshError(f"{p}: every face is degenerate (zero area); expected a mesh with "
                         f"triangles or polygons of non-zero area")
