@@ -2,14 +2,19 @@
 objects"). Not part of the package: a one-off measurement whose output the docs quote.
 
 Each object alone on the table at the pose of ``oac-drake bench birth`` (position (0, 0, 0), the
-yaw that benchmark draws for it with seed 0), one grasp-reflex episode per EGA type: the
-supervisor's :func:`oac_drake.oac.birth.run_birth_episode` with ``accumulate=False`` and that type
-ranked first (``ProposalParams.type_priority = (t,)``; the other types are still tried after it).
-A type "grasps" the object when an attempt of that type is judged successful by the jaw width and
-the object truly rose >= 5 cm (ground truth, evaluation only).
+yaw that benchmark draws for it with seed 0). The grasp reflex of the supervisor
+(:mod:`oac_drake.oac.birth`) observes the scene once (stereo → primitives → EGAs → reductions,
+``observe``). Then, per EGA type, reduced EGAs of that type are executed by the reflex's own
+``execute_ega`` (pre-grasp, approach, force-limited close, judge by the jaw width, lift), each
+in a freshly built station (so a failed try does not disturb the next): in rank order, at most
+two per approach class (from above / from the side / tilted) and at most ``--tries`` per type,
+stopping at the first success. A type "grasps" the object when an attempt is judged successful
+and the object truly rose >= 5 cm (ground truth, evaluation only).
 
-    PYTHONPATH=. python docs/measure_graspability.py [--objects mug,bowl] [--types 1,2,3,4]
-        [--json docs/graspability.json]
+Also reported: the plain reflex (``run_birth_episode(..., accumulate=False)``, six attempts in
+the reflex's own ranking), as ``oac-drake bench reflex`` runs it.
+
+    PYTHONPATH=. python docs/measure_graspability.py [--objects mug,bowl] [--json OUT]
 """
 
 from __future__ import annotations
@@ -17,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import replace
 
 import numpy as np
 
@@ -30,60 +34,84 @@ def default_yaws(seed: int = 0) -> dict:
     return {name: float(rng.uniform(0, 90)) for name in ALL}
 
 
-def episode(name: str, yaw: float, ega_type: int | None, max_attempts: int = 6) -> dict:
-    from oac_drake.oac.birth import BirthConfig, run_birth_episode
+def _station(name: str, yaw: float):
     from oac_drake.scenario import scenario_from_string
     from oac_drake.station import Station
 
     text = (f"seed: 0\nobjects:\n  - {{name: {name}, model: {name}, position: [0.0, 0.0, 0.0], "
             f"rpy_deg: [0, 0, {yaw:.1f}]}}\n")
-    st = Station(scenario_from_string(text, f"<graspability {name}>"), cameras=True)
-    z0 = st.X_WO(name)[2, 3]
-    cfg = BirthConfig(max_attempts=max_attempts)
-    if ega_type is not None:
-        cfg = replace(cfg, proposal=replace(cfg.proposal, type_priority=(ega_type,)))
+    return Station(scenario_from_string(text, f"<graspability {name}>"), cameras=True)
+
+
+def _approach_class(egas, i) -> str:
+    az = float(egas.approach[i, 2])
+    return "above" if az < -0.9 else ("side" if abs(az) < 0.26 else "tilted")
+
+
+def measure(name: str, yaw: float, tries: int = 4) -> dict:
+    from oac_drake.oac.birth import BirthConfig, execute_ega, observe, run_birth_episode
+
+    cfg = BirthConfig()
     t0 = time.perf_counter()
-    res = run_birth_episode(st, cfg, accumulate=False)
-    lifted = bool(st.X_WO(name)[2, 3] - z0 > 0.05)
-    ok = [a for a in res.attempts if a.success]
-    return dict(object=name, yaw_deg=round(yaw, 1), ranked_first=ega_type,
-                success=bool(ok), success_type=ok[0].ega_type if ok else None,
-                truly_lifted=lifted and bool(ok),
-                attempts=[dict(ega_type=a.ega_type, success=a.success, reason=a.reason[:80],
-                               width_mm=round(a.final_width * 1000, 1)) for a in res.attempts],
-                outcome=res.outcome, wall_seconds=round(time.perf_counter() - t0, 1))
+    st = _station(name, yaw)
+    z0 = st.X_WO(name)[2, 3]
+    reflex = run_birth_episode(st, cfg, accumulate=False)
+    ok = [a for a in reflex.attempts if a.success]
+    reflex_row = dict(success=bool(ok), ega_type=ok[0].ega_type if ok else None,
+                      lifted=bool(ok) and bool(st.X_WO(name)[2, 3] - z0 > 0.05),
+                      attempts=[a.ega_type for a in reflex.attempts], outcome=reflex.outcome)
+    obs = observe(_station(name, yaw), cfg)
+    E = obs.reduced
+    per_type = {}
+    for t in (1, 2, 3, 4):
+        idx = [int(i) for i in obs.order if int(E.ega_type[i]) == t]
+        chosen, used = [], {}
+        for i in idx:
+            c = _approach_class(E, i)
+            if used.get(c, 0) < 2:
+                chosen.append(i)
+                used[c] = used.get(c, 0) + 1
+            if len(chosen) >= tries:
+                break
+        rows = []
+        for i in chosen:
+            st = _station(name, yaw)
+            z0 = st.X_WO(name)[2, 3]
+            a = execute_ega(st, E, i, cfg, len(rows), 0)
+            lifted = bool(a.success and st.X_WO(name)[2, 3] - z0 > 0.05)
+            rows.append(dict(approach=_approach_class(E, i), success=a.success, lifted=lifted,
+                             reason=a.reason[:70], width_mm=round(a.final_width * 1000, 1),
+                             params=np.round(a.params, 4).tolist()))
+            if lifted:
+                break
+        per_type[t] = dict(available=len(idx), tried=rows,
+                           grasps=any(r["lifted"] for r in rows))
+    return dict(object=name, yaw_deg=round(yaw, 1), reflex=reflex_row, per_type=per_type,
+                grasping_types=[t for t, v in per_type.items() if v["grasps"]],
+                wall_seconds=round(time.perf_counter() - t0, 1))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--objects", default=",".join(ALL))
-    ap.add_argument("--types", default="1,2,3,4", help="EGA types ranked first, one episode each "
-                    "('none': one episode with the default ranking)")
+    ap.add_argument("--tries", type=int, default=4, help="EGAs tried per type at most")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     yaws = default_yaws()
-    types = [None] if args.types == "none" else [int(t) for t in args.types.split(",")]
-    rows = []
+    out = []
     for name in [o for o in args.objects.split(",") if o]:
-        for t in types:
-            r = episode(name, yaws[name], t)
-            rows.append(r)
-            print(f"{name:7s} first EGA{t}: {'HELD by EGA' + str(r['success_type']) if r['success'] else 'not held':16s} "
-                  f"lifted={r['truly_lifted']}  {[(a['ega_type'], a['success']) for a in r['attempts']]}  "
-                  f"{r['wall_seconds']} s", flush=True)
-    summary = {}
-    for r in rows:
-        s = summary.setdefault(r["object"], set())
-        if r["truly_lifted"]:
-            s.add(r["success_type"])
-    print("\nobject   EGA types that grasped it")
-    for name, s in summary.items():
-        print(f"{name:8s} {sorted(s) if s else 'none'}")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(dict(rows=rows, summary={k: sorted(v) for k, v in summary.items()}), f,
-                      indent=1)
+        r = measure(name, yaws[name], args.tries)
+        out.append(r)
+        pt = r["per_type"]
+        print(f"{name:7s} yaw {r['yaw_deg']:5.1f}  grasped by EGA {r['grasping_types'] or 'none'}  "
+              f"(available/tried: " + ", ".join(f"{t}:{v['available']}/{len(v['tried'])}"
+                                                for t, v in pt.items())
+              + f")  reflex: {'EGA' + str(r['reflex']['ega_type']) if r['reflex']['lifted'] else 'failed'}"
+              f"  {r['wall_seconds']} s", flush=True)
+        if args.json:
+            with open(args.json, "w") as f:
+                json.dump(out, f, indent=1)
 
 
 if __name__ == "__main__":

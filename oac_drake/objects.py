@@ -107,11 +107,12 @@ def _builtin() -> dict[str, ObjectSpec]:
             Part("box", (0.05, 0.12, 0.14), (0, 0, 0.07), color=red),
             Part("box", (0.052, 0.122, 0.03), (0, 0, 0.12), color=white, collision=False),
         ), 0.30, "cracker-box-like carton, red with a white band"),
+        # 50 mm across (a 66 mm soup can left 4 mm of the PG 70's 70 mm for the approach)
         ObjectSpec("can", (
-            Part("cylinder", (0.033, 0.10), (0, 0, 0.05), color=blue),
-            Part("cylinder", (0.034, 0.006), (0, 0, 0.095), color=silver, collision=False),
-            Part("cylinder", (0.034, 0.006), (0, 0, 0.005), color=silver, collision=False),
-        ), 0.35, "soup can, blue with silver rims"),
+            Part("cylinder", (0.025, 0.10), (0, 0, 0.05), color=blue),
+            Part("cylinder", (0.026, 0.006), (0, 0, 0.095), color=silver, collision=False),
+            Part("cylinder", (0.026, 0.006), (0, 0, 0.005), color=silver, collision=False),
+        ), 0.25, "small can (50 mm), blue with silver rims"),
         ObjectSpec("mug", (   # convex pieces: the rim and the handle can be pinched
             Part("mesh", (1.0,), mesh=str(O / "mug_body.obj"), color=orange),
             Part("mesh", (1.0,), mesh=str(O / "mug_handle.obj"), color=orange),
@@ -122,25 +123,30 @@ def _builtin() -> dict[str, ObjectSpec]:
             Part("cylinder", (0.013, 0.05), (0, 0, 0.185), color=green),
             Part("cylinder", (0.015, 0.02), (0, 0, 0.215), color=white),
         ), 0.25, "bottle, green with a white cap"),
+        # standing on its bottom edge, as on a shelf: lying flat (15 x 21 x 3 cm) no parallel
+        # jaw can hold it from the table
         ObjectSpec("book", (
-            Part("box", (0.15, 0.21, 0.03), (0, 0, 0.015), color=purple),
-            Part("box", (0.14, 0.212, 0.026), (0.006, 0, 0.015), color=white, collision=False),
-        ), 0.40, "flat book, purple cover with white page edges"),
+            Part("box", (0.035, 0.18, 0.13), (0, 0, 0.065), color=purple),
+            Part("box", (0.031, 0.176, 0.122), (0, 0.004, 0.065), color=white, collision=False),
+        ), 0.35, "paperback standing upright (35 x 180 x 130 mm), purple cover, white pages"),
         ObjectSpec("block", (
             Part("box", (0.05, 0.05, 0.05), (0, 0, 0.025), color=yellow),
         ), 0.10, "5 cm wooden block, yellow"),
-        ObjectSpec("ball", (
-            Part("sphere", (0.035,), (0, 0, 0.035), color=pink),
-        ), 0.10, "ball, pink"),
+        ObjectSpec("ball", (   # 50 mm: a 70 mm ball filled the PG 70's whole opening
+            Part("sphere", (0.025,), (0, 0, 0.025), color=pink),
+        ), 0.06, "ball (50 mm), pink"),
         ObjectSpec("bowl", (
             Part("mesh", (1.0,), mesh=str(O / "bowl.obj"), color=cyan),
         ), 0.20, "bowl, cyan"),
+        # collides as it looks (the body was a 80 x 50 x 50 mm box inside a 100 x 70 x 60 mm
+        # ellipsoid, so grasps on the seen contour closed on air); 54 mm wide; a flat base box
+        # inside the body's bottom keeps it from rocking on point contact
         ObjectSpec("duck", (
-            Part("ellipsoid", (0.05, 0.035, 0.03), (0, 0, 0.03), color=white, collision=False),
-            Part("box", (0.08, 0.05, 0.05), (0, 0, 0.025), visual=False),
-            Part("sphere", (0.022,), (0.035, 0, 0.07), color=white),
-            Part("box", (0.02, 0.014, 0.008), (0.062, 0, 0.068), color=orange),
-        ), 0.10, "rubber-duck-like figure, white with an orange beak"),
+            Part("ellipsoid", (0.042, 0.027, 0.026), (0, 0, 0.026), color=white),
+            Part("box", (0.036, 0.02, 0.008), (0, 0, 0.004), visual=False),
+            Part("sphere", (0.018,), (0.028, 0, 0.058), color=white),
+            Part("box", (0.016, 0.012, 0.007), (0.05, 0, 0.056), color=orange),
+        ), 0.08, "rubber-duck-like figure (84 x 54 x 76 mm), white with an orange beak"),
         ObjectSpec("cone", (
             Part("mesh", (1.0,), mesh=str(O / "cone.obj"), color=brown),
             Part("cylinder", (0.046, 0.012), (0, 0, 0.006), color=white, collision=False),
