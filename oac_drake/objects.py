@@ -107,12 +107,13 @@ def _builtin() -> dict[str, ObjectSpec]:
             Part("box", (0.05, 0.12, 0.14), (0, 0, 0.07), color=red),
             Part("box", (0.052, 0.122, 0.03), (0, 0, 0.12), color=white, collision=False),
         ), 0.30, "cracker-box-like carton, red with a white band"),
-        # 50 mm across (a 66 mm soup can left 4 mm of the PG 70's 70 mm for the approach)
+        # an opened tin, 50 mm across (a closed 66 mm soup can left 4 mm of the PG 70's 70 mm);
+        # its 2 mm wall collides as convex pieces, so the rim can be pinched from above
         ObjectSpec("can", (
-            Part("cylinder", (0.025, 0.10), (0, 0, 0.05), color=blue),
-            Part("cylinder", (0.026, 0.006), (0, 0, 0.095), color=silver, collision=False),
-            Part("cylinder", (0.026, 0.006), (0, 0, 0.005), color=silver, collision=False),
-        ), 0.25, "small can (50 mm), blue with silver rims"),
+            Part("mesh", (1.0,), mesh=str(O / "can_body.obj"), color=blue),
+            Part("mesh", (1.0,), mesh=str(O / "can_rim.obj"), color=silver, collision=False),
+            Part("cylinder", (0.0257, 0.006), (0, 0, 0.003), color=silver, collision=False),
+        ), 0.12, "opened tin can (50 mm), blue with silver rims"),
         ObjectSpec("mug", (   # convex pieces: the rim and the handle can be pinched
             Part("mesh", (1.0,), mesh=str(O / "mug_body.obj"), color=orange),
             Part("mesh", (1.0,), mesh=str(O / "mug_handle.obj"), color=orange),
@@ -123,18 +124,21 @@ def _builtin() -> dict[str, ObjectSpec]:
             Part("cylinder", (0.013, 0.05), (0, 0, 0.185), color=green),
             Part("cylinder", (0.015, 0.02), (0, 0, 0.215), color=white),
         ), 0.25, "bottle, green with a white cap"),
-        # standing on its bottom edge, as on a shelf: lying flat (15 x 21 x 3 cm) no parallel
-        # jaw can hold it from the table
+        # a pocket book: lying flat, a 15 x 21 cm book is wider than the PG 70's 70 mm both ways
         ObjectSpec("book", (
-            Part("box", (0.035, 0.18, 0.13), (0, 0, 0.065), color=purple),
-            Part("box", (0.031, 0.176, 0.122), (0, 0.004, 0.065), color=white, collision=False),
-        ), 0.35, "paperback standing upright (35 x 180 x 130 mm), purple cover, white pages"),
+            Part("box", (0.05, 0.09, 0.04), (0, 0, 0.02), color=purple),
+            Part("box", (0.045, 0.092, 0.036), (0.003, 0, 0.02), color=white, collision=False),
+        ), 0.15, "thick pocket book (50 x 90 x 40 mm), purple cover with white page edges"),
         ObjectSpec("block", (
             Part("box", (0.05, 0.05, 0.05), (0, 0, 0.025), color=yellow),
         ), 0.10, "5 cm wooden block, yellow"),
-        ObjectSpec("ball", (   # 50 mm: a 70 mm ball filled the PG 70's whole opening
-            Part("sphere", (0.025,), (0, 0, 0.025), color=pink),
-        ), 0.06, "ball (50 mm), pink"),
+        # 50 mm (a 70 mm ball filled the PG 70's whole opening), two-coloured so that its
+        # equator is an edge the stereo head can see (a plain sphere's outline is no 3D edge)
+        ObjectSpec("ball", (
+            Part("mesh", (1.0,), mesh=str(O / "ball_top.obj"), color=pink, collision=False),
+            Part("mesh", (1.0,), mesh=str(O / "ball_bottom.obj"), color=white, collision=False),
+            Part("sphere", (0.025,), (0, 0, 0.025), visual=False),
+        ), 0.06, "ball (50 mm), pink above and white below the equator"),
         ObjectSpec("bowl", (
             Part("mesh", (1.0,), mesh=str(O / "bowl.obj"), color=cyan),
         ), 0.20, "bowl, cyan"),

@@ -83,18 +83,16 @@ def object_surface_points(name: str, n: int = 2000, seed: int = 0, scale: float 
     surfaces of overlapping parts removed).
 
     ``physical=False`` samples the visual surface (what a camera sees); ``physical=True`` the
-    surface the physics engine uses: the collision parts, meshes replaced by their convex hull
-    (Drake's point contact treats a mesh as its convex hull), e.g. a solid mug without its cavity.
+    surface the physics engine uses: the collision parts, meshes as their convex pieces
+    (:func:`oac_drake.objects.collision_meshes`), e.g. a mug with its cavity and handle.
     """
     import trimesh
 
-    from oac_drake.objects import get_object, part_mesh
+    from oac_drake.objects import collision_meshes, get_object, part_mesh
 
     spec = get_object(name)
     if physical:
-        parts = [part_mesh(p, scale) for p in spec.parts if p.collision]
-        parts = [m.convex_hull if p.kind == "mesh" else m
-                 for m, p in zip(parts, [q for q in spec.parts if q.collision])]
+        parts = collision_meshes(spec, scale)
     else:
         parts = [part_mesh(p, scale) for p in spec.parts if p.visual]
     areas = np.array([m.area for m in parts])

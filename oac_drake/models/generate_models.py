@@ -48,6 +48,21 @@ def main():
     inner = np.c_[(0.03 + (R - 0.03) * np.sin(t * np.pi / 2)) - w, w + (H - w) * (1 - np.cos(t * np.pi / 2))]
     prof = np.vstack([[0, 0], outer, inner[::-1], [0, w]])
     revolve(prof).export(OUT / "bowl.obj", include_normals=True)
+    # Can: an opened tin, outer radius 25 mm, wall 2 mm, 100 mm high, 4 mm bottom, and a silver
+    # rolled rim ring (3.5 mm high) around its top.
+    rc, wc, hc, bc = 0.025, 0.002, 0.100, 0.004
+    revolve([[0, 0], [rc, 0], [rc, hc], [rc - wc, hc], [rc - wc, bc], [0, bc]]).export(
+        OUT / "can_body.obj", include_normals=True)
+    revolve([[rc - 0.0002, hc - 0.0035], [rc + 0.0008, hc - 0.0035], [rc + 0.0008, hc + 0.0005],
+             [rc - 0.0002, hc + 0.0005], [rc - 0.0002, hc - 0.0035]]).export(
+        OUT / "can_rim.obj", include_normals=True)
+    # Ball: pink upper and white lower hemisphere (the equator is a real edge to see).
+    phi = np.linspace(0, np.pi / 2, 17)
+    rb = 0.025
+    revolve(np.c_[rb * np.cos(phi), rb + rb * np.sin(phi)], sections=48).export(
+        OUT / "ball_top.obj", include_normals=True)
+    revolve(np.c_[rb * np.sin(phi), rb - rb * np.cos(phi)], sections=48).export(
+        OUT / "ball_bottom.obj", include_normals=True)
     # Cone: base radius 45 mm, height 110 mm.
     revolve([[0, 0], [0.045, 0], [0.0, 0.11]]).export(OUT / "cone.obj", include_normals=True)
     write_household()
