@@ -9,9 +9,8 @@ yaw that benchmark draws for it with seed 0). The grasp reflex of the supervisor
 in a freshly built station (so a failed try does not disturb the next): in rank order, at most
 two per approach class (from above / from the side / tilted) and at most ``--tries`` per type,
 stopping at the first success. A type "grasps" the object when an attempt is judged successful
-and the object truly rose >= 5 cm (ground truth, evaluation only).
-
-Also reported: the plain reflex (``run_birth_episode(..., accumulate=False)``, six attempts in
+and the object truly rose >= 5 cm (ground truth, evaluation only), in these tries or in the
+plain reflex run: (``run_birth_episode(..., accumulate=False)``, six attempts in
 the reflex's own ranking), as ``oac-drake bench reflex`` runs it.
 
     PYTHONPATH=. python docs/measure_graspability.py [--objects mug,bowl] [--json OUT]
@@ -86,8 +85,11 @@ def measure(name: str, yaw: float, tries: int = 4) -> dict:
                 break
         per_type[t] = dict(available=len(idx), tried=rows,
                            grasps=any(r["lifted"] for r in rows))
+    types = {t for t, v in per_type.items() if v["grasps"]}
+    if reflex_row["lifted"]:
+        types.add(reflex_row["ega_type"])
     return dict(object=name, yaw_deg=round(yaw, 1), reflex=reflex_row, per_type=per_type,
-                grasping_types=[t for t, v in per_type.items() if v["grasps"]],
+                grasping_types=sorted(types),
                 wall_seconds=round(time.perf_counter() - t0, 1))
 
 

@@ -6,6 +6,8 @@ a mesh into convex pieces with CoACD (Wei et al., "Approximate convex decomposit
 meshes with collision-aware concavity and tree search", SIGGRAPH 2022; PyPI ``coacd``); each
 piece becomes one ``<mesh>`` with ``<drake:declare_convex/>`` in the object's SDF.
 
+* Each connected part is decomposed on its own (a handle pushed into a body makes the whole
+  self-intersecting, which CoACD would remesh first, slowly).
 * A mesh with more than ``max_faces`` faces is first simplified (quadric edge collapse), since
   CoACD's time grows with the face count; the pieces are hulls, so a deviation of a fraction of
   a millimetre does not matter.
@@ -35,7 +37,7 @@ import numpy as np
 from oac_drake.errors import MeshError
 from oac_drake.geometry.mesh_import import cache_dir
 
-DECOMPOSITION_VERSION = "convex-1"
+DECOMPOSITION_VERSION = "convex-2"
 
 
 @dataclass(frozen=True)
@@ -76,7 +78,7 @@ class DecompositionParams:
     max_ch_vertex: int = 128
     seed: int = 0
     convex_tolerance: float = 0.01
-    max_faces: int = 2000
+    max_faces: int = 1500
     max_deviation: float = 0.005
 
     def coacd_kwargs(self) -> dict:
@@ -253,16 +255,28 @@ def convex_decomposition(vertices, faces=None, params: DecompositionParams | Non
     if cached is not None:
         return cached
     mesh = trimesh.Trimesh(V, F, process=False)
-    closed = mesh.is_watertight if watertight is None else watertight
-    hull = _hull(V)
     t0 = time.perf_counter()
-    note = "convex: one piece"
-    if (closed and hull is not None and hull.volume > 0
-            and abs(mesh.volume) >= (1.0 - p.convex_tolerance) * hull.volume):
-        raw, method = [np.asarray(hull.vertices, float)], "convex"
-    else:
-        Vs, Fs, note = simplify_for_decomposition(V, F, p)
-        raw, method = _run_coacd(Vs, Fs, p), "coacd"
+    # connected parts one by one: a handle pushed into a body makes the whole self-intersecting,
+    # which CoACD would remesh (slowly); each part alone is a clean input
+    comps = mesh.split(only_watertight=False) if len(F) > 1 else [mesh]
+    comps = [c for c in comps if len(c.faces)] or [mesh]
+    raw, notes, ran = [], [], False
+    for c in comps:
+        closed = c.is_watertight if (watertight is None or len(comps) > 1) else watertight
+        hull = _hull(np.asarray(c.vertices))
+        if (closed and hull is not None and hull.volume > 0
+                and abs(c.volume) >= (1.0 - p.convex_tolerance) * hull.volume):
+            raw.append(np.asarray(hull.vertices, float))
+            notes.append("convex: one piece")
+            continue
+        Vs, Fs, note = simplify_for_decomposition(np.asarray(c.vertices, float),
+                                                  np.asarray(c.faces, np.int64), p)
+        raw += _run_coacd(Vs, Fs, p)
+        notes.append(note)
+        ran = True
+    method = "coacd" if ran else "convex"
+    note = (f"{len(comps)} connected parts: " if len(comps) > 1 else "") + "; ".join(
+        sorted(set(notes)))
     seconds = time.perf_counter() - t0
     pieces = []
     for v in raw:
