@@ -150,7 +150,7 @@ def _builtin() -> dict[str, ObjectSpec]:
             Part("box", (0.036, 0.02, 0.008), (0, 0, 0.004), visual=False),
             Part("sphere", (0.018,), (0.028, 0, 0.058), color=white),
             Part("box", (0.016, 0.012, 0.007), (0.05, 0, 0.056), color=orange),
-        ), 0.08, "rubber-duck-like figure (84 x 54 x 76 mm), white with an orange beak"),
+        ), 0.08, "rubber-duck-like figure (100 x 54 x 76 mm), white with an orange beak"),
         ObjectSpec("cone", (
             Part("mesh", (1.0,), mesh=str(O / "cone.obj"), color=brown),
             Part("cylinder", (0.046, 0.012), (0, 0, 0.006), color=white, collision=False),
