@@ -22,6 +22,7 @@ as one solid convex hull). Mass, centre of mass and inertia come from the solid 
 from __future__ import annotations
 
 import math
+import uuid
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -254,7 +255,7 @@ def _hull_file(part: Part) -> Path:
     m = _imported(part)
     f = m.parts[0].path.parent / "hull.obj"
     if not f.is_file():
-        tmp = f.with_suffix(f".{np.random.default_rng().integers(1 << 30)}.tmp")
+        tmp = f.with_name(f".hull-{uuid.uuid4().hex[:8]}.obj")
         trimesh.convex.convex_hull(m.vertices).export(tmp, file_type="obj", include_normals=True)
         tmp.replace(f)
     return f
