@@ -492,3 +492,35 @@ def test_point_cloud_formats_and_scale(tmp_path):
         builtins.__import__ = real_import
     with pytest.raises(OacError, match="scale"):
         load_points(tmp_path / "p.npy", scale=0.0)
+
+
+def test_open_cup_mass_from_its_convex_pieces(tmp_path):
+    """A cup without a top (a circular hole trimesh cannot fill) gets its mass properties from
+    the union of its convex pieces, and says so; the centre of mass stays on its axis."""
+    import trimesh
+
+    from oac_drake.objects import mesh_object_spec, object_mass_properties
+
+    cup = trimesh.creation.revolve(np.array([[0.0, 0.0], [0.03, 0.0], [0.03, 0.06]]), sections=32)
+    assert not cup.is_watertight
+    p = tmp_path / "open_cup.obj"
+    p.write_text(trimesh.exchange.obj.export_obj(cup, include_normals=False))
+    mp = object_mass_properties(mesh_object_spec("cup", p, mass=0.1))
+    assert "union of" in mp.method and "not closed" in mp.method
+    assert mp.mass == pytest.approx(0.1)
+    assert abs(mp.com[0]) < 0.003 and abs(mp.com[1]) < 0.003 and 0.0 < mp.com[2] < 0.06
+    assert np.all(np.linalg.eigvalsh(mp.inertia) > 0)
+
+
+def test_grasp_boxes_command_reads_meshes_with_scale(meshes, tmp_path, capsys):
+    """``oac-drake grasp-boxes FILE --scale`` reads a millimetre STL and a GLB; garbage exits 1."""
+    from oac_drake.cli import main
+
+    assert main(["grasp-boxes", str(meshes["millimetres"]), "--scale", "0.001", "--table-z",
+                 "0", "--json", str(tmp_path / "g.json")]) == 0
+    d = json.loads((tmp_path / "g.json").read_text())
+    assert max(d["root"]["extent"]) == pytest.approx(0.04, abs=1e-4)
+    assert main(["grasp-boxes", str(meshes["parts"])]) == 0
+    capsys.readouterr()
+    assert main(["grasp-boxes", str(meshes["garbage"])]) == 1
+    assert "garbage.obj" in capsys.readouterr().err
