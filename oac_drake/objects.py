@@ -133,13 +133,13 @@ def _builtin() -> dict[str, ObjectSpec]:
         ObjectSpec("block", (
             Part("box", (0.05, 0.05, 0.05), (0, 0, 0.025), color=yellow),
         ), 0.10, "5 cm wooden block, yellow"),
-        # 50 mm (a 70 mm ball filled the PG 70's whole opening), two-coloured so that its
-        # equator is an edge the stereo head can see (a plain sphere's outline is no 3D edge)
+        # 50 mm (a 70 mm ball filled the PG 70's whole opening), with a white cap whose rim is
+        # an edge the stereo head can see (a plain sphere's outline is no 3D edge)
         ObjectSpec("ball", (
-            Part("mesh", (1.0,), mesh=str(O / "ball_top.obj"), color=pink, collision=False),
-            Part("mesh", (1.0,), mesh=str(O / "ball_bottom.obj"), color=white, collision=False),
+            Part("mesh", (1.0,), mesh=str(O / "ball_bottom.obj"), color=pink, collision=False),
+            Part("mesh", (1.0,), mesh=str(O / "ball_top.obj"), color=white, collision=False),
             Part("sphere", (0.025,), (0, 0, 0.025), visual=False),
-        ), 0.06, "ball (50 mm), pink above and white below the equator"),
+        ), 0.06, "ball (50 mm), pink with a white cap"),
         ObjectSpec("bowl", (
             Part("mesh", (1.0,), mesh=str(O / "bowl.obj"), color=cyan),
         ), 0.20, "bowl, cyan"),

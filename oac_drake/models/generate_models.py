@@ -56,12 +56,15 @@ def main():
     revolve([[rc - 0.0002, hc - 0.0035], [rc + 0.0008, hc - 0.0035], [rc + 0.0008, hc + 0.0005],
              [rc - 0.0002, hc + 0.0005], [rc - 0.0002, hc - 0.0035]]).export(
         OUT / "can_rim.obj", include_normals=True)
-    # Ball: pink upper and white lower hemisphere (the equator is a real edge to see).
-    phi = np.linspace(0, np.pi / 2, 17)
-    rb = 0.025
-    revolve(np.c_[rb * np.cos(phi), rb + rb * np.sin(phi)], sections=48).export(
+    # Ball: a white cap above z = 42 mm on a pink ball (the cap's rim is a real edge to see,
+    # high enough that a grasp spanning it closes near the equator, clear of the table).
+    rb, zc = 0.025, 0.042
+    a0 = np.arcsin((zc - rb) / rb)
+    top = np.linspace(a0, np.pi / 2, 10)
+    low = np.linspace(-np.pi / 2, a0, 28)
+    revolve(np.c_[rb * np.cos(top), rb + rb * np.sin(top)], sections=48).export(
         OUT / "ball_top.obj", include_normals=True)
-    revolve(np.c_[rb * np.sin(phi), rb - rb * np.cos(phi)], sections=48).export(
+    revolve(np.c_[rb * np.cos(low), rb + rb * np.sin(low)], sections=48).export(
         OUT / "ball_bottom.obj", include_normals=True)
     # Cone: base radius 45 mm, height 110 mm.
     revolve([[0, 0], [0.045, 0], [0.0, 0.11]]).export(OUT / "cone.obj", include_normals=True)
