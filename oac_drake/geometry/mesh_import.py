@@ -65,10 +65,27 @@ class MeshUnitsWarning(UserWarning):
 
 
 def cache_dir() -> Path:
-    """The cache directory: ``$OAC_DRAKE_CACHE`` or ``~/.cache/oac_drake`` (created)."""
+    """The cache directory: ``$OAC_DRAKE_CACHE`` or ``~/.cache/oac_drake`` (created); if that
+    cannot be written, a folder in the system's temporary directory (with a warning)."""
     d = Path(os.environ.get("OAC_DRAKE_CACHE") or Path.home() / ".cache" / "oac_drake")
-    d.mkdir(parents=True, exist_ok=True)
-    return d
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        if os.access(d, os.W_OK):
+            return d
+    except OSError:
+        pass
+    import tempfile
+
+    t = Path(tempfile.gettempdir()) / "oac_drake_cache"
+    t.mkdir(parents=True, exist_ok=True)
+    if str(d) not in _WARNED_DIRS:
+        _WARNED_DIRS.add(str(d))
+        warnings.warn(f"cache directory '{d}' is not writable; using '{t}' (set OAC_DRAKE_CACHE)",
+                      stacklevel=2)
+    return t
+
+
+_WARNED_DIRS: set = set()
 
 
 @dataclass(frozen=True)
