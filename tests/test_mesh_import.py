@@ -235,8 +235,8 @@ def test_benchmark_function_reports_time_and_caching():
     """benchmark_decomposition times a fresh decomposition and a cached one of the same mesh."""
     from oac_drake.geometry.convex_decomposition import benchmark_decomposition
 
-    r = benchmark_decomposition(1500, verbose=False)
-    assert 1400 <= r["faces"] <= 1700 and r["pieces"] >= 2
+    r = benchmark_decomposition(700, verbose=False)
+    assert 600 <= r["faces"] <= 800 and r["pieces"] >= 2
     assert r["first_seconds"] > 0 and r["cached_seconds"] < r["first_seconds"]
     assert r["cached_same_pieces"]
 

@@ -39,8 +39,9 @@ def register(subparsers) -> None:
                     "axis in --views equal steps (paper D). ar13: 13 views per object like one AR "
                     "face-database session: study, 3 pose changes, 3 lights, 6 occluded (paper B).")
     p.add_argument("--objects", default=None,
-                   help="comma-separated built-in names and/or .obj paths (default: all "
-                        "built-ins for ar13; required for aloi unless 'all')")
+                   help="comma-separated built-in names and/or mesh paths (.obj .ply .stl .off "
+                        ".glb .gltf) (default: all built-ins for ar13; required for aloi unless "
+                        "'all')")
     p.add_argument("--protocol", choices=["aloi", "ar13"], default="aloi")
     p.add_argument("--views", type=int, default=72, help="aloi: views per object (default 72)")
     p.add_argument("--size", type=_size, default=None,
@@ -67,7 +68,7 @@ def handler(args) -> int:
     t0 = time.perf_counter()
     if args.protocol == "aloi":
         if not objects:
-            raise InputError("--objects: required for --protocol aloi (names, .obj paths or 'all')")
+            raise InputError("--objects: required for --protocol aloi (names, mesh paths or 'all')")
         index = render_aloi(objects, args.out, n_views=args.views,
                             image_size=args.size or 192,
                             elevation_deg=15.0 if args.elevation is None else args.elevation,
