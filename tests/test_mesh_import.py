@@ -524,3 +524,22 @@ def test_grasp_boxes_command_reads_meshes_with_scale(meshes, tmp_path, capsys):
     capsys.readouterr()
     assert main(["grasp-boxes", str(meshes["garbage"])]) == 1
     assert "garbage.obj" in capsys.readouterr().err
+
+
+def test_built_in_pieces_ship_with_the_package(monkeypatch, tmp_path):
+    """The built-ins' convex pieces are found in the package (models/convex): with an empty
+    cache no CoACD run is needed (regenerate with models/generate_models.py if this fails after
+    a change of a built-in mesh, of the parameters or of CoACD)."""
+    from oac_drake.geometry import convex_decomposition as cd
+    from oac_drake.objects import BUILTIN_OBJECTS, part_decomposition
+
+    monkeypatch.setenv("OAC_DRAKE_CACHE", str(tmp_path))
+    monkeypatch.setattr(cd, "_run_coacd", lambda *a, **k: pytest.fail("CoACD called"))
+    n = 0
+    for spec in BUILTIN_OBJECTS.values():
+        for part in spec.parts:
+            if part.kind == "mesh" and part.collision:
+                d = part_decomposition(spec, part)
+                assert d.from_cache and cd.shipped_dir() in d.files[0].parents
+                n += 1
+    assert n >= 5     # mug body and handle, can, bowl, cone

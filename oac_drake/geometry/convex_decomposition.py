@@ -15,8 +15,9 @@ piece becomes one ``<mesh>`` with ``<drake:declare_convex/>`` in the object's SD
   kept as one piece, without running CoACD.
 * The mesh is centred and scaled to a unit box before CoACD runs (so the result does not depend
   on the file's units) and the pieces are mapped back.
+* The built-in objects' pieces ship in ``oac_drake/models/convex/<key>/`` (found by the same key).
 * Results are cached in ``cache_dir()/convex/<key>/`` (``piece_NNN.obj`` + ``pieces.json``), the
-  key being the SHA-256 of the vertex and face arrays, the parameters and the CoACD version: the
+  key being the SHA-256 of the vertex and face arrays and the parameters: the
   second call for the same geometry and parameters reads the files and does not run CoACD.
 
 :func:`benchmark_decomposition` times a 10k-face non-convex mesh (a mug with a handle).
@@ -118,6 +119,15 @@ class ConvexDecomposition:
         return [trimesh.convex.convex_hull(np.asarray(v) * scale) for v in self.pieces]
 
 
+def shipped_dir() -> Path:
+    """``oac_drake/models/convex``: decompositions of the built-in objects' meshes, written by
+    ``models/generate_models.py`` with the default parameters (read-only, looked up after the
+    cache; a different CoACD version or parameters give other keys and are computed)."""
+    from oac_drake.resources import models_dir
+
+    return models_dir() / "convex"
+
+
 def _coacd_version() -> str:
     try:
         from importlib.metadata import version
@@ -129,12 +139,12 @@ def _coacd_version() -> str:
 
 def decomposition_key(vertices: np.ndarray, faces: np.ndarray, params: DecompositionParams) -> str:
     """Cache key: SHA-256 of the geometry (float64 vertices, int64 faces), the parameters and
-    the CoACD version."""
+    :data:`DECOMPOSITION_VERSION`. Not the CoACD version (recorded in ``pieces.json``): pieces
+    made by another version are still convex pieces of the same mesh."""
     h = hashlib.sha256(DECOMPOSITION_VERSION.encode())
     h.update(np.ascontiguousarray(vertices, np.float64).tobytes())
     h.update(np.ascontiguousarray(faces, np.int64).tobytes())
     h.update(json.dumps(asdict(params), sort_keys=True).encode())
-    h.update(_coacd_version().encode())
     return h.hexdigest()
 
 
@@ -252,6 +262,8 @@ def convex_decomposition(vertices, faces=None, params: DecompositionParams | Non
     key = decomposition_key(V, F, p)
     folder = cache_dir() / "convex" / key[:24]
     cached = _load_cached(folder)
+    if cached is None:   # the pieces of the built-in objects ship with the package
+        cached = _load_cached(shipped_dir() / key[:24])
     if cached is not None:
         return cached
     mesh = trimesh.Trimesh(V, F, process=False)

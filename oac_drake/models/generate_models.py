@@ -69,6 +69,7 @@ def main():
     # Cone: base radius 45 mm, height 110 mm.
     revolve([[0, 0], [0.045, 0], [0.0, 0.11]]).export(OUT / "cone.obj", include_normals=True)
     write_household()
+    write_convex_pieces()
     from oac_drake import arm, gripper, station_models
     gripper.write_sdf()
     arm.write_sdf()
@@ -155,6 +156,38 @@ def write_household():
         m.visual.vertex_colors = np.tile(c + [255], (len(m.vertices), 1))
     toy = trimesh.util.concatenate([m for m, _ in parts])
     toy.export(HOUSEHOLD / "toy.ply")
+
+
+
+def write_convex_pieces():
+    """Decompose the built-in objects' collision meshes (default parameters) into
+    ``models/convex/<key>/`` so that no user runs CoACD for them (see convex_decomposition)."""
+    import os
+    import shutil
+    import tempfile
+
+    from oac_drake.geometry.convex_decomposition import shipped_dir
+
+    dest = shipped_dir()
+    shutil.rmtree(dest, ignore_errors=True)
+    dest.mkdir(parents=True)
+    old = os.environ.get("OAC_DRAKE_CACHE")
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["OAC_DRAKE_CACHE"] = tmp
+        try:
+            from oac_drake.objects import BUILTIN_OBJECTS, part_decomposition
+
+            for spec in BUILTIN_OBJECTS.values():
+                for part in spec.parts:
+                    if part.kind == "mesh" and part.collision:
+                        d = part_decomposition(spec, part)
+                        if not (dest / d.key).exists():
+                            shutil.copytree(d.files[0].parent, dest / d.key)
+        finally:
+            if old is None:
+                os.environ.pop("OAC_DRAKE_CACHE", None)
+            else:
+                os.environ["OAC_DRAKE_CACHE"] = old
 
 
 if __name__ == "__main__":
