@@ -494,6 +494,7 @@ def test_point_cloud_formats_and_scale(tmp_path):
         load_points(tmp_path / "p.npy", scale=0.0)
 
 
+@pytest.mark.slow
 def test_open_cup_mass_from_its_convex_pieces(tmp_path):
     """A cup without a top (a circular hole trimesh cannot fill) gets its mass properties from
     the union of its convex pieces, and says so; the centre of mass stays on its axis."""
@@ -501,11 +502,15 @@ def test_open_cup_mass_from_its_convex_pieces(tmp_path):
 
     from oac_drake.objects import mesh_object_spec, object_mass_properties
 
-    cup = trimesh.creation.revolve(np.array([[0.0, 0.0], [0.03, 0.0], [0.03, 0.06]]), sections=32)
+    from oac_drake.geometry.convex_decomposition import DecompositionParams
+
+    cup = trimesh.creation.revolve(np.array([[0.0, 0.0], [0.03, 0.0], [0.03, 0.06]]), sections=16)
     assert not cup.is_watertight
     p = tmp_path / "open_cup.obj"
     p.write_text(trimesh.exchange.obj.export_obj(cup, include_normals=False))
-    mp = object_mass_properties(mesh_object_spec("cup", p, mass=0.1))
+    # an open mesh makes CoACD remesh it first: a coarse remeshing keeps the test short
+    fast = DecompositionParams(preprocess_resolution=25, mcts_iterations=20, mcts_nodes=6)
+    mp = object_mass_properties(mesh_object_spec("cup", p, mass=0.1, decomposition=fast))
     assert "union of" in mp.method and "not closed" in mp.method
     assert mp.mass == pytest.approx(0.1)
     assert abs(mp.com[0]) < 0.003 and abs(mp.com[1]) < 0.003 and 0.0 < mp.com[2] < 0.06
