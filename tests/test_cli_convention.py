@@ -16,10 +16,9 @@ from oac_drake import __version__
 from oac_drake.cli import build_parser, main
 from oac_drake.jsonio import dumps, strict_loads, to_jsonable, write_json
 
-#: commands that follow the convention (mvbb and grasp-boxes get descriptions, shown defaults
-#: and exit-code epilogs from cli.py)
+#: commands that follow the convention (every command)
 CONVENTION = ["primitives", "gng", "gng classify", "nim", "nim classify", "pose", "views",
-              "grasps", "run", "birth", "station"]
+              "grasps", "run", "birth", "station", "mvbb", "grasp-boxes"]
 
 
 def _parsers():

@@ -348,7 +348,7 @@ def test_every_variant_renders_in_the_station(meshes, tmp_path):
     """Each variant, put in a scenario by path (the mm STL with scale 0.001), is built into the
     station and its pixels appear in the stereo camera image (a colour of its own)."""
     from oac_drake.scenario import load_scenario
-    from oac_drake.station import Station
+    from oac_drake.station.snapshot import station_snapshot
 
     cols = {"no_normals": [0.1, 0.8, 0.9], "quads_ngons": [0.1, 0.8, 0.1],
             "parts": None, "millimetres": [0.9, 0.9, 0.1], "not_closed": [0.9, 0.1, 0.9]}
@@ -362,10 +362,9 @@ def test_every_variant_renders_in_the_station(meshes, tmp_path):
                      f"{extra}{col}}}")
     f = tmp_path / "variants.yaml"
     f.write_text("\n".join(lines) + "\n")
-    st = Station(load_scenario(f))
-    st.advance(0.2)
-    left, _ = st.render_stereo()
-    im = left.astype(int)
+    snap = station_snapshot(load_scenario(f), settle=0.2)
+    gt = snap.ground_truth()
+    im = snap.left_rgb.astype(int)
     r, g, b = im[..., 0], im[..., 1], im[..., 2]
     masks = {"no_normals": (g > 130) & (b > 150) & (r < 60),
              "quads_ngons": (g > 130) & (r < 60) & (b < 60),
@@ -377,12 +376,12 @@ def test_every_variant_renders_in_the_station(meshes, tmp_path):
         assert m.sum() > 150, k
         k = "parts" if k == "parts_red" else k
         # and where the object is: its projected bounding-box centre is near its pixels
-        c_W = st.object_mesh_W(k).bounds.mean(axis=0)
-        uv, _ = st.stereo_calibration.left.project(c_W[None])
+        c_W = gt.object_mesh_W(snap.context, k).bounds.mean(axis=0)
+        uv, _ = snap.stereo.left.project(c_W[None])
         ys, xs_ = np.nonzero(m)
         assert abs(xs_.mean() - uv[0, 0]) < 40, k
     for k in cols:   # resting on the table, not sunk or launched
-        assert -0.004 < st.X_WO(k)[2, 3] < 0.01, k
+        assert -0.004 < gt.X_WO(snap.context, k)[2, 3] < 0.01, k
 
 
 def test_garbage_mesh_in_a_scenario_is_a_scenario_error(meshes, tmp_path):

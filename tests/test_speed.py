@@ -102,17 +102,24 @@ def test_grid_coreset_kernel_equals_numpy(cells):
 
 #: (shape, t, leaves, sha256 of point_leaf, summed leaf volume) with the code of 8b8468d
 FIT_SPLIT_BEFORE = [("bunny", 0.98, 7, "39bd53dbdc31e9c4", 0.0019520746574672922),
-                    ("mug", 0.94, 3, "257939ef672533b7", 0.0005706722601262915),
-                    ("duck", 0.98, 10, "193ec8a249f21ab3", 0.0003502658346351671)]
+                    # the shipped shape files (float32), run through the code of commit 8b8468d
+                    ("mug", 0.94, 3, "257939ef672533b7", 0.0005706722910215631),
+                    ("duck", 0.98, 10, "193ec8a249f21ab3", 0.00035026583030338756)]
 
 
 @pytest.mark.parametrize("name,t,leaves,digest,volume", FIT_SPLIT_BEFORE)
 def test_fit_and_split_tree_unchanged(name, t, leaves, digest, volume):
     """The same leaves (every point in the same leaf) and leaf volumes as before."""
+    from oac_drake.geometry.pointcloud_io import load_points
     from oac_drake.grasping.fit_split import fit_and_split
     from oac_drake.grasping.shapes import shape_points
+    from oac_drake.resources import model_path
 
-    tr = fit_and_split(shape_points(name), gain=t)
+    # fixed inputs: the shipped shape files (the built-in objects they were sampled from may
+    # change; the test is about the algorithm)
+    pts = (shape_points(name) if name == "bunny"
+           else load_points(model_path("shapes", f"{name}.ply")))
+    tr = fit_and_split(pts, gain=t)
     got = hashlib.sha256(np.ascontiguousarray(tr.point_leaf, np.int64).tobytes()).hexdigest()
     assert tr.num_leaves == leaves and got[:16] == digest
     assert tr.volumes()[tr.leaves].sum() == pytest.approx(volume, rel=1e-9)

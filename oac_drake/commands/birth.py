@@ -106,7 +106,6 @@ def _fmt(v):
 def write_birth_files(run, out: Path, summary: dict) -> None:
     import numpy as np
 
-    from oac_drake.geometry.pointcloud_io import save_ply
     from oac_drake.jsonio import write_json
     from oac_drake.oac import figures
     from oac_drake.oac.episode import save_meshcat_html
@@ -114,6 +113,7 @@ def write_birth_files(run, out: Path, summary: dict) -> None:
     res, cam = run.result, run.oac.info.stereo.left
     if res.observations:
         obs = res.observations[0]
+        write_observation_files(run, obs, out)
         (out / "reduction_table.txt").write_text(
             "\n\n".join(f"observation {o.index}\n" + o.table.format() for o in res.observations)
             + "\n")
@@ -123,8 +123,12 @@ def write_birth_files(run, out: Path, summary: dict) -> None:
                               f"{len(obs.egas)} EGAs → {len(obs.reduced)} after reduction")
     write_json(out / "attempts.json", [a.as_dict() for a in res.attempts])
     if res.object_born is not None:
+        from oac_drake.modelio import save_primitives
+        from oac_drake.perception.io import save_primitives_ply
+
         m = res.object_born.model
-        save_ply(out / "model.ply", m.X, np.clip(m.color[:, 1], 0, 1))
+        save_primitives(out / "model_O.npz", m, meta={"frame": "O = G at the grasp"})
+        save_primitives_ply(out / "model.ply", m)     # direction, both colours, confidence
         figures.save_model_png(out / "model.png", m)
         if res.accumulation_images:
             figures.save_accumulation_png(out / "accumulation.png", res.accumulation_images,
@@ -133,3 +137,16 @@ def write_birth_files(run, out: Path, summary: dict) -> None:
     if run.oac.meshcat is not None:
         save_meshcat_html(run.oac, out / "episode.html")
     write_json(out / "birth.json", summary)
+
+
+def write_observation_files(run, obs, out: Path) -> None:
+    """The first observation's stereo pair and calibration as stereo files
+    (:func:`oac_drake.perception.stereo_files.write_stereo_files`), with the RGBD depth of the
+    same scene at rest (the station at the instant of the observation, before the arm moved)."""
+    from oac_drake.perception.stereo_files import write_stereo_files
+    from oac_drake.station.snapshot import station_snapshot
+
+    info = run.oac.info
+    snap = station_snapshot(run.oac.scenario, settle=obs.frame.time)
+    write_stereo_files(out, obs.left_rgb, obs.right_rgb, info.stereo, depth=snap.depth,
+                       depth_camera=info.rgbd)

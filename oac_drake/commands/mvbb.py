@@ -2,15 +2,19 @@
 
     oac-drake mvbb FILE [--gain 0.9] [--min-points 5] [--json OUT] [--html OUT]
     oac-drake grasp-boxes [FILE] [--object NAME] [--gain 0.9] [--simulate] [--json OUT]
+                          [--format json|ros-yaml|matrix-json]
 
 FILE is a mesh (.obj .ply .stl .off .glb .gltf: its vertices, read through the station's mesh
 import) or a point cloud (.ply .pcd .npy .xyz .txt .pts .csv), in the file's units times --scale.
+``grasp-boxes`` writes its grasps to ``OUT/grasps.json`` (or ``.yaml``) as position + quaternion
+with the order stated (docs/formats.md). Exit code 0 when it did its job (a decomposition; for
+grasp-boxes at least one valid hypothesis, and with --simulate at least one success), 3 when it
+ran but did not, 1 on bad input.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -19,16 +23,27 @@ from oac_drake.errors import InputError
 
 
 def register(subparsers) -> None:
+    from oac_drake.commands._common import HelpFormatter, add_common_arguments
+    from oac_drake.grasping.grasp_io import add_grasp_format_arguments
+
     p = subparsers.add_parser("mvbb", help="MVBB fit-and-split decomposition of a point/mesh file "
-                                           "(paper C)")
+                                           "(paper C)", formatter_class=HelpFormatter,
+                              description="Minimum-volume bounding boxes and the fit-and-split "
+                                          "decomposition of paper C on a mesh or point cloud.")
     p.add_argument("file", help="mesh (.obj .ply .stl .off .glb .gltf: vertices) or point cloud "
                                 "(.ply .pcd .npy .xyz .txt .pts .csv)")
     _common(p)
     p.add_argument("--html", metavar="OUT", help="write a Meshcat HTML page of points and boxes")
+    add_common_arguments(p, "mvbb")
     p.set_defaults(func=_mvbb)
 
     g = subparsers.add_parser("grasp-boxes", help="box grasp hypotheses with quality (paper C "
-                                                  "§VI); --simulate tries them in Drake")
+                                                  "§VI); --simulate tries them in Drake",
+                              formatter_class=HelpFormatter,
+                              description="Box grasp hypotheses of paper C (12 per box face pair "
+                                          "set, quality ε and wrench-space volume) on a mesh, a "
+                                          "point cloud or a built-in object; --simulate tries "
+                                          "them with a free-floating PG 70 in Drake.")
     g.add_argument("file", nargs="?", help="points/mesh file (optional with --object)")
     g.add_argument("--object", metavar="NAME", help="a built-in object (oac_drake.objects); its "
                    "surface is sampled if FILE is not given, and it is the body simulated")
@@ -47,6 +62,8 @@ def register(subparsers) -> None:
     g.add_argument("--top", type=int, default=10, help="hypotheses to print")
     g.add_argument("--html", metavar="OUT", help="write a Meshcat HTML page of the points, the "
                    "boxes and the three best grasps")
+    add_grasp_format_arguments(g)
+    add_common_arguments(g, "grasp-boxes")
     g.set_defaults(func=_grasp_boxes)
 
 
@@ -57,10 +74,8 @@ def _common(p: argparse.ArgumentParser) -> None:
                    "for models, 20 for stereo data)")
     p.add_argument("--grid", type=int, default=3, help="MVBB direction grid (paper: 3)")
     p.add_argument("--samples", type=int, default=200, help="MVBB sample size (paper: 200)")
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--scale", type=float, default=1.0,
                    help="multiply the file's coordinates by this (e.g. 0.001 for millimetres)")
-    p.add_argument("--json", metavar="OUT", help="write the result as JSON")
 
 
 def _decompose(points, args):
@@ -79,13 +94,6 @@ def _tree_json(points, tree, seconds) -> dict:
     return d
 
 
-def _write_json(path, data) -> None:
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(data, indent=1))
-    print(f"wrote {out}")
-
-
 def _print_tree(points, tree, seconds) -> None:
     r = tree.root
     print(f"{len(points)} points, {tree.num_leaves} leaf boxes ({tree.num_nodes} nodes) "
@@ -99,14 +107,16 @@ def _print_tree(points, tree, seconds) -> None:
 def _mvbb(args) -> int:
     from oac_drake.geometry.pointcloud_io import load_points
 
+    from oac_drake.commands._common import finish
+
     points = load_points(args.file, args.scale)
     tree, seconds = _decompose(points, args)
-    _print_tree(points, tree, seconds)
-    if args.json:
-        _write_json(args.json, _tree_json(points, tree, seconds))
+    if not args.quiet:
+        _print_tree(points, tree, seconds)
     if args.html:
         write_html(args.html, points, tree)
-    return 0
+    return finish(args, _tree_json(points, tree, seconds), ok=tree.num_leaves > 0,
+                  reason="no box")
 
 
 def write_html(path, points, tree, hyps=None) -> Path:
@@ -205,8 +215,15 @@ def _grasp_boxes(args) -> int:
                   f"{r.wall_seconds:.2f} s wall")
         if results:
             print(f"physics: {sum(r.success for r in results)}/{len(results)} succeeded")
-    if args.json:
-        _write_json(args.json, data)
+    from oac_drake.commands._common import finish
+    from oac_drake.grasping.grasp_io import grasps_from_box_hypotheses, write_grasps
+
+    gp = write_grasps(Path(args.out) / "grasps", grasps_from_box_hypotheses(hyps, args.frame_id),
+                      args.format, args.quaternion_order)
+    data["grasps_file"] = str(gp)
     if args.html:
         write_html(args.html, points, tree, hyps)
-    return 0
+    if args.simulate:
+        n_ok = sum(1 for h in data["hypotheses"] if h.get("physics", {}).get("success"))
+        return finish(args, data, ok=n_ok > 0, reason="no simulated grasp succeeded")
+    return finish(args, data, ok=nv > 0, reason="no valid grasp hypothesis")

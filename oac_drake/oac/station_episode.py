@@ -6,8 +6,9 @@ The grasp is a top-down grasp of one object planned from its true pose and size
 (IK, tracking, force-limited closing, jaw width, lifting), not the robot's perception. It is fed
 to the supervisor as its only grasp candidate (``grasp_source="given"``, ``until="grasped"``),
 so it runs the same modes as the grasp reflex: pre-grasp, straight approach, close until the jaw
-width settles, judge, lift. Writes ``left.png``, ``right.png``, ``rgbd.png``, ``depth.npy``,
-``depth.png``, ``meshcat.html`` and ``station.json``.
+width settles, judge, lift. Writes the cameras at the end as stereo files (``left.png``,
+``right.png``, ``stereo.yaml``, ``left.yaml``/``right.yaml``, ``depth.png`` in mm, ``depth.npy``),
+``rgbd.png``, ``depth_vis.png``, ``meshcat.html`` and ``station.json``.
 """
 
 from __future__ import annotations
@@ -71,17 +72,17 @@ def run_station_episode(scenario: Scenario, out_dir: str | Path, *, meshcat: boo
     right = d.GetOutputPort("right.rgb_image").Eval(ctx).data[:, :, :3]
     rgb = d.GetOutputPort("rgbd.rgb_image").Eval(ctx).data[:, :, :3]
     depth = np.array(d.GetOutputPort("rgbd.depth_image").Eval(ctx).data[:, :, 0], np.float32)
-    cv2.imwrite(str(out / "left.png"), cv2.cvtColor(np.ascontiguousarray(left), cv2.COLOR_RGB2BGR))
-    cv2.imwrite(str(out / "right.png"), cv2.cvtColor(np.ascontiguousarray(right),
-                                                     cv2.COLOR_RGB2BGR))
+    from oac_drake.perception.stereo_files import write_stereo_files
+
+    write_stereo_files(out, np.ascontiguousarray(left), np.ascontiguousarray(right),
+                       oac.info.stereo, depth=depth, depth_camera=oac.info.rgbd)
     cv2.imwrite(str(out / "rgbd.png"), cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
-    np.save(out / "depth.npy", depth)
     finite = np.isfinite(depth)
     dvis = np.zeros(depth.shape, np.uint8)
     if finite.any():
         lo, hi = np.percentile(depth[finite], [1, 99])
         dvis[finite] = np.clip(255 * (1 - (depth[finite] - lo) / max(hi - lo, 1e-6)), 0, 255)
-    cv2.imwrite(str(out / "depth.png"), cv2.applyColorMap(dvis, cv2.COLORMAP_VIRIDIS))
+    cv2.imwrite(str(out / "depth_vis.png"), cv2.applyColorMap(dvis, cv2.COLORMAP_VIRIDIS))
     html = save_meshcat_html(oac, out / "meshcat.html") if mc is not None else None
     # evaluation (ground truth): IK and tracking at the grasp, the object's rise
     log, gt = oac.logger(), oac.ground_truth()

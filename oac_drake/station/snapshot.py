@@ -28,6 +28,7 @@ class StationSnapshot:
     station: object                # the station Diagram
     context: object                # its root context at the snapshot
     scenario: Scenario
+    info: object = None            # its StationInfo (calibration, robot-only IK, home)
 
     def ground_truth(self):
         """Evaluation only: :class:`~oac_drake.station.ground_truth.GroundTruth`."""
@@ -55,4 +56,4 @@ def station_snapshot(scenario: Scenario, settle: float = 0.3, meshcat=None) -> S
     ok = np.all(np.isfinite(xyz), axis=1)
     return StationSnapshot(img("left.rgb_image"), img("right.rgb_image"), img("rgbd.rgb_image"),
                            depth, xyz[ok], rgb[ok], info.stereo, info.rgbd, station, ctx,
-                           scenario)
+                           scenario, info)

@@ -111,6 +111,9 @@ class SupervisorConfig:
     # a grasp judged a success whose first this-many accumulation frames confirm no primitive
     # moved with the hand: a false success (the jaws stopped on something that did not follow)
     false_success_frames: int = 8
+    # until="grasped": after the lift, turn the object this many frames (5° each) and count the
+    # grasp only if predictions are confirmed (honest judgement: 0 = the jaw width alone)
+    verify_frames: int = 0
     keep_images: int = 4                  # accumulation frames kept for the figures
     proposal: E.ProposalParams = E.ProposalParams()
     rules: E.SuccessRules = E.SuccessRules()
@@ -188,6 +191,8 @@ class SupervisorState:
     width0: float = 0.0                   # at the start of accumulation
     frame_index: int = 0                  # accumulation frame k
     schedule: tuple = ()                  # orientations of G for the accumulation frames
+    schedule_alt: tuple = ()              # ... turning the other way (when one is unreachable)
+    verifying: bool = False               # until="grasped": the verify frames are running
     frames: tuple = ()
     images: tuple = ()                    # (k, left_rgb, predicted uv, μ) for a few frames
     stop_reason: str = ""
@@ -547,13 +552,18 @@ class OacSupervisor(LifecycleModes, LeafSystem):
         s = self._record_attempt(s, t, True, "holding", s.grasp_width, s.width_trace)
         if cfg.task == "recognise":
             return self._picked(context, s, t)
-        if cfg.until == "grasped" and cfg.task == "birth":
+        verify = cfg.until == "grasped" and cfg.task == "birth" and cfg.verify_frames > 0
+        if cfg.until == "grasped" and cfg.task == "birth" and not verify:
             return self._finish(s, t, "grasped", "grasped and lifted (accumulation not run)")
-        # B2: accumulation, a new session of the accumulator
+        # B2: accumulation, a new session of the accumulator (with until="grasped" and
+        # verify_frames: a few frames only, to see whether the object moves with the hand)
         X_WG = self._ik.fk(self._commanded_q(s)).GetAsMatrix4()
+        n = cfg.verify_frames if verify else cfg.frames
+        sched = [tuple(plan.rotation_schedule(X_WG[:3, :3], n, sgn * cfg.step_deg,
+                                              cfg.yaw_fraction)) for sgn in (1.0, -1.0)]
         s = replace(s, session=s.session + 1, width0=w, frame_index=0, frames=(), images=(),
-                    stop_reason="", schedule=tuple(plan.rotation_schedule(
-                        X_WG[:3, :3], cfg.frames, cfg.step_deg, cfg.yaw_fraction)))
+                    stop_reason="", schedule=sched[0], schedule_alt=sched[1],
+                    verifying=verify)
         if cfg.task == "explore":             # the frames teach the object memory too
             kb = self._kb(context)
             s = replace(s, learning=self._learning(
@@ -570,6 +580,10 @@ class OacSupervisor(LifecycleModes, LeafSystem):
         try:
             traj = self._joint_move_to(s, t, T, cfg.frame_move_seconds)
         except IkError as e:
+            if k > 0 and s.schedule_alt:       # not in the paper: turn the other way instead
+                s = self._say(s, t, f"frame {k} unreachable: turning the other way")
+                return self._goto_frame(context, replace(s, schedule=s.schedule_alt,
+                                                         schedule_alt=()), t, k, mode)
             return self._end_accumulation(context, replace(s, stop_reason=(
                 f"rotation stopped at frame {k}: pose unreachable ({str(e)[:80]})")), t)
         return self._move(self._enter(s, mode, t, frame_index=k), t, traj, "capture",
@@ -609,6 +623,13 @@ class OacSupervisor(LifecycleModes, LeafSystem):
         s = replace(s, frames=s.frames + (rec,), images=images)
         if k + 1 == cfg.false_success_frames and not _any_confirmed(reports):
             return self._false_success(context, s, t, k + 1)
+        if s.verifying and k + 1 >= cfg.verify_frames:
+            if not _any_confirmed(reports):
+                return self._false_success(context, s, t, k + 1)
+            return self._finish(replace(s, learning=None), t, "grasped",
+                                f"grasped, lifted and verified: "
+                                f"{_confirmed(reports)} predictions confirmed moving with the "
+                                f"hand in {k + 1} frames")
         if k + 1 >= cfg.frames:
             return self._end_accumulation(context, replace(s, stop_reason="completed"), t)
         return self._goto_frame(context, s, t, k + 1, "rotate")
@@ -740,9 +761,15 @@ def _with_pause(first, t_resume, second):
     return plan.concatenate(out, second)
 
 
-def _any_confirmed(reports) -> bool:
-    """Some prediction was confirmed (μ = 1) in the accumulation frames so far."""
-    return any(bool(np.any(r.all_tested_mu)) for r in reports)
+def _confirmed(reports) -> int:
+    """Predictions confirmed (μ = 1) in the accumulation frames so far."""
+    return int(sum(int(np.sum(r.all_tested_mu)) for r in reports))
+
+
+def _any_confirmed(reports, at_least: int = 3) -> bool:
+    """At least ``at_least`` predictions were confirmed in the accumulation frames so far (a
+    chance coincidence of a static edge with a prediction is one, not three)."""
+    return _confirmed(reports) >= at_least
 
 
 def scene_changed(a: np.ndarray, b: np.ndarray, fraction: float) -> bool:

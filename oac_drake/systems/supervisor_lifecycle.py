@@ -280,7 +280,8 @@ class LifecycleModes:
 
     def _start_pick(self, context, s, t, step):
         """The pick OAC on a localised object: its grasps transferred into W, tried in order
-        (the planned one first, then the others by their record)."""
+        (the planned one first, then the others by their record; those the arm cannot reach
+        there — no IK solution for the pre-grasp or the grasp — last)."""
         kb = self._kb(context)
         rec = kb.get(step.object_id)
         X_WO = dict((oid, X) for oid, X, _ in s.poses)[step.object_id]
@@ -293,6 +294,12 @@ class LifecycleModes:
             opening.append(g.opening)
             types.append(g.ega_type if g.ega_type in (1, 2, 3, 4) else 4)
             idx.append(next(i for i, x in enumerate(rec.grasps) if x is g))
+        # the reachable ones first (pre-grasp and grasp have IK solutions), keeping the order
+        feas = plan.IkFeasibility(self._ik, self._q_home, self._cfg.pregrasp_distance,
+                                  self._cfg.side_pregrasp_distance)
+        ok = [feas.reachable(X, w) for X, w in zip(Xs, opening)]
+        perm = [k for k in range(len(Xs)) if ok[k]] + [k for k in range(len(Xs)) if not ok[k]]
+        Xs, opening, types, idx = ([v[k] for k in perm] for v in (Xs, opening, types, idx))
         egas = E.Egas(np.array(Xs), opening, types, np.zeros((len(Xs), 2), int),
                       np.array(idx), np.ones(len(Xs)))
         table = E.ReductionTable()
@@ -301,7 +308,8 @@ class LifecycleModes:
         obs = Observation(len(s.observations), t, frame, 0, 0, Primitives3D.empty(),
                           np.zeros((0, 2), int), egas, egas, table, np.arange(len(egas)), 0.0)
         s = self._say(s, t, f"pick {rec.id}: {len(egas)} grasps transferred "
-                            f"(X_WG = X_WO · X_OG), planned grasp first")
+                            f"(X_WG = X_WO · X_OG), {sum(ok)} reachable; planned grasp first "
+                            f"among them")
         s = replace(s, observations=s.observations + (obs,), order_position=0,
                     picking=step.object_id, attempts_base=len(s.attempts),
                     observations_base=len(s.observations))
