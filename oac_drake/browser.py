@@ -16,6 +16,19 @@ from oac_drake.errors import OacError
 CHROMIUM_CANDIDATES = ("chromium", "chromium-browser", "google-chrome")
 
 
+#: headless, no sandbox (root), and none of the background connections a closed network refuses
+_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+          "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic")
+
+
+def _target(url_or_path) -> str:
+    """A URL as given, or a file path as a file:// URI."""
+    target = str(url_or_path)
+    if not target.startswith(("http://", "https://", "file://")):
+        target = Path(target).resolve().as_uri()
+    return target
+
+
 def find_chromium() -> str | None:
     for name in CHROMIUM_CANDIDATES:
         path = shutil.which(name)
@@ -31,9 +44,7 @@ def screenshot(url_or_path: str | Path, out_png: str | Path, *, width: int = 102
     exe = find_chromium()
     if exe is None:
         raise OacError("headless screenshots need Debian's chromium (apt-get install chromium)")
-    target = str(url_or_path)
-    if not target.startswith(("http://", "https://", "file://")):
-        target = Path(target).resolve().as_uri()
+    target = _target(url_or_path)
     out = Path(out_png).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     for attempt in range(retries + 1):
@@ -48,10 +59,8 @@ def screenshot(url_or_path: str | Path, out_png: str | Path, *, width: int = 102
 
 def _screenshot_once(exe, target, out, width, height, virtual_time_ms, timeout_s) -> Path:
     with tempfile.TemporaryDirectory(prefix="oac_chromium_") as profile:
-        cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-               "--enable-unsafe-swiftshader", "--disable-background-networking",
-               "--disable-component-update", "--disable-sync", "--no-first-run",
-               "--disable-quic", f"--user-data-dir={profile}",
+        cmd = [exe, *_FLAGS, "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+               f"--user-data-dir={profile}",
                f"--window-size={width},{height}", f"--virtual-time-budget={virtual_time_ms}",
                f"--screenshot={out}", target]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
@@ -68,15 +77,10 @@ def dump_dom(url_or_path: str | Path, *, virtual_time_ms: int = 3000,
     exe = find_chromium()
     if exe is None:
         raise OacError("headless chromium is needed (apt-get install chromium)")
-    target = str(url_or_path)
-    if not target.startswith(("http://", "https://", "file://")):
-        target = Path(target).resolve().as_uri()
+    target = _target(url_or_path)
     with tempfile.TemporaryDirectory(prefix="oac_chromium_") as profile:
-        cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu",
-               "--disable-background-networking", "--disable-component-update",
-               "--disable-sync", "--no-first-run", "--disable-quic",
-               f"--user-data-dir={profile}", f"--virtual-time-budget={virtual_time_ms}",
-               "--dump-dom", target]
+        cmd = [exe, *_FLAGS, f"--user-data-dir={profile}",
+               f"--virtual-time-budget={virtual_time_ms}", "--dump-dom", target]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
     if proc.returncode != 0 or "<html" not in proc.stdout.lower():
         raise OacError(f"chromium could not load {target} (exit {proc.returncode}): "

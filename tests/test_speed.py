@@ -66,7 +66,7 @@ def test_cch_features_equal_with_and_without_kernel(monkeypatch):
     G = fast.transform(ims[::2])
     mf = ViewMemory(fast, GrowingNeuralGas(e_max=5.0, r=1.0, random_state=0)).fit_features(
         F, labels)
-    monkeypatch.setattr(cch, "_KERNEL", False)
+    monkeypatch.setattr(cch, "_kernel", lambda: None)
     monkeypatch.setattr(cch, "_workers", lambda: 1)
     slow = cch.CCHExtractor(n_clusters=12, seed=1)
     F0 = slow.fit_transform(ims)
@@ -180,7 +180,7 @@ def test_pose_kernels_equal_numpy_formulas(monkeypatch):
                                        rtol=0, atol=1e-10)
             fast[id(a), id(b)] = (D.product_pair_mean(a, b), D.product_pair_mean(a, b, 0.4),
                                   D.density_mode(b.positions, 0.3))
-    monkeypatch.setattr(D, "_KERNELS", False)
+    monkeypatch.setattr(D, "_kernels", lambda: None)
     for a in ds:
         for b in ds:
             (p1, q1), (p2, q2), m = fast[id(a), id(b)]

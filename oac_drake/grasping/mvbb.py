@@ -47,6 +47,8 @@ from math import gcd
 
 import cv2
 import numpy as np
+
+from oac_drake.kernels import optional_module
 from scipy.spatial import ConvexHull, QhullError
 
 from oac_drake.errors import InputError
@@ -443,19 +445,9 @@ def _grid_coreset_numpy(loc, lo, span, cells) -> np.ndarray:
     return np.unique(np.concatenate(keep))
 
 
-_KERNELS = None
-
-
 def _kernels():
-    """:mod:`oac_drake.grasping._kernels` (numba), or None without numba."""
-    global _KERNELS
-    if _KERNELS is None:
-        try:
-            from oac_drake.grasping import _kernels as k
-        except ImportError:  # pragma: no cover - numba missing: numpy code
-            k = False
-        _KERNELS = k
-    return _KERNELS or None
+    """The compiled kernels (:mod:`oac_drake.grasping._kernels`), or None without numba."""
+    return optional_module("oac_drake.grasping._kernels")
 
 
 def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:

@@ -39,6 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from oac_drake.kernels import optional_module
+
 from oac_drake.errors import InputError
 
 #: Neighbour offsets (row, col) with distance < 1.5; each unordered pair appears once.
@@ -171,7 +173,6 @@ def pair_code_counts(rgb: np.ndarray, background_threshold: int = 10) -> list:
 
 
 # -- the compiled kernel (numba, compiled on first use and cached on disk) -------------------
-_KERNEL = None
 _LOCAL = threading.local()
 
 
@@ -209,15 +210,9 @@ def _map(fn, items, min_items: int = 8):
 
 
 def _kernel():
-    global _KERNEL
-    if _KERNEL is None:
-        try:
-            from oac_drake.memory._cch_kernel import count_pairs
-        except ImportError:  # pragma: no cover - numba missing: numpy reference
-            _KERNEL = False
-        else:
-            _KERNEL = count_pairs
-    return _KERNEL or None
+    """The compiled pair counter (:mod:`oac_drake.memory._cch_kernel`), or None without numba."""
+    k = optional_module("oac_drake.memory._cch_kernel")
+    return None if k is None else k.count_pairs
 
 
 @dataclass

@@ -21,6 +21,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from oac_drake.kernels import optional_module
 from scipy.special import logsumexp
 
 from oac_drake.errors import InputError
@@ -231,19 +233,9 @@ def _pair_sign_logs(a: SE3Density, b: SE3Density, i: np.ndarray, j: np.ndarray):
     return -qt.vmf_log_normalizer(r_plus), -qt.vmf_log_normalizer(r_minus)
 
 
-_KERNELS = None
-
-
 def _kernels():
     """The compiled kernels (:mod:`oac_drake.pose._kernels`), or None without numba."""
-    global _KERNELS
-    if _KERNELS is None:
-        try:
-            from oac_drake.pose import _kernels as k
-        except ImportError:  # pragma: no cover - numba missing: numpy code
-            k = False
-        _KERNELS = k
-    return _KERNELS or None
+    return optional_module("oac_drake.pose._kernels")
 
 
 def sample_product_pair(a: SE3Density, b: SE3Density, n: int,
