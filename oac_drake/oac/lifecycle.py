@@ -11,7 +11,9 @@ supervisor (the time between them is the experimenter's: a new scene is set up):
    (PDDL → pyperplan) and executes the plan with its OACs.
 
 The **baseline** is the grasp reflex from scratch on the same new scene (``task="birth"``,
-``until="grasped"``): its first attempt's success beside the re-grasp's.
+``until="grasped"``, no memory), once per localised object with its EGAs restricted to that
+object's perceived region — the re-grasp's task, "pick this object", without what was learned:
+its first attempt's success beside the re-grasp's.
 
 Evaluation (ground truth, after the simulations, never seen by the robot): which true object each
 learned id is, recognition accuracy over the hypotheses, pose errors of the localised objects
@@ -88,18 +90,25 @@ def yaw_symmetry(mesh, tol: float = 0.002) -> int:
     return 1
 
 
-def rotation_error_deg(R_est: np.ndarray, R_true: np.ndarray, order: int) -> float:
-    """Angle (deg) of R_true^T R_est, modulo the object's symmetry about its vertical (z of the
-    true object frame): ``order`` n: the nearest of the n rotations; 0: only the tilt counts."""
-    D = R_true.T @ R_est
-    if order == 0:
-        return float(np.degrees(np.arccos(np.clip(D[2, 2], -1, 1))))
-    best = np.inf
-    for k in range(max(order, 1)):
-        a = 2 * np.pi * k / max(order, 1)
-        Rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
-        E = Rz.T @ D
-        best = min(best, float(np.degrees(np.arccos(np.clip((np.trace(E) - 1) / 2, -1, 1)))))
+def pose_error(X_est: np.ndarray, X_WT: np.ndarray, X_TO: np.ndarray, order: int
+               ) -> tuple[float, float]:
+    """(translation m, rotation deg) between an estimated X_WO and the truth X_WT · X_TO, taken
+    over the poses the object's symmetry makes equivalent: X_WT · S · X_TO with S a rotation
+    about the object's own vertical axis (its frame's z, through the centre of its bottom face)
+    by a multiple of 360°/``order`` (``order`` 0: any angle, sampled every 1°) — the pose nearest
+    the estimate in translation, then its rotation error."""
+    n = 360 if order == 0 else max(int(order), 1)
+    best = None
+    for k in range(n):
+        a = 2 * np.pi * k / n
+        S = np.eye(4)
+        S[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+        X_true = X_WT @ S @ X_TO
+        e_t = float(np.linalg.norm(X_est[:3, 3] - X_true[:3, 3]))
+        D = X_true[:3, :3].T @ X_est[:3, :3]
+        e_r = float(np.degrees(np.arccos(np.clip((np.trace(D) - 1) / 2, -1, 1))))
+        if best is None or (round(e_t, 6), e_r) < (round(best[0], 6), best[1]):
+            best = (e_t, e_r)
     return best
 
 
@@ -121,6 +130,7 @@ class LifecycleResult:
     reference_poses: dict = field(default_factory=dict)  # object id → X_W(true)_ref (evaluation)
     metrics: dict = field(default_factory=dict)
     plan: list = field(default_factory=list)
+    baseline: list = field(default_factory=list)      # the reflex's tries, one per object
     domain: str = ""
     problem: str = ""
 
@@ -193,12 +203,8 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
             if name is None or name not in true0:
                 continue
             X_TO = np.linalg.inv(res.reference_poses[oid]) @ res.knowledge.get(oid).X_WO_ref
-            X_true = true0[name] @ X_TO
             order = yaw_symmetry(gt.object_mesh_O(name))
-            e_t = float(np.linalg.norm(X[:3, 3] - X_true[:3, 3]))
-            # rotation error of the object frame T (its symmetry is about T's own z axis)
-            R_WT_est = X[:3, :3] @ X_TO[:3, :3].T
-            e_r = rotation_error_deg(R_WT_est, true0[name][:3, :3], order)
+            e_t, e_r = pose_error(X, true0[name], X_TO, order)
             if m["recognitions"] and not any(x["said"] == oid and x["correct"]
                                              for x in m["recognitions"]):
                 continue                  # localised a wrong hypothesis: counted as misrecognised
@@ -238,11 +244,10 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
                 ok_all.append(bool(BIN_LO[0] <= p[0] <= BIN_HI[0] and BIN_LO[1] <= p[1]
                                    <= BIN_HI[1]) if parts[-1] == "bin" else False)
             m["plan_success"] = bool(ok_all and all(ok_all))
-    base = res.phases.get("reflex")
-    if base is not None:
-        atts = base.run.result.attempts
-        m["reflex_first_attempt_success"] = float(bool(atts and atts[0].success
-                                                       and not atts[0].false_success))
+    if res.baseline:
+        m["reflex_first_attempt_success"] = float(np.mean(
+            [b["first_attempt_success"] for b in res.baseline]))
+        m["reflex_baseline"] = res.baseline
     return m
 
 
@@ -282,10 +287,49 @@ def run_lifecycle(scenario: Scenario, *, knowledge=None, recognise_seed: int | N
 
     res.domain, res.problem = pddl.DOMAIN, s.problem
     if baseline:
-        say("life cycle, baseline: the grasp reflex from scratch on the same new scene")
+        say("life cycle, baseline: the grasp reflex from scratch on the same new scene, aimed "
+            "at each localised object's region")
         t0 = time.perf_counter()
-        run = run_episode(scene, SupervisorConfig(until="grasped", max_attempts=3),
-                          t_max=240.0, evaluate=False)
-        res.phases["reflex"] = PhaseRun("reflex", run, scene, time.perf_counter() - t0)
+        res.baseline = _reflex_baseline(scene, s, res.identities)
+        res.phases["reflex"] = PhaseRun("reflex", None, scene, time.perf_counter() - t0)
     res.metrics = evaluate_lifecycle(res, len(scenario.objects))
     return res
+
+
+def _reflex_baseline(scene, episode, identities) -> list[dict]:
+    """The grasp reflex from scratch (no memory) on the new scene, once per object the robot
+    localised, its EGAs restricted to that object's perceived region (the hypothesis's points'
+    horizontal extent + 2 cm): the same "pick this object" task as the re-grasp, without what
+    was learned. First attempt: judged a success and (ground truth, evaluation only) it lifted
+    that object."""
+    from oac_drake.oac.episode import lifted_object, run_episode
+
+    best = {}
+    for r in episode.recognitions:
+        if r.object_id is not None:
+            sc = r.scores.get(r.object_id, 0.0)
+            if r.object_id not in best or sc > best[r.object_id][1]:
+                best[r.object_id] = (r.hypothesis, sc)
+    posed = {oid for oid, _, _ in episode.poses}
+    rows = []
+    for oid, (h, _) in sorted(best.items()):
+        if oid not in posed:
+            continue
+        pts = episode.hypotheses[h].points
+        lo, hi = pts.min(axis=0) - 0.02, pts.max(axis=0) + 0.02
+        cfg = SupervisorConfig(until="grasped", max_attempts=3, proposal=ProposalParams(
+            roi_lo=(float(lo[0]), float(lo[1]), -0.005), roi_hi=(float(hi[0]), float(hi[1]),
+                                                                  0.30)))
+        run = run_episode(scene, cfg, t_max=240.0, evaluate=False)
+        atts = run.result.attempts
+        lifted = None
+        if atts and atts[0].success:
+            z0 = {n: p[2] for n, p in run.oac.logger().positions_at(0.0).items()}
+            obj, up = lifted_object(run.oac, run.context, z0)
+            lifted = bool(up and obj == identities.get(oid))
+        rows.append(dict(object_id=oid, true_object=identities.get(oid),
+                         attempts=len(atts), first_attempt_success=bool(
+                             atts and atts[0].success and not atts[0].false_success
+                             and lifted is not False and lifted is not None),
+                         outcome=run.result.outcome))
+    return rows
