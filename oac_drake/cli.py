@@ -6,7 +6,9 @@ namespace and returning an exit code). This keeps one file per command and lets 
 without editing this file.
 
 ``oac-drake bench NAME [ARGS...]`` runs the benchmark module ``oac_drake.benchmarks.NAME`` (its
-``main(argv)``); the benchmarks ship inside the package.
+``main(argv)``); the benchmarks ship inside the package. ``oac-drake bench --tables [--check]``
+regenerates (checks) the tables of docs/ from ``benchmarks/results/*.json``
+(:mod:`oac_drake.benchmarks._tables`).
 
 The convention every command follows (``--out``, ``--json``, ``--seed``, ``--quiet``, defaults
 in ``--help``, exit codes) is :mod:`oac_drake.commands._common`; docs/cli.md describes it.
@@ -38,6 +40,10 @@ def available_benchmarks() -> list[str]:
 
 def _bench(args: argparse.Namespace) -> int:
     names = available_benchmarks()
+    if args.tables:
+        from oac_drake.benchmarks._tables import main as tables_main
+
+        return tables_main(["--check"] if args.check else [])
     if args.list:
         print("\n".join(names))
         return 0
@@ -79,6 +85,12 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=exit_codes_epilog())
     bench.add_argument("name", nargs="?", help="benchmark name: " + ", ".join(available_benchmarks()))
     bench.add_argument("--list", action="store_true", help="print the benchmark names and exit")
+    bench.add_argument("--tables", action="store_true",
+                       help="rewrite the generated tables of docs/*.md (blocks <!-- bench:NAME "
+                            "-->) from benchmarks/results/NAME.json")
+    bench.add_argument("--check", action="store_true",
+                       help="with --tables: only check that the docs tables are up to date "
+                            "(exit 1 if not)")
     bench.add_argument("bench_args", nargs=argparse.REMAINDER,
                        help="arguments passed to the benchmark (e.g. --json OUT)")
     bench.set_defaults(func=_bench)
