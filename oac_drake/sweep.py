@@ -217,7 +217,7 @@ def _client(workers: int, address: str | None, lost_worker_retries: int):
             return
         env = {**WORKER_ENV, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, worker_dashboard_address=None,
+                               dashboard_address=":0", worker_dashboard_address=None,
                                silence_logs=logging.CRITICAL,
                                memory_limit=0, env=env, scheduler_port=0)
         client = Client(cluster)

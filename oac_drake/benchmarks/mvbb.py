@@ -1,9 +1,18 @@
 """Benchmark of paper C (MVBB decomposition for grasping): Table I, MVBB vs trimesh, Table III,
 and the physics success of the best box grasp per shipped object vs random antipodal grasps.
 
-    oac-drake bench mvbb [--quick] [--json OUT] [--figure PNG] [--no-physics]
+    oac-drake bench mvbb [--quick] [--seed S] [--workers N | --address ADDR] [--json OUT]
+                         [--publish] [--figure PNG] [--no-physics]
 
-Seeded (seed 0). Timings are wall-clock on a shared 2-core machine: pessimistic.
+Seeds: the point sets of Tables I and III are sampled with ``SeedSequence([seed, 0])``; physics
+trial k of object i (its yaw, drawn in the k-th third of the turn, the surface samples the grasp
+is planned on and the random antipodal grasp) from ``SeedSequence([seed, 1 + 3 i + k])``. The
+default seed 1000 was not used in development (which used seed 0 and yaws 0°, 120°, 240°).
+Physics trials are the tasks of the sweep. Table I/III timings are wall-clock in this process
+on a shared 2-core machine (pessimistic).
+
+The paper's Table I/III models (mug, duck, bunny) are not ours: we decompose our own point sets
+of the paper's point counts, so its figures stand as "paper (other data)".
 """
 
 from __future__ import annotations
@@ -15,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 
-from oac_drake.jsonio import write_json
 
 # Paper C, Table I: points, then (seconds, boxes) at t = 0.90, 0.94, 0.98
 PAPER_TABLE_I = {"mug": (1725, [(4, 2), (6, 3), (8, 5)]), "duck": (1824, [(6, 3), (9, 5), (12, 8)]),
@@ -39,7 +47,7 @@ def table_i(shapes, repeat):
 
     rows = []
     print("\nTable I analogue: fit-and-split (grid 3, 200 samples, min 5 points); wall/CPU "
-          "seconds, boxes; paper figures in brackets")
+          "seconds, boxes; [paper, other data: its own models]")
     print(f"{'model':8s} {'points':>7s} " + " ".join(f"{'t=' + str(t):>26s}" for t in GAINS))
     for name, pts in shapes.items():
         cells = []
@@ -56,7 +64,7 @@ def table_i(shapes, repeat):
     return rows
 
 
-def mvbb_vs_trimesh(shapes, repeat, reference_max_points=4000):
+def mvbb_vs_trimesh(shapes, repeat, reference_max_points=4000, seed=0):
     import trimesh
 
     from oac_drake.grasping.mvbb import aabb, mvbb, mvbb_reference, pca_box
@@ -84,7 +92,7 @@ def mvbb_vs_trimesh(shapes, repeat, reference_max_points=4000):
         print(f"{name:8s} {len(pts):7d} {t_ours:8.3f} {t_tm:9.3f} {box.volume / v_tm:11.5f} "
               f"{vr:>8s} {r['volume_ratio_aabb']:8.3f} {r['volume_ratio_pca']:8.3f}")
     # random convex sets against the reference (the 2 % goal of the tests)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0]))
     ratios = []
     for k in range(20):
         p = (rng.normal(size=(300, 3)) if k % 2 else rng.uniform(-1, 1, (300, 3))) @ rng.normal(
@@ -132,51 +140,70 @@ def _pose(yaw_deg: float, xy=(0.0, 0.0)) -> np.ndarray:
     return X
 
 
-def physics(objects, poses):
-    """Per object and pose (yaw about z): the best box grasp planned on the collision surface,
-    the best planned on the visual surface, and one random antipodal grasp; each simulated."""
-    from tqdm import tqdm
+def trial_pose(seed: int, i: int, k: int, n_poses: int) -> tuple[float, int]:
+    """(yaw in degrees, sampling seed) of physics trial k of object i."""
+    from oac_drake.sweep import task_rng
 
+    rng = task_rng(seed, 1 + n_poses * i + k)
+    yaw = (360.0 / n_poses) * (k + float(rng.uniform(0, 1)))
+    return round(yaw, 2), int(rng.integers(0, 2 ** 31 - 1))
+
+
+def mvbb_physics_task(task: dict) -> dict:
+    """Task of the sweep: one object at one pose (``task``: object, yaw_deg, sample_seed): the
+    best box grasp planned on the collision surface, the best planned on the visual surface and
+    one random antipodal grasp, each simulated."""
     from oac_drake.grasping.antipodal import random_antipodal_grasps
     from oac_drake.grasping.mvbb_pipeline import best_box_grasp
     from oac_drake.grasping.shapes import object_surface_points
     from oac_drake.systems.grasp_physics import simulate_grasp
 
-    rows = []
+    name, yaw, ss = task["object"], task["yaw_deg"], task["sample_seed"]
+    X_WO = _pose(yaw)
+    tr = {"object": name, "yaw_deg": float(yaw), "sample_seed": ss}
+    phys_O = object_surface_points(name, 2000, seed=ss, physical=True)
+    vis_O = object_surface_points(name, 2000, seed=ss, physical=False)
+    for key, pts_O in (("mvbb", phys_O), ("visual", vis_O)):
+        pts = pts_O @ X_WO[:3, :3].T + X_WO[:3, 3]
+        best = best_box_grasp(pts)
+        if best is None:
+            tr[key] = {"success": False, "reason": "no valid box hypothesis", "gain": None}
+        else:
+            r = simulate_grasp(name, best.X_WG, best.opening, X_WO=X_WO)
+            tr[key] = {"success": bool(r.success), "reason": r.reason, "gain": best.gain,
+                       "strategy": best.strategy, "epsilon": best.epsilon,
+                       "wall_seconds": r.wall_seconds}
+    pts = phys_O @ X_WO[:3, :3].T + X_WO[:3, 3]
+    base = random_antipodal_grasps(pts, num=1, seed=ss + 1)
+    if base:
+        r = simulate_grasp(name, base[0][0], base[0][1], X_WO=X_WO)
+        tr["antipodal"] = {"success": bool(r.success), "reason": r.reason}
+    else:
+        tr["antipodal"] = {"success": False, "reason": "no antipodal grasp found"}
+    return tr
+
+
+def physics(objects, n_poses: int, seed: int, sweep: dict):
+    """Per object, ``n_poses`` trials (:func:`mvbb_physics_task`) through the sweep."""
+    from oac_drake.sweep import run_tasks
+
+    tasks = []
+    for i, name in enumerate(objects):
+        for k in range(n_poses):
+            yaw, ss = trial_pose(seed, i, k, n_poses)
+            tasks.append(dict(object=name, yaw_deg=yaw, sample_seed=ss))
     print("\nPhysics (Drake, PG 70 on a gantry, SAP 2 ms, approach-close-lift 10 cm-shake): per "
-          f"object {len(poses)} poses (yaw {', '.join(str(int(y)) for y in poses)} deg); best-"
-          "ranked box grasp planned on the collision surface Drake simulates / on the visual "
-          "surface a camera sees, vs one random antipodal grasp per pose")
-    for name in tqdm(objects, desc="objects", file=sys.stderr):
-        phys_O = object_surface_points(name, 2000, seed=0, physical=True)
-        vis_O = object_surface_points(name, 2000, seed=0, physical=False)
-        row = {"object": name, "trials": []}
-        for k, yaw in enumerate(poses):
-            X_WO = _pose(yaw)
-            tr = {"yaw_deg": float(yaw)}
-            for key, pts_O in (("mvbb", phys_O), ("visual", vis_O)):
-                pts = pts_O @ X_WO[:3, :3].T + X_WO[:3, 3]
-                best = best_box_grasp(pts)
-                if best is None:
-                    tr[key] = {"success": False, "reason": "no valid box hypothesis",
-                               "gain": None}
-                else:
-                    r = simulate_grasp(name, best.X_WG, best.opening, X_WO=X_WO)
-                    tr[key] = {"success": bool(r.success), "reason": r.reason, "gain": best.gain,
-                               "strategy": best.strategy, "epsilon": best.epsilon,
-                               "wall_seconds": r.wall_seconds}
-            pts = phys_O @ X_WO[:3, :3].T + X_WO[:3, 3]
-            base = random_antipodal_grasps(pts, num=1, seed=1 + k)
-            if base:
-                r = simulate_grasp(name, base[0][0], base[0][1], X_WO=X_WO)
-                tr["antipodal"] = {"success": bool(r.success), "reason": r.reason}
-            else:
-                tr["antipodal"] = {"success": False, "reason": "no antipodal grasp found"}
-            row["trials"].append(tr)
+          f"object {n_poses} poses (random yaw in each {360 // n_poses}° sector); best-ranked box "
+          "grasp planned on the collision surface Drake simulates / on the visual surface a "
+          "camera sees, vs one random antipodal grasp per pose")
+    trials = run_tasks(mvbb_physics_task, tasks, desc="physics trials", **sweep)
+    rows = []
+    for name in objects:
+        row = {"object": name, "trials": [t for t in trials if t["object"] == name]}
         for key in ("mvbb", "visual", "antipodal"):
             row[key + "_successes"] = int(sum(t[key]["success"] for t in row["trials"]))
         rows.append(row)
-    n = len(poses)
+    n = n_poses
     print(f"{'object':8s} {'MVBB (collision pts)':>21s} {'MVBB (visual pts)':>18s} "
           f"{'random antipodal':>17s}  first failure reason")
     for r in rows:
@@ -193,41 +220,77 @@ def physics(objects, poses):
 
 
 def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="oac-drake bench mvbb", description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="one repetition, fewer baseline trials")
-    ap.add_argument("--json", metavar="OUT")
+    from oac_drake.benchmarks._common import Run, add_bench_arguments
+
+    ap = argparse.ArgumentParser(prog="oac-drake bench mvbb", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="one repetition, one pose per object")
+    ap.add_argument("--poses", type=int, default=3, help="physics trials per object")
     ap.add_argument("--figure", metavar="PNG", help="write the Fig. 6 analogue")
     ap.add_argument("--no-physics", action="store_true")
+    add_bench_arguments(ap)
     args = ap.parse_args(argv)
-
+    run = Run("mvbb", argv, args)
     from oac_drake.grasping.shapes import shape_points
     from oac_drake.objects import EVERYDAY_OBJECTS
+    from oac_drake.sweep import sweep_options, task_seed
 
-    shapes = {n: shape_points(n, seed=0) for n in ("mug", "duck", "bunny")}
+    shape_seed = int(task_seed(args.seed, 0).generate_state(1)[0] % (2 ** 31 - 1))
+    shapes = {n: shape_points(n, seed=shape_seed) for n in ("mug", "duck", "bunny")}
     repeat = 1 if args.quick else 3
-    result = {"seed": 0, "quick": args.quick}
+    result = {"quick": args.quick, "shape_seed": shape_seed}
     result["table_i"] = table_i(shapes, repeat)
-    result["mvbb_vs_trimesh"], result["random_vs_reference"] = mvbb_vs_trimesh(shapes, repeat)
+    result["mvbb_vs_trimesh"], result["random_vs_reference"] = mvbb_vs_trimesh(
+        shapes, repeat, seed=args.seed)
     bunny = next(r for r in result["table_i"] if r["model"] == "bunny")
     t98, c98 = bunny["runs"][2]["seconds"], bunny["runs"][2]["cpu_seconds"]
     print(f"goal: {bunny['points']} points at t = 0.98 in <= 0.5 s: {t98:.3f} s wall, "
-          f"{c98:.3f} s CPU ({'met' if t98 <= 0.5 else 'NOT met'} in wall time; paper 30 s; "
-          "the machine is shared, wall time is inflated by the load)")
+          f"{c98:.3f} s CPU ({'met' if t98 <= 0.5 else 'NOT met'} in wall time; paper, other "
+          "data: 30 s; the machine is shared, wall time is inflated by the load)")
     result["table_iii"] = table_iii(shapes)
     if not args.no_physics:
-        poses = (0.0,) if args.quick else (0.0, 120.0, 240.0)
-        rows, rate, vrate, base = physics(list(EVERYDAY_OBJECTS), poses)
-        result["physics"] = {"rows": rows, "mvbb_success_rate": rate,
-                             "mvbb_visual_success_rate": vrate, "antipodal_success_rate": base}
+        n_poses = 1 if args.quick else args.poses
+        rows, rate, vrate, base = physics(list(EVERYDAY_OBJECTS), n_poses, args.seed,
+                                          sweep_options(args))
+        run.record_sweep("physics trials")
+        result["physics"] = {"rows": rows, "poses_per_object": n_poses,
+                             "mvbb_success_rate": rate, "mvbb_visual_success_rate": vrate,
+                             "antipodal_success_rate": base}
     if args.figure:
         from oac_drake.grasping.mvbb_plot import decomposition_figure
 
         decomposition_figure(shapes, path=args.figure)
         print(f"wrote {args.figure}")
-    if args.json:
-        write_json(args.json, result)
-        print(f"wrote {args.json}")
+    run.finish(result, seeds=[[args.seed, 0]])
     return 0
+
+
+def markdown(result: dict, part: str | None = None) -> str:
+    """Docs tables of a published mvbb result: ``"table_i"`` (fit-and-split time and boxes
+    beside the paper's, other data), ``"physics"`` (success per object)."""
+    if part == "table_i":
+        lines = ["| model (points) | t | boxes | paper boxes (other data) | seconds wall / CPU | "
+                 "paper seconds (other data) |", "|---|---|---|---|---|---|"]
+        for row in result["table_i"]:
+            for r in row["runs"]:
+                lines.append(f"| {row['model']} ({row['points']}) | {r['gain']:.2f} | "
+                             f"{r['boxes']} | {r['paper_boxes'] if r['paper_boxes'] else '–'} | "
+                             f"{r['seconds']:.3f} / {r['cpu_seconds']:.3f} | "
+                             f"{r['paper_seconds'] if r['paper_seconds'] else '–'} |")
+        return "\n".join(lines)
+    ph = result.get("physics")
+    if not ph:
+        return "(run without physics)"
+    n = ph["poses_per_object"]
+    lines = ["| object | best box grasp (collision surface) | best box grasp (visual surface) "
+             "| random antipodal |", "|---|---|---|---|"]
+    for r in ph["rows"]:
+        lines.append(f"| {r['object']} | {r['mvbb_successes']}/{n} | {r['visual_successes']}/{n} "
+                     f"| {r['antipodal_successes']}/{n} |")
+    lines.append(f"| **all** | **{100 * ph['mvbb_success_rate']:.0f} %** | "
+                 f"{100 * ph['mvbb_visual_success_rate']:.0f} % | "
+                 f"{100 * ph['antipodal_success_rate']:.0f} % |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -1,29 +1,45 @@
-"""Benchmark: the s × t sweep of paper B (Tables 1 and 2, Figs. 3 and 4) on the ar13 protocol.
+"""Benchmark: the s × t sweep of paper B (Tables 1 and 2, Figs. 3 and 4) on a fair AR-like set.
 
-    oac-drake bench nim [--dataset DIR] [--repeats R] [--quick] [--json OUT] [--plots DIR]
+    oac-drake bench nim [--quick] [--repeats R] [--seed S] [--workers N | --address ADDR]
+                        [--dataset DIR] [--validation DIR] [--params validated|given]
+                        [--json OUT] [--publish] [--plots DIR]
+
+**Test set.** The ten built-in objects rendered with the session protocol of
+:func:`oac_drake.view_protocols.render_ar13_session`, session ``--seed`` (default 1000): one
+study view per class, and 12 test views that each differ from it in pose (yaw ±10–25°, tilt
+±6°) and scale (zoom 0.8–1.12, shift ±6 %) *as well as* in light or occlusion — like the AR
+set's second session, where nothing matches the study image. (The earlier protocol kept views
+5–13 at the study pose, so they were nearly the training image.)
+
+**Hyperparameters** (patch size, pyramid scales, inhibition radius) are chosen on a
+**validation set of other objects**: ten procedural objects (:mod:`oac_drake.object_sets`, set
+0) rendered with the same protocol (session 0). Each grid point is scored by the mean accuracy
+of NIM-CLASS and NIM-CLASS^TD over s, t ∈ ``--select-cells`` (1 repeat); the best one is then
+run once on the test set. The test set is never used to choose anything (``--params given``
+runs the command-line parameters instead, e.g. to reproduce a point of the grid).
 
 For s, t ∈ {10, 20, ..., 100}: NIM-CLASS (bottom-up, Table 1) and NIM-CLASS^TD (top-down,
-Table 2) accuracy over the 120 test views (10 classes × views 2..13), averaged over ``repeats``
-random draws of the fixations (seed fixed). Features of every candidate fixation are computed
-once per image and reused by every cell; stored fixations are nested over s and NIM-CLASS's test
-fixations over t, and NIM-CLASS^TD reads its decision after each saccade, so one pass per
-(s, repeat) gives a whole row. Plots: heat maps of both tables and their difference, the Fig. 4
+Table 2) accuracy over the 120 test views, averaged over ``repeats`` random draws of the
+fixations (draw r of row s seeded by (seed, r, s), so a cell is the same for any ``--workers``).
+Each (variant, repeat, s) is one task of the sweep; a worker computes the features of a data
+set once and keeps them. Plots: heat maps of both tables and their difference, the Fig. 4
 surfaces, and the Fig. 3 curve (t = 5 over s, occluded / unoccluded / all).
 
-The data set is rendered with ``oac_drake.views.render_ar13`` when DIR has no index.json.
+The paper's numbers are for faces of the AR database; ours for rendered objects: beside ours
+they are "paper (other data)".
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import itertools
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from oac_drake.jsonio import write_json
+from oac_drake.benchmarks._common import Run, add_bench_arguments
 
 PAPER_TABLE1 = np.array([  # NIM-CLASS, rows s = 10..100, columns t = 10..100 (paper B Table 1)
     [16.0, 18.2, 20.6, 22.1, 23.6, 23.7, 24.4, 25.3, 25.5, 26.2],
@@ -51,7 +67,7 @@ GRID = list(range(10, 101, 10))
 
 
 def _table(name: str, acc: np.ndarray, paper: np.ndarray, s_values, t_values) -> str:
-    lines = [f"{name}: % correct, measured (paper) — rows s, columns t"]
+    lines = [f"{name}: % correct, measured (paper, other data) — rows s, columns t"]
     lines.append("  s\\t " + "".join(f"{t:>13d}" for t in t_values))
     for i, s in enumerate(s_values):
         cells = []
@@ -131,28 +147,171 @@ def _plots(out: Path, s_values, t_values, bu, td, fig3) -> list[str]:
     return files
 
 
-def main(argv: list[str]) -> int:
-    from oac_drake.commands.nim import add_model_arguments, dataset_features, model_params
-    from oac_drake.memory.ar13 import load_ar13
-    from oac_drake.memory.nim_class import evaluate
+#: default hyperparameter grid searched on the validation set
+DEFAULT_GRID = "patch_size=32,48,64;n_scales=3,4;inhibition_radius=0,16"
+FEATURE_KEYS = ("patch_size", "n_scales", "n_orientations")
+MEMORY_KEYS = ("pca_dim", "inhibition_radius", "min_spatial_distance", "rule")
 
-    ap = argparse.ArgumentParser(prog="oac-drake bench nim", description=__doc__.split("\n")[0])
-    ap.add_argument("--dataset", default=str(Path("build") / "ar13"),
-                    help="ar13 data set directory (rendered there if it has no index.json)")
+_FEATURE_CACHE: dict = {}
+
+
+def parse_grid(text: str) -> list[dict]:
+    """``"patch_size=32,64;n_scales=3,4"`` → every combination as a dict (grid order)."""
+    axes = []
+    for part in [p for p in text.split(";") if p.strip()]:
+        if "=" not in part:
+            from oac_drake.errors import InputError
+
+            raise InputError(f"--grid: expected NAME=V1,V2;... , got {part!r}")
+        k, vals = part.split("=", 1)
+        k = k.strip()
+        if k not in FEATURE_KEYS + MEMORY_KEYS:
+            from oac_drake.errors import InputError
+
+            raise InputError(f"--grid: unknown parameter {k!r}; expected one of "
+                             f"{', '.join(FEATURE_KEYS + MEMORY_KEYS)}")
+        conv = str if k == "rule" else (float if k in ("inhibition_radius",
+                                                      "min_spatial_distance") else int)
+        axes.append([(k, conv(v)) for v in vals.split(",") if v.strip()])
+    return [dict(c) for c in itertools.product(*axes)] if axes else [{}]
+
+
+def split_params(base_fp, base_np, point: dict):
+    """(FeatureParams, NimParams) of ``base`` with the grid point's values."""
+    from dataclasses import replace
+
+    fp = replace(base_fp, **{k: v for k, v in point.items() if k in FEATURE_KEYS})
+    npar = replace(base_np, **{k: v for k, v in point.items() if k in MEMORY_KEYS})
+    return fp, npar
+
+
+def features_of(root: str, fp_dict: dict):
+    """Features of every study and test view of the ar13 set ``root`` with FeatureParams
+    ``fp_dict``, computed once per process (each worker keeps its own)."""
+    from oac_drake.commands.nim import dataset_features
+    from oac_drake.memory.ar13 import load_ar13
+    from oac_drake.memory.nim_features import FeatureParams
+
+    key = (str(Path(root).resolve()), tuple(sorted(fp_dict.items())))
+    if key not in _FEATURE_CACHE:
+        if len(_FEATURE_CACHE) >= 4:
+            _FEATURE_CACHE.pop(next(iter(_FEATURE_CACHE)))
+        ds = load_ar13(root)
+        study, sl, test, tl, tviews = dataset_features(ds, FeatureParams(**fp_dict))
+        _FEATURE_CACHE[key] = (study, sl, test, tl,
+                               np.array([v.occluded for v in tviews]), [v.view for v in tviews])
+    return _FEATURE_CACHE[key]
+
+
+def nim_rows_task(task: dict) -> np.ndarray:
+    """Task of the test sweep: (n_test, t_max) bool, correct or not after each fixation, for one
+    variant (``top_down``), one repeat and one s (``task``: root, fp, np, s, t_max, top_down,
+    seed, repeat)."""
+    from oac_drake.memory.nim_class import NimParams, evaluate
+
+    study, sl, test, tl, _, _ = features_of(task["root"], task["fp"])
+    return evaluate(study, sl, test, tl, [task["s"]], task["t_max"], task["top_down"],
+                    seed=task["seed"], repeat=task["repeat"],
+                    params=NimParams(**task["np"]))[0]
+
+
+def nim_validation_task(task: dict) -> list[dict]:
+    """Task of the validation sweep: for one front end (``task["fp"]``, features computed once)
+    and each of its memory variants (``task["variants"]``: [{point, np}]), the accuracies on the
+    validation set at every s, t in ``task["cells"]``, for both variants of the classifier."""
+    from oac_drake.memory.nim_class import NimParams, evaluate
+
+    study, sl, test, tl, _, _ = features_of(task["root"], task["fp"])
+    cells = [int(c) for c in task["cells"]]
+    n_min = min(len(f) for f in study)
+    s_vals = [c for c in cells if c <= n_min]
+    t_max = min(max(cells), min(len(f) for f in test))
+    t_vals = [c for c in cells if c <= t_max]
+    results = []
+    for var in task["variants"]:
+        out = {"point": var["point"], "s_values": s_vals, "t_values": t_vals}
+        for name, td in (("bottom_up", False), ("top_down", True)):
+            c = evaluate(study, sl, test, tl, s_vals, t_max, td, seed=task["seed"], repeat=0,
+                         params=NimParams(**var["np"]))
+            acc = 100 * c.mean(axis=1)[:, np.asarray(t_vals) - 1]        # (S, T)
+            out[name] = acc.round(2).tolist()
+            out[f"{name}_mean"] = float(acc.mean())
+        out["score"] = 0.5 * (out["bottom_up_mean"] + out["top_down_mean"])
+        results.append(out)
+    return results
+
+
+def ensure_sets(args) -> tuple[Path, Path | None]:
+    """The test set (rendered from the built-ins, session --seed, unless --dataset exists) and
+    the validation set (procedural objects set 0, session --validation-seed)."""
+    test_root = Path(args.dataset) if args.dataset else (
+        Path("build") / f"ar13_session{args.seed}")
+    if not (test_root / "index.json").is_file():
+        from oac_drake.objects import EVERYDAY_OBJECTS
+        from oac_drake.view_protocols import render_ar13_session
+
+        print(f"rendering the ar13 test session {args.seed} of the built-in objects into "
+              f"{test_root} ...")
+        render_ar13_session(list(EVERYDAY_OBJECTS), test_root, seed=args.seed,
+                            progress=not args.no_progress)
+    if args.params != "validated":
+        return test_root, None
+    val_root = Path(args.validation) if args.validation else (
+        Path("build") / f"ar13_validation{args.validation_seed}")
+    if not (val_root / "index.json").is_file():
+        from oac_drake.object_sets import procedural_objects
+        from oac_drake.view_protocols import render_ar13_session
+
+        print(f"rendering the validation set (procedural objects set {args.validation_seed}, "
+              f"session {args.validation_seed}) into {val_root} ...")
+        render_ar13_session(procedural_objects(args.validation_seed, 10), val_root,
+                            seed=args.validation_seed, progress=not args.no_progress)
+    if val_root.resolve() == test_root.resolve():
+        from oac_drake.errors import InputError
+
+        raise InputError("--validation: the validation set must not be the test set")
+    return test_root, val_root
+
+
+def main(argv: list[str]) -> int:
+    from dataclasses import asdict
+
+    from oac_drake.commands.nim import add_model_arguments, model_params
+    from oac_drake.sweep import run_tasks, sweep_options
+
+    ap = argparse.ArgumentParser(prog="oac-drake bench nim", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dataset", default=None,
+                    help="ar13 test set directory (default build/ar13_session<seed>, rendered "
+                         "there with the session protocol if it has no index.json)")
+    ap.add_argument("--validation", default=None,
+                    help="ar13 validation set for choosing the hyperparameters (default "
+                         "build/ar13_validation<validation-seed>: procedural objects)")
+    ap.add_argument("--validation-seed", type=int, default=0,
+                    help="procedural object set and session of the validation set")
+    ap.add_argument("--params", choices=("validated", "given"), default="validated",
+                    help="validated: choose the grid point best on the validation set; given: "
+                         "use the model parameters of the command line")
+    ap.add_argument("--grid", default=DEFAULT_GRID,
+                    help="hyperparameter grid searched on the validation set")
+    ap.add_argument("--select-cells", default="10,40,100",
+                    help="s and t values whose mean accuracy scores a grid point")
     ap.add_argument("--repeats", type=int, default=5,
                     help="random fixation draws averaged per cell (default 5)")
-    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true",
-                    help="s, t in {10, 20, 40, 70, 100}, 2 repeats")
+                    help="s, t in {10, 20, 40, 70, 100}, 2 repeats, a 2-point grid")
     ap.add_argument("--s-values", default=None, help="comma-separated s values (overrides)")
     ap.add_argument("--t-values", default=None, help="comma-separated t values (overrides)")
-    ap.add_argument("--json", default=None)
     ap.add_argument("--plots", default=str(Path("build") / "bench_nim"),
                     help="directory for nim_tables.png, nim_surface.png, nim_fig3.png")
     ap.add_argument("--no-progress", action="store_true")
     add_model_arguments(ap)
+    add_bench_arguments(ap)
     args = ap.parse_args(argv)
-    fp, npar = model_params(args)
+    if args.quiet:
+        args.no_progress = True
+    run = Run("nim", argv, args)
+    fp0, np0 = model_params(args)
     s_values = [10, 20, 40, 70, 100] if args.quick else GRID
     t_values = [10, 20, 40, 70, 100] if args.quick else GRID
     repeats = min(args.repeats, 2) if args.quick else args.repeats
@@ -164,34 +323,54 @@ def main(argv: list[str]) -> int:
     if args.s_values:
         fig3_s = list(s_values)
     t0 = time.perf_counter()
+    test_root, val_root = ensure_sets(args)
+    opts = sweep_options(args)
 
-    root = Path(args.dataset)
-    if not (root / "index.json").is_file():
-        from oac_drake.views import render_ar13
-
-        print(f"rendering the ar13 protocol into {root} ...")
-        render_ar13(None, root, image_size=256, progress=not args.no_progress)
-    ds = load_ar13(root)
-    study, sl, test, tl, tviews = dataset_features(ds, fp, progress=not args.no_progress)
-    t_feat = time.perf_counter() - t0
+    validation = None
+    fp, npar = fp0, np0
+    if val_root is not None:
+        grid = parse_grid("patch_size=32,64" if args.quick and args.grid == DEFAULT_GRID
+                          else args.grid)
+        cells = [int(v) for v in args.select_cells.split(",") if v.strip()]
+        by_fp: dict = {}
+        for point in grid:
+            f, m = split_params(fp0, np0, point)
+            key = tuple(sorted(asdict(f).items()))
+            by_fp.setdefault(key, (asdict(f), []))[1].append({"point": point, "np": asdict(m)})
+        vtasks = [dict(root=str(val_root), fp=f, variants=v, cells=cells,
+                       seed=args.validation_seed) for f, v in by_fp.values()]
+        scores = [r for rs in run_tasks(nim_validation_task, vtasks, desc="nim validation",
+                                        **opts) for r in rs]
+        run.record_sweep("validation grid")
+        best = int(np.argmax([v["score"] for v in scores]))
+        fp, npar = split_params(fp0, np0, scores[best]["point"])
+        validation = {"dataset": str(val_root), "grid": args.grid if not args.quick else
+                      "patch_size=32,64", "cells": cells, "points": scores,
+                      "chosen": scores[best]["point"], "chosen_score": scores[best]["score"]}
+        print("validation (other objects): grid point -> mean % correct BU / TD over s, t in "
+              f"{cells}")
+        for v in scores:
+            mark = "  <- chosen" if v is scores[best] else ""
+            print(f"  {v['point']}: {v['bottom_up_mean']:.1f} / {v['top_down_mean']:.1f}{mark}")
+    t_feat0 = time.perf_counter()
+    study, _, test, _, occ, _ = features_of(str(test_root), asdict(fp))
+    t_feat = time.perf_counter() - t_feat0
     n_min = min(len(f) for f in study)
     fig3_s = [s for s in fig3_s if s <= n_min or s in s_values]
-    occ = np.array([v.occluded for v in tviews])
     t_max = max(t_values)
     s_all = sorted(set(s_values) | set(fig3_s))
-    progress = None
-    if not args.no_progress:
-        from tqdm import tqdm
-
-        progress = tqdm(total=2 * repeats * len(s_all) * len(test), desc="sweep", unit="img",
-                        leave=False)
+    tasks = [dict(root=str(test_root), fp=asdict(fp), np=asdict(npar), s=s, t_max=t_max,
+                  top_down=td, seed=args.seed, repeat=r)
+             for td in (False, True) for r in range(repeats) for s in s_all]
+    out = run_tasks(nim_rows_task, tasks, desc="nim test sweep", **opts)
+    run.record_sweep("test sweep")
     corr = {}
     for td in (False, True):
-        runs = [evaluate(study, sl, test, tl, s_all, t_max, td, seed=args.seed, repeat=r,
-                         params=npar, progress=progress) for r in range(repeats)]
-        corr[td] = np.mean(runs, axis=0)                       # (len(s_all), n_test, t_max)
-    if progress is not None:
-        progress.close()
+        arr = np.zeros((repeats, len(s_all), len(test), t_max))
+        for task, c in zip(tasks, out):
+            if task["top_down"] == td:
+                arr[task["repeat"], s_all.index(task["s"])] = c
+        corr[td] = arr.mean(axis=0)                        # (len(s_all), n_test, t_max)
     seconds = time.perf_counter() - t0
     rows = [s_all.index(s) for s in s_values]
     bu = 100 * corr[False][rows].mean(axis=1)                  # (S, t_max)
@@ -213,27 +392,31 @@ def main(argv: list[str]) -> int:
     c100 = {k: corr[k][s_all.index(s_values[i100]), :, t_max - 1] for k in (False, True)}
     goals = {
         "td_at_s100_t100_ge_92": final_td >= 92.0,
-        "td_ahead_all_cells_s_ge_20_t_le_40": bool(np.all(diff[mask] > 0)),
+        "td_ahead_all_cells_s_ge_20_t_le_40": bool(np.all(diff[mask] > 0)) if mask.any() else None,
         "sweep_le_600_s": seconds <= 600.0,
     }
-    print(f"\ns = t = {s_values[i100]}: NIM-CLASS {final_bu:.1f}% (paper 89.0), NIM-CLASS^TD "
-          f"{final_td:.1f}% (paper 92.2)")
-    print(f"  unoccluded: NIM-CLASS {100 * c100[False][~occ].mean():.1f}% (paper 96.8), TD "
-          f"{100 * c100[True][~occ].mean():.1f}% (paper 97.4)")
+    print(f"\ns = t = {s_values[i100]}: NIM-CLASS {final_bu:.1f}% (paper, other data: 89.0), "
+          f"NIM-CLASS^TD {final_td:.1f}% (paper, other data: 92.2)")
+    print(f"  unoccluded: NIM-CLASS {100 * c100[False][~occ].mean():.1f}% (paper, other data: "
+          f"96.8), TD {100 * c100[True][~occ].mean():.1f}% (paper, other data: 97.4)")
     print(f"  occluded:   NIM-CLASS {100 * c100[False][occ].mean():.1f}%, TD "
           f"{100 * c100[True][occ].mean():.1f}%")
-    print(f"TD − bottom-up over cells s >= 20, t <= 40: min {diff[mask].min():+.1f}, mean "
-          f"{diff[mask].mean():+.1f} points; over all cells mean {diff.mean():+.1f}")
+    if mask.any():
+        print(f"TD − bottom-up over cells s >= 20, t <= 40: min {diff[mask].min():+.1f}, mean "
+              f"{diff[mask].mean():+.1f} points; over all cells mean {diff.mean():+.1f}")
     print("Fig. 3 (t = 5): s " + " ".join(f"{s:>5d}" for s in fig3_s))
     for key in ("bu_unoccluded", "bu_occluded", "bu_all", "td_all"):
         print(f"  {key:14s}" + " ".join(f"{v:5.1f}" for v in fig3[key]))
     print(f"goals: {goals}")
-    print(f"time: {seconds:.1f} s total ({t_feat:.1f} s features), {repeats} repeats, "
-          f"{len(s_all)} s values (shared CPU: pessimistic)")
+    print(f"time: {seconds:.1f} s total ({t_feat:.1f} s test features here), {repeats} repeats, "
+          f"{len(s_all)} s values, {opts['workers']} worker(s)")
     files = _plots(Path(args.plots), s_values, t_values, bu, td, fig3) if args.plots else []
     result = {
-        "benchmark": "nim", "paper": "B, Tables 1-2, Figs. 3-4", "seed": args.seed,
-        "repeats": repeats, "quick": args.quick, "dataset": str(root),
+        "paper": "B, Tables 1-2, Figs. 3-4 (AR faces: other data)",
+        "repeats": repeats, "quick": args.quick, "dataset": str(test_root),
+        "protocol": "ar13 session (every test view changes pose and scale as well as light or "
+                    "occlusion)",
+        "validation": validation,
         "s_values": s_values, "t_values": t_values,
         "table1_bottom_up": bu[:, ti].round(2).tolist(),
         "table2_top_down": td[:, ti].round(2).tolist(),
@@ -245,14 +428,63 @@ def main(argv: list[str]) -> int:
         "accuracy_unoccluded": {"bottom_up": float(100 * c100[False][~occ].mean()),
                                 "top_down": float(100 * c100[True][~occ].mean()),
                                 "paper_bottom_up": 96.8, "paper_top_down": 97.4},
-        "td_minus_bu_min_s_ge_20_t_le_40": float(diff[mask].min()),
-        "fig3": fig3, "goals": goals, "seconds": seconds, "seconds_features": t_feat,
+        "td_minus_bu_min_s_ge_20_t_le_40": float(diff[mask].min()) if mask.any() else None,
+        "td_minus_bu_mean_s_ge_20_t_le_40": float(diff[mask].mean()) if mask.any() else None,
+        "td_minus_bu_at_t10": ([round(float(v), 2) for v in diff[:, list(t_values).index(10)]]
+                               if 10 in t_values else None),
+        "fig3": fig3, "goals": goals, "seconds": seconds, "seconds_test_features": t_feat,
         "plots": files,
-        "params": {"features": fp.__dict__, "memory": {k: v for k, v in npar.__dict__.items()}},
+        "params": {"features": asdict(fp), "memory": asdict(npar),
+                   "chosen_on": "validation set" if validation else "command line"},
     }
-    if args.json:
-        write_json(args.json, result)
+    run.finish(result, seeds=[[args.seed, r] for r in range(repeats)])
     return 0
+
+
+def markdown(result: dict, part: str | None = None) -> str:
+    """Docs tables of a published nim result: ``None`` the headline figures beside the paper's,
+    ``"validation"`` the grid searched on the validation set."""
+    if part == "validation":
+        v = result["validation"]
+        if not v:
+            return "(parameters given on the command line: no validation search)"
+        keys = list(v["points"][0]["point"]) if v["points"] else []
+        lines = ["| " + " | ".join(keys) + " | NIM-CLASS | NIM-CLASS^TD | score |",
+                 "|" + "---|" * (len(keys) + 3)]
+        for p in v["points"]:
+            mark = " (chosen)" if p["point"] == v["chosen"] else ""
+            lines.append("| " + " | ".join(f"{p['point'][k]:g}" for k in keys) +
+                         f" | {p['bottom_up_mean']:.1f} | {p['top_down_mean']:.1f} | "
+                         f"{p['score']:.1f}{mark} |")
+        return "\n".join(lines)
+    a, o, u = (result["accuracy_s100_t100"], result["accuracy_occluded"],
+               result["accuracy_unoccluded"])
+    lines = ["| | paper (other data: AR faces) | measured |", "|---|---|---|",
+             f"| NIM-CLASS, s = t = 100 | 89.0 % | {a['bottom_up']:.1f} % |",
+             f"| NIM-CLASS^TD, s = t = 100 | 92.2 % | {a['top_down']:.1f} % |",
+             f"| unoccluded views, BU / TD | 96.8 / 97.4 % | {u['bottom_up']:.1f} / "
+             f"{u['top_down']:.1f} % |",
+             f"| occluded views, BU / TD | – | {o['bottom_up']:.1f} / {o['top_down']:.1f} % |"]
+    if result.get("td_minus_bu_at_t10"):
+        d = result["td_minus_bu_at_t10"]
+        lines.append(f"| TD − BU at t = 10, s = {result['s_values'][0]} … "
+                     f"{result['s_values'][-1]} | +32 … +21 points | {d[0]:+.1f} … {d[-1]:+.1f} "
+                     "points |")
+    if result.get("td_minus_bu_mean_s_ge_20_t_le_40") is not None:
+        lines.append(f"| TD − BU over s ≥ 20, t ≤ 40 | TD ahead everywhere | min "
+                     f"{result['td_minus_bu_min_s_ge_20_t_le_40']:+.1f}, mean "
+                     f"{result['td_minus_bu_mean_s_ge_20_t_le_40']:+.1f} points |")
+    f3 = result["fig3"]
+    if 100 in f3["s"]:
+        k = f3["s"].index(100)
+        lines.append(f"| Fig. 3, t = 5, s = 100: unoccluded / occluded (BU) | lower when "
+                     f"occluded | {f3['bu_unoccluded'][k]:.1f} / {f3['bu_occluded'][k]:.1f} % |")
+    p = result["params"]["features"]
+    m = result["params"]["memory"]
+    lines.append(f"| parameters (chosen on the {result['params']['chosen_on']}) | – | patch "
+                 f"{p['patch_size']} px, {p['n_scales']} scales, inhibition radius "
+                 f"{m['inhibition_radius']:g} px |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -37,7 +37,8 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
     written there; ``save_stereo`` also writes the rendered pair, its calibration and the RGBD
     depth as stereo files in ``out_dir/stereo`` (:func:`write_stereo_files`).
     """
-    from oac_drake.perception.evaluation import SceneSurfaces, evaluate_primitives_3d
+    from oac_drake.perception.evaluation import (SceneSurfaces, evaluate_feature_edges,
+                                                 evaluate_primitives_3d)
     from oac_drake.perception.io import draw_primitives_2d, save_primitives_ply
     from oac_drake.perception.stereo import extract_primitives_3d
     from oac_drake.scenario import load_scenario
@@ -65,9 +66,11 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
         cpu.append(time.process_time() - c0)
     from scipy.spatial import cKDTree
 
-    surfaces = SceneSurfaces(snap.ground_truth().scene_meshes_W(snap.context))   # evaluation
+    meshes = snap.ground_truth().scene_meshes_W(snap.context)                 # evaluation
+    surfaces = SceneSurfaces(meshes)
     spacing = (cKDTree(L.x).query(L.x, k=2)[0][:, 1] if len(L) > 1 else np.zeros(0))
     ev = evaluate_primitives_3d(P, surfaces)
+    edges = evaluate_feature_edges(P, meshes, stereo.left)
     _, depth = stereo.left.project(P.X) if len(P) else (None, np.zeros(0))
     in_range = (depth >= 0.6) & (depth <= 1.0)
     err = ev["position_error_m"]
@@ -86,6 +89,15 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
         "fraction_within_5mm": ev["fraction_within_5mm"],
         "median_orientation_error_deg": ev["median_orientation_error_deg"],
         "fraction_on_feature_edges": ev["fraction_on_feature_edges"],
+        # against the true feature edges (creases > 30° and silhouettes seen by the left camera)
+        "fraction_within_5mm_of_true_edge": edges["fraction_within_5mm_of_true_edge"],
+        "median_true_edge_distance_m": edges["median_true_edge_distance_m"],
+        "median_true_edge_orientation_error_deg":
+            edges["median_true_edge_orientation_error_deg"],
+        "fraction_of_edge_primitives_on_silhouettes":
+            edges["fraction_of_edge_primitives_on_silhouettes"],
+        "visible_true_edge_recall": edges["visible_edge_recall"],
+        "num_visible_true_edge_samples": edges["num_visible_edge_samples"],
         "median_depth_m": float(np.median(depth)) if len(P) else float("nan"),
         "fraction_depth_0p6_to_1p0m": float(np.mean(in_range)) if len(P) else 0.0,
         "median_position_error_m_depth_0p6_to_1p0m":

@@ -21,11 +21,18 @@ and ``index.json`` is::
                 "occluded": false, "file": "name0/01.png",
                 "yaw_deg": 0.0, "light": [x, y, z]}, ...]}
 
-View numbers and conditions: 1 ``study``; 2–4 ``expression`` (small pose changes); 5
+View numbers and conditions: 1 ``study``; 2–4 ``expression`` (pose changes); 5
 ``light_left``, 6 ``light_right``, 7 ``light_both``; 8 ``occlusion_upper``, 9–10
 ``occlusion_upper_light_left/right``; 11 ``occlusion_lower``, 12–13
-``occlusion_lower_light_left/right``. ``occluded`` is true for views 8–13. ``yaw_deg`` and
-``light`` are informative only (not needed to classify).
+``occlusion_lower_light_left/right``. ``occluded`` is true for views 8–13. ``yaw_deg``, ``tilt_deg``,
+``zoom``, ``shift`` and ``light`` are informative only (not needed to classify).
+
+A fair test set changes more than the condition: in the AR set's second session every test
+image also differs from the study image in pose and distance. The session renderer
+:func:`oac_drake.view_protocols.render_ar13_session` (objects in Drake) and
+:func:`make_synthetic_ar13` (drawings) give every test view its own pose and scale; the older
+``oac-drake views --protocol ar13`` keeps views 5–13 at the study pose (their test views are
+then nearly the training view, under another light).
 
 :func:`load_ar13` reads and checks such a directory (every problem raises :class:`DataError`
 naming the file and the field). :func:`make_synthetic_ar13` writes a small data set in the same
@@ -238,7 +245,7 @@ def _draw_object(rng: np.random.Generator, size: int) -> list[tuple]:
 
 
 def _render(cmds: list[tuple], size: int, shift: tuple[float, float], angle: float,
-            light: float, occlusion: str | None) -> np.ndarray:
+            light: float, occlusion: str | None, scale: float = 1.0) -> np.ndarray:
     import cv2
 
     ss = 4  # supersampling for anti-aliased edges
@@ -249,21 +256,22 @@ def _render(cmds: list[tuple], size: int, shift: tuple[float, float], angle: flo
     rot = np.array([[ca, -sa], [sa, ca]])
 
     def tf(p):
-        p = (np.asarray(p, float) - c) @ rot.T + c + np.asarray(shift)
+        p = scale * (np.asarray(p, float) - c) @ rot.T + c + np.asarray(shift)
         return p * big
 
     for cmd in cmds:
         kind = cmd[0]
         if kind == "ellipse":
             _, ctr, ax, ang, col = cmd
-            cv2.ellipse(img, tuple(int(x) for x in tf(ctr)), (int(ax[0] * big), int(ax[1] * big)),
+            cv2.ellipse(img, tuple(int(x) for x in tf(ctr)),
+                        (int(scale * ax[0] * big), int(scale * ax[1] * big)),
                         ang + angle, 0, 360, col, -1)
         elif kind == "poly":
             _, pts, col = cmd
             cv2.fillPoly(img, [tf(pts).astype(np.int32)], col)
         elif kind == "circle":
             _, ctr, r, col = cmd
-            cv2.circle(img, tuple(int(x) for x in tf(ctr)), int(r * big), col, -1)
+            cv2.circle(img, tuple(int(x) for x in tf(ctr)), int(scale * r * big), col, -1)
         elif kind == "rect":
             _, ctr, half, col = cmd
             corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * half + ctr
@@ -285,15 +293,22 @@ def _render(cmds: list[tuple], size: int, shift: tuple[float, float], angle: flo
     return img.round().astype(np.uint8)
 
 
+#: per-view pose/scale change of every synthetic test view (views 2–13): shift (fraction of the
+#: image), in-plane angle (degrees), scale factor — on top of the view's light/occlusion
+SYNTHETIC_TEST_CHANGES = {"shift": 0.03, "angle_deg": (3.0, 8.0), "scale": (0.9, 1.1)}
+
+
 def make_synthetic_ar13(out: Path | str, n_classes: int = 10, size: int = 128,
                         seed: int = 0) -> Ar13Dataset:
     """Write a small AR-like data set of OpenCV drawings to ``out`` and return it loaded.
 
-    Each class is a random composition of filled shapes and lines; views follow the ar13
-    protocol: 2–4 small shifts/rotations ("expression"), 5–7 a left/right/both illumination
-    ramp, 8–10 a dark band over the upper part (sunglasses-like), 11–13 a band over the lower
-    part (scarf-like), the occluded ones also under the changed lights. Deterministic in
-    ``seed``.
+    Each class is a random composition of filled shapes and lines. As in the AR set's second
+    session, **every** test view differs from the study view in pose and scale — a shift of up
+    to ±3 % of the image, an in-plane turn of ±(3°–8°) and a scale of 0.9–1.1
+    (:data:`SYNTHETIC_TEST_CHANGES`) — and then by its condition: 2–4 nothing more
+    ("expression"), 5–7 a left/right/both illumination ramp, 8–10 a dark band over the upper
+    part (sunglasses-like), 11–13 a band over the lower part (scarf-like), the occluded ones
+    also under the changed lights. Deterministic in ``seed``.
     """
     import cv2
 
@@ -306,16 +321,18 @@ def make_synthetic_ar13(out: Path | str, n_classes: int = 10, size: int = 128,
     rng = np.random.default_rng(seed)
     names = [f"shape{c:02d}" for c in range(n_classes)]
     light_of = {"left": -1.0, "right": 1.0, "both": 0.0}
+    ch = SYNTHETIC_TEST_CHANGES
     views = []
     for c, name in enumerate(names):
         cmds = _draw_object(rng, size)
         (out / name).mkdir(exist_ok=True)
         for number in range(1, 14):
             cond = CONDITIONS[number]
-            shift, angle, light, occ = (0.0, 0.0), 0.0, 0.0, None
-            if cond == "expression":
-                shift = tuple(rng.uniform(-0.02, 0.02, 2))
-                angle = float(rng.uniform(-4, 4))
+            shift, angle, light, occ, scale = (0.0, 0.0), 0.0, 0.0, None, 1.0
+            if number != 1:
+                shift = tuple(rng.uniform(-ch["shift"], ch["shift"], 2))
+                angle = float(rng.choice([-1.0, 1.0]) * rng.uniform(*ch["angle_deg"]))
+                scale = float(rng.uniform(*ch["scale"]))
             if "light_left" in cond:
                 light = light_of["left"]
             if "light_right" in cond:
@@ -324,7 +341,7 @@ def make_synthetic_ar13(out: Path | str, n_classes: int = 10, size: int = 128,
                 occ = "upper"
             if cond.startswith("occlusion_lower"):
                 occ = "lower"
-            img = _render(cmds, size, shift, angle, light, occ)
+            img = _render(cmds, size, shift, angle, light, occ, scale)
             if cond == "light_both":
                 img = np.clip(img.astype(np.float64) * 1.3 + 10, 0, 255).astype(np.uint8)
             file = f"{name}/{number:02d}.png"
@@ -332,7 +349,9 @@ def make_synthetic_ar13(out: Path | str, n_classes: int = 10, size: int = 128,
             lx = {"left": -1.0, "right": 1.0}.get(cond.rsplit("_", 1)[-1], 0.0)
             views.append({"object": name, "class": c, "view": number, "condition": cond,
                           "occluded": number in OCCLUDED_VIEWS, "file": file,
-                          "yaw_deg": float(angle), "light": [lx, -1.0, 1.0]})
+                          "yaw_deg": float(angle), "zoom": round(scale, 4),
+                          "shift": [round(float(v), 4) for v in shift],
+                          "light": [lx, -1.0, 1.0]})
     index = {"protocol": "ar13", "image_size": [size, size], "objects": names, "views": views}
     (out / "index.json").write_text(json.dumps(index, indent=1))
     return load_ar13(out)
