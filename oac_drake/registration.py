@@ -13,7 +13,9 @@ used wherever a correspondence is made:
   over those correspondences (3-point hypotheses, edge-length and distance checkers) gives the
   coarse pose;
 * **class-aware ICP**: point-to-point ICP whose nearest neighbours are searched among the
-  scene points of the same class only (distance gate 1·voxel, Kabsch per iteration).
+  scene points of the same class only (Kabsch per iteration), with distance gates shrinking
+  from 3 to 1 voxel (:data:`ICP_GATES`; chosen on the scenes of seeds 2–4, which the benchmark
+  does not use).
 
 Needs ``open3d`` (a dependency of the dev extra).
 """
@@ -29,6 +31,9 @@ from oac_drake.errors import InputError
 from oac_drake.pose.baseline import RegistrationResult
 
 __all__ = ["labelled_fpfh_ransac_icp", "class_aware_icp", "kabsch"]
+
+#: ICP distance gates (× voxel), coarse to fine
+ICP_GATES = (3.0, 2.0, 1.5, 1.0)
 
 
 def kabsch(A: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -77,7 +82,7 @@ def class_aware_icp(ref, ref_cls, scene, scene_cls, T0, max_distance: float,
 
 
 def labelled_fpfh_ransac_icp(ref_points, ref_classes, scene_points, scene_classes,
-                             voxel: float, seed: int = 0, k: int = 3,
+                             voxel: float, seed: int = 0, k: int = 5,
                              max_iterations: int = 100000,
                              confidence: float = 0.999) -> RegistrationResult:
     """Register the labelled reference onto the labelled scene (module docstring)."""
@@ -129,6 +134,8 @@ def labelled_fpfh_ransac_icp(ref_points, ref_classes, scene_points, scene_classe
         [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
          reg.CorrespondenceCheckerBasedOnDistance(dist)],
         reg.RANSACConvergenceCriteria(int(max_iterations), float(confidence)))
-    T, fitness = class_aware_icp(A, ca, B, cb, np.asarray(res.transformation, float),
-                                 1.0 * voxel)
+    T = np.asarray(res.transformation, float)
+    for gate in ICP_GATES:                     # coarse to fine: a wide gate first pulls in
+        T, fitness = class_aware_icp(A, ca, B, cb, T, gate * voxel)   # the noisy neighbours
+
     return RegistrationResult(T, fitness, time.perf_counter() - t0)

@@ -1,15 +1,12 @@
 """Accumulator LeafSystem: fixed inputs per frame, forced updates, model output = the core's."""
 
 import numpy as np
-import pytest
 
-pytest.importorskip("pydrake")
+from pydrake.math import RigidTransform
 
-from pydrake.math import RigidTransform  # noqa: E402
-
-from oac_drake.accumulation import accumulator as A  # noqa: E402
-from oac_drake.systems.accumulator import Accumulator  # noqa: E402
-from test_accumulation import synthetic_frames  # noqa: E402
+from oac_drake.accumulation import accumulator as A
+from oac_drake.systems.accumulator import Accumulator
+from test_accumulation import synthetic_frames
 
 
 def test_accumulator_system_matches_core():

@@ -4,9 +4,6 @@ and the bad situations (nothing on the table)."""
 import json
 
 import numpy as np
-import pytest
-
-pytest.importorskip("pydrake")
 
 BLOCK = """seed: 0
 objects:

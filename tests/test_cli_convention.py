@@ -209,6 +209,7 @@ def test_station_and_birth_json_is_strict(tmp_path):
     _strict(tmp_path / "s" / "station.json")
     rc = main(["birth", "--scenario", "default", "--out", str(tmp_path / "b"), "--frames", "3",
                "--max-attempts", "2", "--no-meshcat", "--quiet"])
-    assert rc in (0, 3)
     for f in ("birth.json", "attempts.json"):
         _strict(tmp_path / "b" / f)
+    born = json.loads((tmp_path / "b" / "birth.json").read_text())["born"]
+    assert rc == (0 if born else 3)          # the exit code says what the report says

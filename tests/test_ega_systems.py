@@ -1,15 +1,12 @@
 """EgaProposer and GraspSuccessMonitor LeafSystems: fix the input ports, evaluate the outputs."""
 
 import numpy as np
-import pytest
 
-pytest.importorskip("pydrake")
-
-from oac_drake.grasping.ega import Egas, ProposalParams  # noqa: E402
-from oac_drake.perception.synthetic import stereo_head  # noqa: E402
-from oac_drake.perception.types import Primitives3D  # noqa: E402
-from oac_drake.systems.ega_proposer import EgaProposer  # noqa: E402
-from oac_drake.systems.grasp_success_monitor import GraspSuccessMonitor  # noqa: E402
+from oac_drake.grasping.ega import Egas, ProposalParams
+from oac_drake.perception.synthetic import stereo_head
+from oac_drake.perception.types import Primitives3D
+from oac_drake.systems.ega_proposer import EgaProposer
+from oac_drake.systems.grasp_success_monitor import GraspSuccessMonitor
 
 
 def top_face_edges(h=0.05, a=0.05, step=0.008):

@@ -75,7 +75,7 @@ def test_mvbb_command_json(tmp_path):
     out = tmp_path / "o.json"
     assert main(["mvbb", str(f), "--gain", "0.9", "--json", str(out)]) == 0
     d = json.loads(out.read_text())
-    assert d["num_points"] == 400 and d["seconds"] >= 0
+    assert d["num_points"] == 400 and d["seconds"] > 0
     assert len(d["leaves"]) == 2
     for b in [d["root"], *d["leaves"]]:
         assert set(b) >= {"center", "rotation", "extent", "num_points"}

@@ -250,12 +250,15 @@ def test_restore_continues_the_same_sequence(synth):
 
 
 def test_evaluate_on_synthetic_protocol(synth):
+    """On 5 classes whose 60 test views all change pose and scale, s = t = 40 classifies at
+    least 85 % right (chance 20 %) with both variants; more stored fixations do not hurt; the
+    result is a function of the seed."""
     _, study, sl, test, tl = synth
     bu = evaluate(study, sl, test, tl, [10, 40], 40, top_down=False, seed=0)
     td = evaluate(study, sl, test, tl, [10, 40], 40, top_down=True, seed=0)
     assert bu.shape == td.shape == (2, len(test), 40)
-    chance = 1.0 / len(study)
-    assert bu[1, :, -1].mean() > 3 * chance and td[1, :, -1].mean() > 3 * chance
+    assert bu[1, :, -1].mean() >= 0.85 and td[1, :, -1].mean() >= 0.85
+    assert bu[1].mean() >= bu[0].mean() and td[1].mean() >= td[0].mean()
     # same seed → same result; another seed → other fixations
     assert np.array_equal(bu, evaluate(study, sl, test, tl, [10, 40], 40, False, seed=0))
     assert not np.array_equal(bu, evaluate(study, sl, test, tl, [10, 40], 40, False, seed=1))
@@ -264,6 +267,22 @@ def test_evaluate_on_synthetic_protocol(synth):
 # ---------------------------------------------------------------------------------------------
 # the ar13 layout
 # ---------------------------------------------------------------------------------------------
+
+def test_synthetic_test_views_all_change_pose_and_scale(synth):
+    """Every synthetic test view (2..13) differs from its study view in pose and scale, not only
+    in light/occlusion, so a test view is never the training image under another light."""
+    ds = synth[0]
+    index = json.loads((ds.root / "index.json").read_text())
+    for v in index["views"]:
+        if v["view"] == 1:
+            assert v["zoom"] == 1.0 and v["yaw_deg"] == 0.0 and v["shift"] == [0.0, 0.0]
+        else:
+            assert abs(v["yaw_deg"]) >= 3.0 and abs(v["zoom"] - 1.0) > 0 and v["zoom"] != 1.0
+    study = {v.label: ds.image(v).astype(float) for v in ds.study}
+    for v in ds.test:
+        if v.condition == "expression":        # no light/occlusion change: pose/scale alone
+            assert np.abs(ds.image(v).astype(float) - study[v.label]).mean() > 2.0
+
 
 def test_ar13_layout_and_errors(synth, tmp_path):
     ds = synth[0]

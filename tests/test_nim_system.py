@@ -107,7 +107,7 @@ def test_nim_command(tmp_path, capsys):
     res = json.loads(out.read_text())
     for key in ("accuracy", "accuracy_occluded", "accuracy_unoccluded", "seconds"):
         assert key in res
-    assert 0.25 < res["accuracy"] <= 1.0 and res["n_test"] == 48
+    assert res["accuracy"] >= 0.8 and res["n_test"] == 48        # 4 classes: chance 0.25
     assert png.stat().st_size > 1000
     assert "NIM-CLASS^TD" in capsys.readouterr().out
     # bad inputs: clean errors, exit code 1
@@ -118,21 +118,47 @@ def test_nim_command(tmp_path, capsys):
     assert "contour locations" in capsys.readouterr().err
 
 
-def test_nim_benchmark_runs_on_a_small_set(tmp_path, capsys):
-    from oac_drake.benchmarks import nim as bench_nim
+def test_nim_benchmark_chooses_parameters_on_the_validation_set_only(tmp_path, capsys,
+                                                                     monkeypatch):
+    """bench nim scores its grid on the validation set, runs only the winner on the test set
+    (the test set's features are computed with one parameter set, after the validation), and
+    reports accuracies well above chance on an easy synthetic test set."""
+    import oac_drake.benchmarks.nim as bench_nim
 
-    ds_dir = tmp_path / "ds"
-    make_synthetic_ar13(ds_dir, n_classes=3, size=128, seed=4)
+    test_dir, val_dir = tmp_path / "test", tmp_path / "val"
+    make_synthetic_ar13(test_dir, n_classes=4, size=128, seed=4)
+    make_synthetic_ar13(val_dir, n_classes=4, size=128, seed=9)
+    calls = []
+    real = bench_nim.features_of
+
+    def spy(root, fp):
+        calls.append((str(root), fp["patch_size"]))
+        return real(root, fp)
+
+    monkeypatch.setattr(bench_nim, "features_of", spy)
     out = tmp_path / "b.json"
-    rc = bench_nim.main(["--dataset", str(ds_dir), "--s-values", "10,20", "--t-values", "5,10",
-                        "--repeats", "1", "--patch-size", "32", "--scales", "3",
-                        "--json", str(out), "--plots", str(tmp_path / "plots"),
-                        "--no-progress"])
+    rc = bench_nim.main(["--dataset", str(test_dir), "--validation", str(val_dir),
+                         "--grid", "patch_size=24,32;inhibition_radius=0,16",
+                         "--select-cells", "10,20", "--s-values", "10,20",
+                         "--t-values", "5,10,20", "--repeats", "1", "--scales", "3",
+                         "--json", str(out), "--plots", str(tmp_path / "plots"),
+                         "--no-progress", "--seed", "3"])
     assert rc == 0
     res = json.loads(out.read_text())
-    assert np.array(res["table1_bottom_up"]).shape == (2, 2)
-    assert np.array(res["table2_top_down"]).shape == (2, 2)
-    assert set(res["goals"]) == {"td_at_s100_t100_ge_92", "td_ahead_all_cells_s_ge_20_t_le_40",
-                                 "sweep_le_600_s"}
+    v = res["validation"]
+    assert v["dataset"] == str(val_dir) and len(v["points"]) == 4
+    best = max(v["points"], key=lambda p: p["score"])
+    assert v["chosen"] == best["point"]
+    assert res["params"]["features"]["patch_size"] == best["point"]["patch_size"]
+    assert res["params"]["memory"]["inhibition_radius"] == best["point"]["inhibition_radius"]
+    first_test = next(i for i, c in enumerate(calls) if c[0] == str(test_dir))
+    assert all(c[0] == str(val_dir) for c in calls[:first_test])
+    assert {c[1] for c in calls if c[0] == str(test_dir)} == {best["point"]["patch_size"]}
+    t1 = np.array(res["table1_bottom_up"])
+    t2 = np.array(res["table2_top_down"])
+    assert t1.shape == t2.shape == (2, 3)
+    assert t1[-1, -1] >= 70 and t2[-1, -1] >= 70                 # chance 25 %
+    assert res["provenance"]["base_seed"] == 3 and res["provenance"]["command"].startswith(
+        "oac-drake bench nim")
     assert len(list((tmp_path / "plots").glob("nim_*.png"))) == 3
-    assert "Table 2, NIM-CLASS^TD" in capsys.readouterr().out
+    assert "paper, other data" in capsys.readouterr().out

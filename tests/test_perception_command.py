@@ -42,8 +42,16 @@ def test_primitives_command_bad_scenario(tmp_path, capsys):
 
 
 def test_bench_quick(tmp_path):
+    """bench primitives on one jittered default scene (evaluation seed): most 3D primitives lie
+    within 5 mm of a true crease or silhouette, the median error to the surface is under 3 mm,
+    and the report says which scene, seed and commit it came from."""
     js = tmp_path / "b.json"
     assert main(["bench", "primitives", "--quick", "--repeat", "1", "--json", str(js)]) == 0
     r = json.loads(js.read_text())
-    assert r["results"][0]["num_primitives_3d"] > 0
-    assert r["goals"]["fraction_within_5mm"] == pytest.approx(0.9)
+    a = r["summary"]["default"]
+    assert r["results"][0]["num_primitives_3d"] > 50
+    assert a["fraction_within_5mm_of_true_edge"] >= 0.6
+    assert a["median_position_error_m"] <= 0.003 and a["fraction_within_5mm"] >= 0.85
+    assert a["median_true_edge_orientation_error_deg"] <= 20.0
+    assert "seed:" in r["results"][0]["scene_yaml"] and r["provenance"]["base_seed"] == 1000
+    assert r["provenance"]["git"]["commit"]

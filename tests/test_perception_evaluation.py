@@ -5,7 +5,9 @@ import pytest
 import trimesh
 
 from oac_drake.errors import InputError
-from oac_drake.perception.evaluation import SceneSurfaces, evaluate_primitives_3d
+from oac_drake.perception.evaluation import (FeatureEdges, SceneSurfaces,
+                                             evaluate_feature_edges, evaluate_primitives_3d,
+                                             true_feature_edges)
 from oac_drake.perception.io import draw_primitives_2d, save_primitives_ply
 from oac_drake.perception.types import Primitives2D, Primitives3D
 
@@ -36,6 +38,67 @@ def test_errors_against_a_known_box():
         SceneSurfaces([])
     with pytest.raises(InputError, match="W"):
         evaluate_primitives_3d(P.transformed(np.eye(4), "O"), S)
+
+
+def _camera(p_W, look_at=(0.0, 0.0, 0.0)):
+    """A 640x480 pinhole camera at p_W looking at look_at (x right, y down, z forward)."""
+    from oac_drake.perception.types import CameraCalibration
+
+    p = np.asarray(p_W, float)
+    z = np.asarray(look_at, float) - p
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    X = np.eye(4)
+    X[:3, :3] = np.column_stack([x, y, z])
+    X[:3, 3] = p
+    K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+    return CameraCalibration(K=K, X_WC=X, width=640, height=480)
+
+
+def test_true_feature_edges_are_creases_and_silhouettes():
+    """A box's true edges are its 12 creases (no silhouette beyond them); a smooth cylinder
+    seen from +x has no crease on its side but silhouettes where its side turns away from the
+    camera (y = ±r), and its rims as creases."""
+    box = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
+    fe = true_feature_edges([box], camera_W=(1.0, 0.2, 0.3))
+    assert np.allclose(np.sort(np.abs(fe.points), axis=1)[:, 1:], 0.05, atol=1e-9)
+    cyl = trimesh.creation.cylinder(radius=0.05, height=0.2, sections=64)
+    fe = true_feature_edges([cyl], camera_W=(2.0, 0.0, 0.0))
+    sil = fe.points[fe.kinds == FeatureEdges.SILHOUETTE]
+    side = sil[np.abs(sil[:, 2]) < 0.09]
+    assert len(side) > 100
+    assert np.allclose(np.abs(side[:, 1]), 0.05, atol=0.003) and np.abs(side[:, 0]).max() < 0.006
+    side_dirs = fe.dirs[fe.kinds == FeatureEdges.SILHOUETTE][np.abs(sil[:, 2]) < 0.09]
+    assert np.allclose(np.abs(side_dirs[:, 2]), 1.0, atol=1e-6)     # along the axis
+    crease = fe.points[fe.kinds == FeatureEdges.CREASE]
+    assert np.allclose(np.abs(crease[:, 2]), 0.1, atol=1e-9)      # only the two rims
+
+
+def test_true_edge_figures_tell_edges_from_faces():
+    """Primitives on a box's front edges are within 5 mm of a true edge with 0° orientation
+    error; primitives in the middle of a face are on the surface (0 mm to the nearest surface)
+    but not on an edge — the nearest-surface figure cannot see the difference. Recall counts
+    only edges the camera sees: the box's hidden back edges are not visible."""
+    box = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
+    cam = _camera((0.0, -0.6, 0.3))
+    on_edge = _p3([[0.0, -0.05, 0.05], [0.02, -0.05, 0.05]], [[1, 0, 0], [-1, 0, 0]])
+    on_face = _p3([[0.0, -0.05, 0.0], [0.01, 0.0, 0.05]], [[1, 0, 0], [1, 0, 0]])
+    a = evaluate_feature_edges(on_edge, [box], cam)
+    b = evaluate_feature_edges(on_face, [box], cam)
+    assert a["fraction_within_5mm_of_true_edge"] == 1.0
+    assert a["median_true_edge_orientation_error_deg"] == pytest.approx(0.0, abs=1e-6)
+    assert b["fraction_within_5mm_of_true_edge"] == 0.0
+    assert evaluate_primitives_3d(on_face, SceneSurfaces([box]))["fraction_within_5mm"] == 1.0
+    assert 0 < a["visible_edge_recall"] < 0.2          # two points cover little of the edges
+    assert a["num_visible_edge_samples"] > 0
+    from oac_drake.perception.evaluation import _visible
+
+    vis = _visible([box], cam.X_WC[:3, 3], np.array([[0.0, -0.05, 0.05], [0.0, 0.05, -0.05]]))
+    assert vis.tolist() == [True, False]               # front top edge seen, back bottom hidden
+    with pytest.raises(InputError, match="W"):
+        evaluate_feature_edges(on_edge.transformed(np.eye(4), "O"), [box], cam)
 
 
 def test_ply_and_overlay(tmp_path):

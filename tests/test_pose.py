@@ -199,11 +199,55 @@ def test_cli_pose_writes_json(tmp_path):
     assert d["translation_error"] < 0.05 and len(d["transform"]) == 4
 
 
-def test_fpfh_baseline_runs():
-    pytest.importorskip("open3d")
+def test_fpfh_baselines_geometry_only_vs_with_classes():
+    """The positions-only FPFH + RANSAC + ICP baseline recovers a non-symmetric object from its
+    clean scene but confuses the square with itself turned (its four edges look alike without
+    classes); given the classes, the same pipeline (class-restricted RANSAC, class-aware ICP)
+    recovers the square in noisy scenes within 5 % of its size and 5°."""
+    from oac_drake.benchmarks.pose import make_scene
     from oac_drake.pose.baseline import fpfh_ransac_icp
+    from oac_drake.registration import labelled_fpfh_ransac_icp
 
-    exp = make_experiment("blobs", seed=2)
-    r = fpfh_ransac_icp(exp.reference.positions, exp.clean.positions, 0.2 * exp.size, seed=0)
-    assert r.transform.shape == (4, 4) and r.seconds > 0
+    e = make_scene("lshape", 2)
+    r = fpfh_ransac_icp(e.reference.positions, e.clean.positions, 0.1 * e.size, seed=0)
+    t, a = pose_errors(r.transform, e)
+    assert t < 0.06 and a < 5.0
     assert np.allclose(r.transform[:3, :3] @ r.transform[:3, :3].T, np.eye(3), atol=1e-6)
+    for seed in (3, 4):
+        e = make_scene("square", seed)
+        plain = fpfh_ransac_icp(e.reference.positions, e.noisy.positions, 0.1 * e.size, seed=0)
+        assert pose_errors(plain.transform, e)[1] > 45.0          # a turned square
+        lab = labelled_fpfh_ransac_icp(e.reference.positions, e.reference.classes,
+                                       e.noisy.positions, e.noisy.classes, 0.1 * e.size, seed=0)
+        t, a = pose_errors(lab.transform, e)
+        assert t < 0.05 and a < 5.0
+    with pytest.raises(InputError, match="one label per point"):
+        labelled_fpfh_ransac_icp(e.reference.positions, e.reference.classes[:-1],
+                                 e.noisy.positions, e.noisy.classes, 0.1)
+
+
+def test_non_symmetric_objects_have_no_rotational_symmetry():
+    """lshape and hook do not map onto themselves under a half turn about any of their
+    principal axes (so geometry alone determines their pose), while the square does: the mean
+    distance of the turned points to the originals, in units of the points' own spacing."""
+    from oac_drake.benchmarks.pose import make_scene
+    from scipy.spatial import cKDTree
+
+    def best_self_match(X):
+        c = X.mean(0)
+        _, _, Vt = np.linalg.svd(X - c)
+        scores = []
+        for ax in Vt:
+            R = 2 * np.outer(ax, ax) - np.eye(3)             # half turn about ax
+            Y = (X - c) @ R.T + c
+            scores.append(np.mean(cKDTree(X).query(Y)[0]))
+        return min(scores)
+
+    def spacing(X):
+        return np.mean(cKDTree(X).query(X, k=2)[0][:, 1])
+
+    for name in ("lshape", "hook"):
+        X = make_scene(name, 1).reference.positions
+        assert best_self_match(X) > 2.5 * spacing(X)
+    X = make_scene("square", 1).reference.positions
+    assert best_self_match(X) < 1.5 * spacing(X)

@@ -45,7 +45,8 @@ def register(subparsers) -> None:
     p.add_argument("--r", type=float, default=None,
                    help="termination range r (default: the paper's 5000)")
     p.add_argument("--holdout", action="store_true",
-                   help="also train on every other view per object and classify the rest")
+                   help="also hold out one contiguous 90° sector of views per object (its start "
+                        "drawn from --seed), train on the rest and classify the held-out views")
     p.add_argument("--sweep", action="store_true",
                    help="sweep e_max over 10000..50000 (Fig. 3b)")
     p.add_argument("--save", default=None,
@@ -117,13 +118,25 @@ def _gng(e_max, r, seed):
     return GrowingNeuralGas(**kw)
 
 
-def holdout_split(vs) -> tuple[np.ndarray, np.ndarray]:
-    """Boolean train/test masks: per object, views in angle order alternate train/test."""
-    train = np.zeros(len(vs.labels), bool)
+def holdout_split(vs, seed: int = 0, sector_deg: float = 90.0) -> tuple[np.ndarray, np.ndarray]:
+    """Boolean train/test masks: per object, the views in angle order (file order for image
+    folders) of one contiguous ``sector_deg`` sector are held out, the sector's start drawn from
+    ``SeedSequence([seed, object])`` — no held-out view has training neighbours on both sides
+    (alternating views would leave each test view 2.5° from two training views). A view set
+    from ``oac-drake views`` was cropped over all its views; ``oac-drake bench gng`` crops from
+    the training views only."""
+    from oac_drake.sweep import task_rng
+
+    train = np.ones(len(vs.labels), bool)
     for c in np.unique(vs.labels):
         idx = np.flatnonzero(vs.labels == c)
         idx = idx[np.argsort(vs.angles_deg[idx], kind="stable")]
-        train[idx[::2]] = True
+        n = len(idx)
+        k = min(max(1, int(round(n * sector_deg / 360.0))), n - 1)
+        if k < 1:
+            continue
+        start = int(task_rng(seed, int(c)).integers(n))
+        train[idx[(start + np.arange(k)) % n]] = False
     return train, ~train
 
 
@@ -157,7 +170,7 @@ def train_and_report(vs, e_max=None, r=None, seed=0, holdout=False, sweep=False,
     }
     art = {"memory": mem, "features": F, "labels": vs.labels}
     if holdout:
-        tr, te = holdout_split(vs)
+        tr, te = holdout_split(vs, seed)
         if tr.sum() < 2 or te.sum() < 1:
             raise DataError("view set: too few views per object for a train/test split")
         cch_h = CCHExtractor(seed=seed)

@@ -200,7 +200,7 @@ def _first_hits(tri: np.ndarray, origin: np.ndarray, dirs: np.ndarray,
             u = np.einsum("rtk,tk->rt", p, s) * inv
             v = np.einsum("rk,tk->rt", D, q) * inv
             t = np.einsum("tk,tk->t", e2, q)[None, :] * inv
-        ok = (np.abs(det) > 1e-12) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9)
+            ok = (np.abs(det) > 1e-12) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9)
         out[a:a + chunk] = np.where(ok, t, np.inf).min(axis=1)
     return out
 
