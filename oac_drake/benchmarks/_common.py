@@ -95,13 +95,18 @@ def _git(*cmd: str) -> str | None:
     return r.stdout.strip() if r.returncode == 0 else None
 
 
+#: paths whose uncommitted changes do not make a run "dirty" (they cannot change a result)
+NOT_CODE = ("benchmarks/results/", "docs/", "README.md")
+
+
 def git_info() -> dict:
-    """Commit, branch and whether tracked files other than benchmarks/results/ had changes."""
+    """Commit, branch and whether tracked files other than :data:`NOT_CODE` (results, docs)
+    had uncommitted changes."""
     commit = _git("rev-parse", "HEAD")
     status = _git("status", "--porcelain", "--untracked-files=no")
     dirty = None
     if status is not None:
-        dirty = any(not line[3:].startswith("benchmarks/results/") for line in
+        dirty = any(not line[3:].startswith(NOT_CODE) for line in
                     status.splitlines() if line.strip())
     return {"commit": commit, "branch": _git("rev-parse", "--abbrev-ref", "HEAD"),
             "dirty": dirty}
@@ -176,6 +181,7 @@ class Run:
         self.started = _dt.datetime.now(_dt.timezone.utc)
         self.t0 = time.perf_counter()
         self.machine = machine_info()
+        self.git = git_info()                   # the code as it was when the run started
         self.sweeps: list[dict] = []
 
     def record_sweep(self, label: str | None = None) -> None:
@@ -194,7 +200,7 @@ class Run:
             "command": "oac-drake bench " + " ".join([self.name] + [shlex.quote(a)
                                                                    for a in self.argv]),
             "argv": sys.argv,
-            "git": git_info(),
+            "git": self.git,
             "date_start": self.started.isoformat(timespec="seconds"),
             "date_end": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "wall_seconds": round(time.perf_counter() - self.t0, 1),
