@@ -267,7 +267,32 @@ def main(argv: list[str]) -> int:
 
 def markdown(result: dict, part: str | None = None) -> str:
     """Docs tables of a published mvbb result: ``"table_i"`` (fit-and-split time and boxes
-    beside the paper's, other data), ``"physics"`` (success per object)."""
+    beside the paper's, other data), ``"trimesh"`` (root MVBB against trimesh's oriented
+    bounds), ``"table_iii"`` (valid hypotheses and best qualities), ``"physics"`` (success per
+    object)."""
+    if part == "trimesh":
+        lines = ["| shape (points) | MVBB s | trimesh s | volume / trimesh | volume / near-exact "
+                 "reference | volume / AABB | volume / PCA box |", "|---|---|---|---|---|---|---|"]
+        for r in result["mvbb_vs_trimesh"]:
+            ref = "–" if r["volume_ratio_reference"] is None else \
+                f"{r['volume_ratio_reference']:.4f}"
+            lines.append(f"| {r['shape']} ({r['points']}) | {r['seconds']:.3f} | "
+                         f"{r['trimesh_seconds']:.3f} | {r['volume_ratio_trimesh']:.5f} | {ref} | "
+                         f"{r['volume_ratio_aabb']:.3f} | {r['volume_ratio_pca']:.3f} |")
+        rr = result["random_vs_reference"]
+        lines.append(f"| 20 random clouds (300) | | | | max {rr['max']:.4f}, mean "
+                     f"{rr['mean']:.4f} | | |")
+        return "\n".join(lines)
+    if part == "table_iii":
+        lines = ["| box set | approach | valid / overall hypotheses | best EPS_L1 | best VOL_L1 |",
+                 "|---|---|---|---|---|"]
+        for r in result["table_iii"]:
+            g = "root" if r["gain"] == 0 else f"t = {r['gain']:.2f}"
+            e = "–" if r["eps_l1"] is None else f"{r['eps_l1']:.4f}"
+            v = "–" if r["vol_l1"] is None else f"{r['vol_l1']:.5f}"
+            lines.append(f"| {r['shape']} {g} | {r['strategy']} | {r['valid']} / {r['overall']} | "
+                         f"{e} | {v} |")
+        return "\n".join(lines)
     if part == "table_i":
         lines = ["| model (points) | t | boxes | paper boxes (other data) | seconds wall / CPU | "
                  "paper seconds (other data) |", "|---|---|---|---|---|---|"]
