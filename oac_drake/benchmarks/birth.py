@@ -162,15 +162,20 @@ def markdown(result: dict, part: str | None = None) -> str:
         for k, label in (("alpha", "α = p(Π)"), ("beta", "β"), ("gamma", "γ")):
             lines.append(f"| {label} | {f(pr.get(k))} | {PAPER[k]:.2f} |")
         return "\n".join(lines)
-    lines = ["| object | born | EGA | attempts | model primitives | within 5 mm | coverage | "
-             "foreign | α | β | γ | wall s |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| object | born | EGA | attempts | frames | model primitives | within 5 mm | "
+             "coverage | foreign | α | β | γ | wall s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in result["rows"]:
-        lines.append(f"| {r['object']} | {'yes' if r['born'] else 'no'} | "
+        born = r["born"]
+        lines.append(f"| {r['object']} | {'yes' if born else 'no'} | "
                      f"{r['ega_type'] if r['ega_type'] is not None else '–'} | {r['attempts']} | "
-                     f"{r['model']} | {f(r['within_5mm'])} | {f(r['coverage'])} | "
-                     f"{f(r['foreign'], 3)} | {f(r['alpha'])} | {f(r['beta'])} | {f(r['gamma'])} "
+                     f"{r['frames'] if born else '–'} | {r['model']} | "
+                     f"{f(r['within_5mm'] if born else None)} | "
+                     f"{f(r['coverage'] if born else None)} | "
+                     f"{f(r['foreign'] if born else None, 3)} | {f(r['alpha'] if born else None)} "
+                     f"| {f(r['beta'] if born else None)} | {f(r['gamma'] if born else None)} "
                      f"| {r['wall_seconds']:.0f} |")
-    lines.append(f"| **mean over born** | {s['born']}/{s['objects']} | | | | "
+    lines.append(f"| **mean over born** | {s['born']}/{s['objects']} | | | | | "
                  f"{f(s['mean_within_5mm'])} | {f(s['mean_coverage'])} | "
                  f"{f(s['mean_foreign'], 3)} | | | | max {f(s['max_wall_seconds'], 0)} |")
     return "\n".join(lines)
