@@ -65,6 +65,18 @@ def test_provenance_records_commit_machine_command_and_seeds(tmp_path):
     assert p["evaluation_seed"] is True and p["quick"] is False
 
 
+def test_only_code_changes_make_a_run_dirty():
+    """Uncommitted changes to docs/, README.md or benchmarks/results/ do not mark a run dirty;
+    any other changed path does (git's porcelain lines keep their leading blank)."""
+    from oac_drake.benchmarks._common import changes_code
+
+    assert not changes_code(" M docs/nim.md\n M README.md\nM  benchmarks/results/nim.json\n")
+    assert changes_code(" M docs/nim.md\n M oac_drake/benchmarks/nim.py\n")
+    assert changes_code(" M pyproject.toml\n")
+    assert changes_code("R  docs/a.md -> oac_drake/a.py\n")
+    assert not changes_code("")
+
+
 def test_publish_refuses_a_quick_run():
     """A --quick (development) run cannot be published as the benchmark's result."""
     with pytest.raises(InputError, match="quick"):

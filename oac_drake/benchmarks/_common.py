@@ -84,7 +84,7 @@ def results_dir() -> Path:
     return root / "benchmarks" / "results"
 
 
-def _git(*cmd: str) -> str | None:
+def _git(*cmd: str, strip: bool = True) -> str | None:
     root = repo_root()
     if root is None:
         return None
@@ -92,22 +92,34 @@ def _git(*cmd: str) -> str | None:
         r = subprocess.run(["git", *cmd], cwd=root, capture_output=True, text=True, timeout=20)
     except (OSError, subprocess.TimeoutExpired):
         return None
-    return r.stdout.strip() if r.returncode == 0 else None
+    if r.returncode != 0:
+        return None
+    return r.stdout.strip() if strip else r.stdout
 
 
 #: paths whose uncommitted changes do not make a run "dirty" (they cannot change a result)
 NOT_CODE = ("benchmarks/results/", "docs/", "README.md")
 
 
+def changes_code(porcelain: str) -> bool:
+    """True if ``git status --porcelain`` output lists a changed path outside
+    :data:`NOT_CODE` (each line is ``XY PATH`` or ``XY OLD -> NEW``)."""
+    for line in porcelain.splitlines():
+        if len(line) < 4:
+            continue
+        for path in line[3:].split(" -> "):
+            if not path.strip('"').startswith(NOT_CODE):
+                return True
+    return False
+
+
 def git_info() -> dict:
     """Commit, branch and whether tracked files other than :data:`NOT_CODE` (results, docs)
     had uncommitted changes."""
     commit = _git("rev-parse", "HEAD")
-    status = _git("status", "--porcelain", "--untracked-files=no")
-    dirty = None
-    if status is not None:
-        dirty = any(not line[3:].startswith(NOT_CODE) for line in
-                    status.splitlines() if line.strip())
+    # porcelain lines are "XY PATH": keep the leading blank of the first one (no strip)
+    status = _git("status", "--porcelain", "--untracked-files=no", strip=False)
+    dirty = None if status is None else changes_code(status)
     return {"commit": commit, "branch": _git("rev-parse", "--abbrev-ref", "HEAD"),
             "dirty": dirty}
 

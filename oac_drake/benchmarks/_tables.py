@@ -1,6 +1,6 @@
 """Docs tables generated from the committed benchmark results, never typed.
 
-A page in docs/ marks a generated block like this::
+A page in docs/ marks a generated block like this (each marker alone on its line)::
 
     <!-- bench:reflex -->
     (anything: replaced by the generator)
@@ -29,8 +29,9 @@ from pathlib import Path
 
 from oac_drake.errors import DataError
 
-BLOCK = re.compile(r"(<!-- bench:(?P<name>[A-Za-z0-9_]+)(?:/(?P<part>[A-Za-z0-9_.-]+))? -->)"
-                   r"(?P<body>.*?)(<!-- /bench -->)", re.S)
+#: a block: the opening and the closing marker each alone on its line
+BLOCK = re.compile(r"^(<!-- bench:(?P<name>[A-Za-z0-9_]+)(?:/(?P<part>[A-Za-z0-9_.-]+))? -->)$"
+                   r"(?P<body>.*?)^(<!-- /bench -->)$", re.S | re.M)
 
 
 def provenance_line(result: dict) -> str:

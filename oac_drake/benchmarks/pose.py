@@ -321,8 +321,9 @@ def main(argv: list[str]) -> int:
 
 
 def markdown(result: dict, part: str | None = None) -> str:
-    """The docs table of a published pose result: per object, the model's errors at 1 and 2
-    levels and at the highest level, and both baselines (noisy scenes)."""
+    """The docs table of a published pose result: per object, the §IV estimate at 1 and 2
+    levels and at the highest level, the verified + refined estimate at the lowest and the
+    highest level, and both baselines (noisy scenes)."""
     levels = [int(L) for L in result["levels"]]
     lo = [L for L in (1, 2) if L in levels]
     hi = max(levels)
@@ -333,20 +334,20 @@ def markdown(result: dict, part: str | None = None) -> str:
                 f"({v['success_' + ('coarse' if key == 'coarse' else 'refined')] * n:.0f}/{n})")
 
     lines = [f"| object | §IV estimate at {' / '.join(str(L) for L in lo)} levels | §IV at {hi} "
-             "levels | verified + refined, best level | FPFH+RANSAC+ICP (positions) | "
+             f"levels | verified + refined at 0 / {hi} levels | FPFH+RANSAC+ICP (positions) | "
              "FPFH+class-RANSAC+class-ICP (same information as the model) |",
              "|---|---|---|---|---|---|"]
     for name, s in result["summary"].items():
         per = {int(L): v for L, v in s["per_level"].items()}
         coarse = " / ".join(cell(per[L], "coarse") for L in lo)
-        best = min(per, key=lambda L: (-per[L]["success_refined"], per[L]["refined_t"]))
+        refined = " / ".join(cell(per[L], "refined") for L in (min(levels), hi))
         bl = []
         for kind in BASELINES:
             b = s["baseline_noisy"].get(kind)
             bl.append("–" if not b else f"{b['t_err']:.3f}, {b['r_err']:.1f}° "
                                         f"({b['success'] * n:.0f}/{n})")
-        lines.append(f"| {name} | {coarse} | {cell(per[hi], 'coarse')} | "
-                     f"{cell(per[best], 'refined')} at {best} | {bl[0]} | {bl[1]} |")
+        lines.append(f"| {name} | {coarse} | {cell(per[hi], 'coarse')} | {refined} | "
+                     f"{bl[0]} | {bl[1]} |")
     return "\n".join(lines)
 
 
