@@ -97,3 +97,24 @@ def test_sweep_arguments():
                                                          "progress": False}
     with pytest.raises(SystemExit):
         ap.parse_args(["--workers", "0"])
+
+
+@pytest.mark.slow
+def test_grasp_trials_through_the_sweep_match_in_process():
+    """grasping.physics_sweep.simulate_grasps (the executor grasp-boxes --simulate can call)
+    returns the same trial outcomes, in order, in-process and on 2 workers."""
+    from oac_drake.grasping.mvbb_pipeline import best_box_grasp
+    from oac_drake.grasping.physics_sweep import simulate_grasps
+    from oac_drake.grasping.shapes import object_surface_points
+    from oac_drake.objects import get_object
+
+    spec = get_object("block")
+    pts = object_surface_points("block", 800, seed=0, physical=True)
+    g = best_box_grasp(pts)
+    X = [g.X_WG, g.X_WG.copy()]
+    X[1][:3, 3] += [0.0, 0.0, 0.2]                 # 20 cm too high: closes on nothing
+    one = simulate_grasps(spec, X, [g.opening] * 2, np.eye(4), progress=False)
+    two = simulate_grasps(spec, X, [g.opening] * 2, np.eye(4), workers=2, progress=False)
+    assert [r.success for r in one] == [True, False]
+    assert [(r.success, r.reason, round(r.final_width, 6)) for r in one] == \
+        [(r.success, r.reason, round(r.final_width, 6)) for r in two]
