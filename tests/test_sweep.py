@@ -118,3 +118,23 @@ def test_grasp_trials_through_the_sweep_match_in_process():
     assert [r.success for r in one] == [True, False]
     assert [(r.success, r.reason, round(r.final_width, 6)) for r in one] == \
         [(r.success, r.reason, round(r.final_width, 6)) for r in two]
+
+
+def test_an_existing_cluster_by_address_gives_the_same_results():
+    """--address: run_tasks joins a running Dask scheduler (here a local one started by the
+    test), uses its workers and leaves the cluster running."""
+    import logging
+
+    from distributed import LocalCluster
+
+    tasks = [{"seed": 2, "index": i} for i in range(3)]
+    ref = run_tasks(st.seeded_draw, tasks, progress=False)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=":0", silence_logs=logging.CRITICAL) as cluster:
+        out = run_tasks(st.seeded_draw, tasks, address=cluster.scheduler_address,
+                        progress=False)
+        info = last_sweep_info()
+        assert info.engine == "dask-address" and info.workers == 1
+        assert info.address == cluster.scheduler_address
+        assert len(cluster.scheduler.workers) == 1         # still up after the sweep
+    assert [r["draws"] for r in out] == [r["draws"] for r in ref]
