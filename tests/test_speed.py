@@ -216,15 +216,16 @@ def test_pose_estimates_unchanged(name, t_err, r_err, inliers):
 
 #: (top_down, rule, inhibition radius, sha256 of the packed (s, test, t) correctness array,
 #: mean) of evaluate(s = 10, 40; t = 40; seed 0) on make_synthetic_ar13(5 classes, 128 px,
-#: seed 3) with the code of 8b8468d
-NIM_BEFORE = [(False, "histogram", 0.0, "c86922e6c7018782", 0.832917),
-              (False, "histogram", 16.0, "84dad55437b84206", 0.83),
-              (False, "bayes", 0.0, "40eb44e679021df5", 0.862917),
-              (False, "bayes", 16.0, "90b71356004348e7", 0.873125),
-              (True, "histogram", 0.0, "67d53f56cbb685ad", 0.955417),
-              (True, "histogram", 16.0, "9d6a384050aa2a85", 0.944167),
-              (True, "bayes", 0.0, "b650f131cf2df8c0", 0.975417),
-              (True, "bayes", 16.0, "32038fb438b12579", 0.969167)]
+#: seed 3) — the data set as generated now (with the fair-protocol views) — run with the NIM
+#: code of 8b8468d, before the optimisation
+NIM_BEFORE = [(False, "histogram", 0.0, "6788a73e172b858b", 0.837083),
+              (False, "histogram", 16.0, "a9bb8c33e1e6cba3", 0.832083),
+              (False, "bayes", 0.0, "ee599391b79b7e28", 0.829167),
+              (False, "bayes", 16.0, "f31e1f28ca08dee7", 0.821458),
+              (True, "histogram", 0.0, "b951b7d1ccba58dc", 0.938333),
+              (True, "histogram", 16.0, "897c56e97adbf361", 0.910833),
+              (True, "bayes", 0.0, "68047f806b3dc9a3", 0.97125),
+              (True, "bayes", 16.0, "714034a2dc8858d0", 0.911042)]
 
 
 @pytest.fixture(scope="module")

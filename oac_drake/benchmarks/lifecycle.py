@@ -13,7 +13,7 @@ hypotheses and missed known objects (≥ 0.9); median pose error of the localise
 and ≥ 2× the reflex's); plan goal reached (≥ 90 % of episodes); the whole default cycle's wall
 time (explore + one new scene + baseline, ≤ 180 s on 2 cores).
 
-    oac-drake bench lifecycle [--episodes N] [--seed S] [--json OUT]
+    oac-drake bench lifecycle [--episodes N] [--seed S] [--workers N] [--json OUT] [--publish]
 
 The default ``--seed 2000`` was never used while the life cycle was developed (that used the
 scenario's own recognise seed 100 and seeds 7 and 11).
@@ -27,68 +27,89 @@ import time
 
 import numpy as np
 
-from oac_drake.jsonio import write_json
-
 
 def episode_seed(seed: int, k: int) -> int:
     """The experiment's scene seed of episode ``k`` (reproducible from (seed, k))."""
-    return int(np.random.SeedSequence([int(seed), int(k)]).generate_state(1)[0] % (2 ** 31))
+    from oac_drake.sweep import task_seed
+
+    return int(task_seed(seed, k).generate_state(1)[0] % (2 ** 31))
+
+
+def lifecycle_scene(task: dict) -> dict:
+    """The task of the sweep: the recognise phase (and its baseline) in scene ``task["k"]``
+    with the explored memory saved in ``task["memory"]``, scored against the explore phase's
+    identities (ground truth) → the scene's ``lifecycle.json`` figures."""
+    import numpy as np
+
+    from oac_drake.oac.knowledge import load_knowledge
+    from oac_drake.oac.lifecycle import evaluate_lifecycle, run_lifecycle
+    from oac_drake.scenario import load_scenario
+
+    sc = load_scenario(task["scenario"])
+    res = run_lifecycle(sc, knowledge=load_knowledge(task["memory"]),
+                        recognise_seed=task["scene_seed"])
+    res.identities = dict(task["identities"])
+    res.reference_poses = {k: np.asarray(v, float) for k, v in task["reference_poses"].items()}
+    m = evaluate_lifecycle(res, len(sc.objects))
+    m["false_successes"] = task["false_successes"]
+    m["episode"], m["scene_seed"] = task["k"], task["scene_seed"]
+    return m
 
 
 def main(argv: list[str]) -> int:
-    from oac_drake.commands._common import EXIT_OK, EXIT_NOT_ACHIEVED
+    import tempfile
+
+    from oac_drake.benchmarks._common import Run, add_bench_arguments
+    from oac_drake.commands._common import EXIT_NOT_ACHIEVED, EXIT_OK
 
     ap = argparse.ArgumentParser(prog="oac-drake bench lifecycle", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scenario", default="default")
-    ap.add_argument("--episodes", type=int, default=5, help="new scenes (default 5)")
-    ap.add_argument("--seed", type=int, default=2000, help="evaluation seed (default 2000)")
+    ap.add_argument("--episodes", type=int, default=5, help="new scenes")
     ap.add_argument("--max-objects", type=int, default=6)
-    ap.add_argument("--json", default=None)
+    add_bench_arguments(ap, seed_default=2000, quick=False)
     args = ap.parse_args(argv)
-    from tqdm import tqdm
-
-    from oac_drake.oac.lifecycle import LifecycleResult, evaluate_lifecycle, run_lifecycle
+    run = Run("lifecycle", argv, args)
+    from oac_drake.oac.knowledge import save_knowledge
+    from oac_drake.oac.lifecycle import run_lifecycle
     from oac_drake.scenario import load_scenario
+    from oac_drake.sweep import run_tasks, sweep_options
 
     sc = load_scenario(args.scenario)
     t0 = time.perf_counter()
     first = run_lifecycle(sc, recognise_seed=episode_seed(args.seed, 0),
                           max_objects=args.max_objects)
     cycle_wall = time.perf_counter() - t0
-    kb0 = first.phases["explore"].run.oac.knowledge(first.phases["explore"].run.context)
-    episodes = [first]
-    for k in tqdm(range(1, args.episodes), desc="lifecycle scenes"):
-        r = run_lifecycle(sc, knowledge=kb0, recognise_seed=episode_seed(args.seed, k))
-        # score against the identities learned in the (shared) explore phase
-        r2 = LifecycleResult(phases={**r.phases, "explore": first.phases["explore"]},
-                             knowledge=r.knowledge, identities=first.identities,
-                             reference_poses=first.reference_poses, plan=r.plan)
-        r2.metrics = evaluate_lifecycle(r2, len(sc.objects))
-        episodes.append(r2)
-    rows = []
-    for k, e in enumerate(episodes):
-        m = dict(e.metrics)
-        m["episode"], m["scene_seed"] = k, episode_seed(args.seed, k)
-        rows.append(m)
+    rows = [dict(first.metrics, episode=0, scene_seed=episode_seed(args.seed, 0))]
+    with tempfile.TemporaryDirectory(prefix="oac_lifecycle_") as d:
+        ex = first.phases["explore"].run
+        save_knowledge(ex.oac.knowledge(ex.context), d)
+        tasks = [dict(scenario=str(sc.source), memory=d, k=k, scene_seed=episode_seed(args.seed, k),
+                      identities=first.identities, false_successes=first.metrics[
+                          "false_successes"], reference_poses={
+                          o: v.tolist() for o, v in first.reference_poses.items()})
+                 for k in range(1, args.episodes)]
+        rows += run_tasks(lifecycle_scene, tasks, desc="lifecycle scenes", **sweep_options(args))
+        run.record_sweep("scenes")
     rec = [x["correct"] for m in rows for x in m["recognitions"]]
     te = [p["translation_error_m"] for m in rows for p in m["poses"]]
     re_ = [p["rotation_error_deg"] for m in rows for p in m["poses"]]
     picks = [a for m in rows for a in m.get("regrasp_attempts", [])]
     regrasp = float(np.mean([a["picked"] and a["attempts"] == 1 for a in picks])) if picks \
         else None
-    reflex = [m["reflex_first_attempt_success"] for m in rows
-              if m["reflex_first_attempt_success"] is not None]
-    reflex = float(np.mean(reflex)) if reflex else None
+    base = [b["first_attempt_success"] for m in rows for b in m.get("reflex_baseline", [])]
+    reflex = float(np.mean(base)) if base else None
     plan_ok = [bool(m["plan_success"]) for m in rows]
     summ = dict(
         episodes=len(rows), seed=args.seed, objects_on_table=len(sc.objects),
         objects_born=rows[0]["objects_born"], born=rows[0]["born"],
         false_successes=rows[0]["false_successes"],
         recognition_accuracy=float(np.mean(rec)) if rec else None,
+        recognition_decisions=len(rec),
         pose_translation_error_m=float(np.median(te)) if te else None,
-        pose_rotation_error_deg=float(np.median(re_)) if re_ else None,
-        regrasp_first_attempt_success=regrasp, reflex_first_attempt_success=reflex,
+        pose_rotation_error_deg=float(np.median(re_)) if re_ else None, poses=len(te),
+        regrasp_first_attempt_success=regrasp, regrasp_picks=len(picks),
+        reflex_first_attempt_success=reflex, reflex_picks=len(base),
         plan_success_rate=float(np.mean(plan_ok)) if plan_ok else None,
         cycle_wall_seconds=round(cycle_wall, 1),
         goals=dict(recognition_accuracy=0.9, pose_translation_error_m=0.005,
@@ -98,20 +119,24 @@ def main(argv: list[str]) -> int:
     def f(v, p=2):
         return "-" if v is None else f"{v:.{p}f}"
 
-    print(f"life cycle on {sc.source}, {len(rows)} new scenes from seed {args.seed}")
-    print(f"  objects born           {summ['objects_born']}/{summ['objects_on_table']} "
-          f"({', '.join(summ['born'])}); false successes {summ['false_successes']}")
-    print(f"  recognition accuracy   {f(summ['recognition_accuracy'])}   (goal >= 0.90; "
-          f"{len(rec)} hypotheses/known objects)")
-    print(f"  pose error (median)    {f(None if not te else summ['pose_translation_error_m'] * 1000, 1)} mm, "
-          f"{f(summ['pose_rotation_error_deg'], 1)}°   (goal <= 5 mm, <= 5°; {len(te)} poses)")
-    print(f"  first-attempt success  re-grasp {f(regrasp)} vs reflex {f(reflex)}   "
-          f"(goal >= 0.80 and >= 2x the reflex)")
-    print(f"  plan goal reached      {f(summ['plan_success_rate'])}   (goal >= 0.90)")
-    print(f"  whole default cycle    {summ['cycle_wall_seconds']:.0f} s wall   (goal <= 180 s)")
-    print("  (paper E/A/B/D report no figures of the whole cycle: no paper column)")
-    if args.json:
-        write_json(args.json, dict(summary=summ, episodes=rows))
+    if not args.quiet:
+        print(f"life cycle on {sc.source}, {len(rows)} new scenes from seed {args.seed}")
+        print(f"  objects born           {summ['objects_born']}/{summ['objects_on_table']} "
+              f"({', '.join(summ['born'])}); false successes {summ['false_successes']}")
+        print(f"  recognition accuracy   {f(summ['recognition_accuracy'])}   (goal >= 0.90; "
+              f"{len(rec)} hypotheses and known objects)")
+        print(f"  pose error (median)    "
+              f"{f(None if not te else summ['pose_translation_error_m'] * 1000, 1)} mm, "
+              f"{f(summ['pose_rotation_error_deg'], 1)} deg   (goal <= 5 mm, <= 5 deg; "
+              f"{len(te)} poses, modulo the objects' symmetry)")
+        print(f"  first-attempt success  re-grasp {f(regrasp)} ({len(picks)} picks) vs reflex "
+              f"{f(reflex)} ({len(base)})   (goal >= 0.80 and >= 2x the reflex)")
+        print(f"  plan goal reached      {f(summ['plan_success_rate'])}   (goal >= 0.90)")
+        print(f"  whole default cycle    {summ['cycle_wall_seconds']:.0f} s wall   "
+              f"(goal <= 180 s)")
+        print("  (the papers report no figures of the whole cycle: no paper column)")
+    run.finish(dict(summary=summ, episodes=rows),
+               seeds=[[args.seed, k] for k in range(len(rows))])
     return EXIT_OK if rows else EXIT_NOT_ACHIEVED
 
 

@@ -37,9 +37,9 @@ import numpy as np
 
 from oac_drake.benchmarks._common import Run, add_bench_arguments, jittered_scenario, paper_label
 
-# objects the 70 mm PG 70 can span in this simulation (can: 68 mm; mug and bowl collide as solid
-# convex bodies, so their rims cannot be pinched; ball 70 mm): see docs/birth.md
-SIMPLE_OBJECTS = ("block", "box", "bottle", "duck", "cone")
+# the objects cycled through in the single-object scene (the built-ins graspable at their default
+# pose by some EGA type, docs/station.md "Built-in objects"; ball and book are not)
+SIMPLE_OBJECTS = ("block", "box", "bottle", "duck", "cone", "can", "mug", "bowl")
 PAPER = {"simple": 0.90, "clutter": 0.25}
 JITTER = {"simple": 0.04}
 #: per-episode keys that are timings (they differ between runs; everything else must not)
@@ -66,16 +66,18 @@ def _approach_z(params) -> float:
     return round(float(rotation_from_rpy(np.asarray(params[3:6], float))[2, 2]), 3)
 
 
-def run_episode(text: str, max_attempts: int, hold_squeeze=None):
-    """One reflex episode through the OAC diagram (``until="grasped"``: no accumulation);
-    returns (result, grasped object, truly lifted) — the last two from ground truth, for the
-    evaluation only."""
+def run_episode(text: str, max_attempts: int, hold_squeeze=None, verify_frames: int = 6):
+    """One reflex episode through the OAC diagram (``until="grasped"``; with ``verify_frames``
+    the lifted object is turned that many 5° frames and the grasp counts only if predictions
+    move with the hand — else a false success, and the next EGA); returns (result, grasped
+    object, truly lifted) — the last two from ground truth, for the evaluation only."""
     from oac_drake.oac.episode import lifted_object, run_episode as run_oac
     from oac_drake.scenario import scenario_from_string
     from oac_drake.systems.supervisor import SupervisorConfig
 
     sc = scenario_from_string(text, "<reflex benchmark>")
-    cfg = SupervisorConfig(until="grasped", max_attempts=max_attempts, hold_squeeze=hold_squeeze)
+    cfg = SupervisorConfig(until="grasped", max_attempts=max_attempts, hold_squeeze=hold_squeeze,
+                           verify_frames=verify_frames)
     run = run_oac(sc, cfg, t_max=180.0, evaluate=False)
     res = run.result
     obj, lifted = None, False
@@ -91,11 +93,13 @@ def reflex_episode(task: dict) -> dict:
     hold_squeeze in m or None) → its JSON row. Timings are under :data:`TIMING_KEYS`."""
     text = task["scene_yaml"]
     t0 = time.perf_counter()
-    res, obj, lifted = run_episode(text, task["max_attempts"], task["hold_squeeze"])
+    res, obj, lifted = run_episode(text, task["max_attempts"], task["hold_squeeze"],
+                                   task.get("verify_frames", 6))
     return dict(
         scene=task["scene"], episode=task["episode"],
         success=any(a.success for a in res.attempts), grasped=obj, truly_lifted=bool(lifted),
         attempts=len(res.attempts), successes=sum(a.success for a in res.attempts),
+        false_successes=sum(a.false_success for a in res.attempts),
         ega_types=[a.ega_type for a in res.attempts],
         reasons=[a.reason[:80] for a in res.attempts], outcome=res.outcome,
         params=[[round(float(v), 6) for v in a.params] for a in res.attempts],
@@ -124,6 +128,11 @@ def summarise(rows: list[dict]) -> dict:
             episodes=len(eps), success_rate=float(np.mean([e["success"] for e in eps])),
             truly_lifted_rate=float(np.mean([e["truly_lifted"] for e in eps])),
             judged_but_not_lifted=int(sum(e["success"] and not e["truly_lifted"] for e in eps)),
+            # of the episodes the robot judged a success, the share in which nothing was lifted
+            false_success_rate=(float(np.mean([not e["truly_lifted"] for e in eps
+                                               if e["success"]]))
+                                if any(e["success"] for e in eps) else None),
+            caught_false_successes=int(sum(e.get("false_successes", 0) for e in eps)),
             per_attempt_success=(sum(e["successes"] for e in eps) / n_att) if n_att else None,
             mean_attempts=float(np.mean([e["attempts"] for e in eps])),
             mean_seconds=float(np.mean([e["seconds"] for e in eps])),
@@ -142,6 +151,10 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--hold-squeeze", type=float, default=None,
                     help="after a successful close hold at measured width - this (mm); default: "
                          "keep closing (the coupled PG 70 jaws centre the object themselves)")
+    ap.add_argument("--verify-frames", type=int, default=6,
+                    help="after a lift, turn the object this many 5-degree frames and count the "
+                         "grasp only if primitives move with the hand (0: the jaw width alone, "
+                         "paper E's rule)")
     ap.add_argument("--quick", action="store_true", help="4 episodes per scene")
     add_bench_arguments(ap)
     args = ap.parse_args(argv)
@@ -156,22 +169,25 @@ def main(argv: list[str]) -> int:
     for scene in scenes:
         for k in range(n):
             tasks.append(dict(scene=scene, episode=k, max_attempts=args.max_attempts,
-                              hold_squeeze=hold,
+                              hold_squeeze=hold, verify_frames=args.verify_frames,
                               scene_yaml=scene_text(scene, k, task_rng(args.seed, k), objects)))
     rows = run_tasks(reflex_episode, tasks, desc="reflex episodes", **sweep_options(args))
     run.record_sweep("episodes")
     results = summarise(rows)
     col = paper_label(False)
     print(f"{'scene':10s} {'episodes':>8s} {'judged':>7s} {'truly lifted':>12s} {col:>18s} "
-          f"{'per-attempt':>11s} {'s/episode':>9s}")
+          f"{'per-attempt':>11s} {'false succ.':>11s} {'s/episode':>9s}")
     for s, r in results.items():
         pa = "-" if r["per_attempt_success"] is None else f"{r['per_attempt_success']:.2f}"
         pp = "-" if r["paper"] is None else f"{r['paper']:.2f}"
+        fs = "-" if r["false_success_rate"] is None else f"{r['false_success_rate']:.2f}"
         print(f"{s:10s} {r['episodes']:8d} {r['success_rate']:7.2f} "
-              f"{r['truly_lifted_rate']:12.2f} {pp:>18s} {pa:>11s} {r['mean_seconds']:9.1f}")
-    print("judged = the robot's verdict from the jaw width; truly lifted = ground truth (rose "
-          ">= 5 cm), the quantity comparable with the paper's real-robot rates; our scenes are "
-          "not the paper's")
+              f"{r['truly_lifted_rate']:12.2f} {pp:>18s} {pa:>11s} {fs:>11s} "
+              f"{r['mean_seconds']:9.1f}")
+    print("judged = the robot's verdict (jaw width, then verified: the object moves with the "
+          "hand); truly lifted = ground truth (rose >= 5 cm), the quantity comparable with the "
+          "paper's real-robot rates; our scenes are not the paper's; false succ. = judged "
+          "episodes in which nothing was lifted")
     if "single" in results:
         per = {}
         for e in results["single"]["runs"]:
@@ -179,6 +195,7 @@ def main(argv: list[str]) -> int:
         print("single-object scene, truly lifted per object: " + ", ".join(
             f"{k} {np.mean(v):.2f} ({len(v)})" for k, v in per.items()))
     run.finish({"scenes": results, "episodes_per_scene": n, "max_attempts": args.max_attempts,
+                "verify_frames": args.verify_frames,
                 "paper": PAPER, "seed_rule": "episode k: np.random.SeedSequence([seed, k])"},
                seeds=[[args.seed, k] for k in range(n)])
     return 0

@@ -8,7 +8,7 @@ FILE is a mesh (.obj .ply .stl .off .glb .gltf: its vertices, read through the s
 import) or a point cloud (.ply .pcd .npy .xyz .txt .pts .csv), in the file's units times --scale.
 ``grasp-boxes`` writes its grasps to ``OUT/grasps.json`` (or ``.yaml``) as position + quaternion
 with the order stated (docs/formats.md). Exit code 0 when it did its job (a decomposition; for
-grasp-boxes at least one valid hypothesis, and with --simulate at least one success), 3 when it
+grasp-boxes its hypotheses, and with --simulate at least one succeeding in physics), 3 when it
 ran but did not, 1 on bad input.
 """
 
@@ -63,6 +63,9 @@ def register(subparsers) -> None:
     g.add_argument("--html", metavar="OUT", help="write a Meshcat HTML page of the points, the "
                    "boxes and the three best grasps")
     add_grasp_format_arguments(g)
+    from oac_drake.sweep import add_sweep_arguments
+
+    add_sweep_arguments(g)
     add_common_arguments(g, "grasp-boxes")
     g.set_defaults(func=_grasp_boxes)
 
@@ -198,18 +201,16 @@ def _grasp_boxes(args) -> int:
     data = _tree_json(points, tree, seconds)
     data["hypotheses"] = hyps.as_dicts()
     if args.simulate:
-        from tqdm import tqdm
-
-        from oac_drake.systems.grasp_physics import simulate_grasp
+        from oac_drake.grasping.physics_sweep import simulate_grasps
 
         idx = np.flatnonzero(hyps.valid)
         if args.max_sim is not None:
             idx = idx[:max(0, args.max_sim)]
-        results = []
-        for i in tqdm(idx, desc="physics", unit="grasp", file=sys.stderr):
-            r = simulate_grasp(spec, hyps.X_WG[i], float(hyps.opening[i]), X_WO=X_WO)
+        results = simulate_grasps(spec, hyps.X_WG[idx], hyps.opening[idx], X_WO,
+                                  workers=args.workers, address=args.address,
+                                  progress=not args.quiet)
+        for i, r in zip(idx, results):
             data["hypotheses"][i]["physics"] = r.as_dict()
-            results.append(r)
             print(f"  rank {i}: {'SUCCESS' if r.success else 'fail   '} {r.reason}; lift "
                   f"{r.lift_achieved * 100:.1f} cm, width {r.final_width * 1000:.1f} mm, "
                   f"{r.wall_seconds:.2f} s wall")
@@ -226,4 +227,4 @@ def _grasp_boxes(args) -> int:
     if args.simulate:
         n_ok = sum(1 for h in data["hypotheses"] if h.get("physics", {}).get("success"))
         return finish(args, data, ok=n_ok > 0, reason="no simulated grasp succeeded")
-    return finish(args, data, ok=nv > 0, reason="no valid grasp hypothesis")
+    return finish(args, data, ok=len(hyps) > 0, reason="no grasp hypothesis")

@@ -165,7 +165,7 @@ def write_cycle_files(res, out: Path, args) -> list[str]:
     files += ["domain.pddl", "problem.pddl", "plan.txt", "oac_records.json"]
     pages = []
     for name, ph in res.phases.items():
-        if ph.run.oac.meshcat is not None:
+        if ph.run is not None and ph.run.oac.meshcat is not None:
             p = save_meshcat_html(ph.run.oac, out / f"episode_{name}.html")
             pages.append((name, Path(p).read_text()))
             Path(p).unlink()
