@@ -265,7 +265,7 @@ def build_oac_diagram(scenario: Scenario, *, config: SupervisorConfig | None = N
     supervisor's :class:`~oac_drake.systems.supervisor.SupervisorConfig`, ``progress`` a
     ``callable(str)`` told of its decisions. ``evaluation_logger`` adds a
     :class:`~oac_drake.station.ground_truth.StationLogger` named ``ground_truth_logger``
-    (true object positions, X_WG, jaw width every 10 ms) for evaluation code."""
+    (true object positions, X_WG, jaw width every 20 ms) for evaluation code."""
     builder = DiagramBuilder()
     S = add_oac_systems(builder, scenario, config=config, meshcat=meshcat,
                         frame_period=frame_period, grasp_candidates=grasp_candidates,

@@ -101,7 +101,7 @@ class StationLogger(LeafSystem):
     action moved, :meth:`at` reads the log at a time. Connect ``body_poses``, ``X_WG`` and
     ``gripper.width_measured`` to the station's outputs of those names."""
 
-    def __init__(self, ground_truth: GroundTruth, period: float = 0.01):
+    def __init__(self, ground_truth: GroundTruth, period: float = 0.02):
         super().__init__()
         self._names = ground_truth.object_names
         self._idx = [ground_truth.body_index(n) for n in self._names]

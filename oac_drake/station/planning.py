@@ -77,11 +77,12 @@ def concatenate(first: PiecewisePolynomial, second: PiecewisePolynomial) -> Piec
 
 def desired_state(traj: PiecewisePolynomial, t: float) -> np.ndarray:
     """[q(t), q̇(t)] of ``traj``, holding the end knot (zero velocity) after its end."""
-    tc = float(np.clip(t, traj.start_time(), traj.end_time()))
+    t0, t1 = traj.start_time(), traj.end_time()
+    tc = t0 if t < t0 else (t1 if t > t1 else float(t))   # (evaluated at every 2 ms step)
     q = traj.value(tc).ravel()
-    if t >= traj.end_time() or traj.get_number_of_segments() == 0:
-        return np.r_[q, np.zeros_like(q)]
-    return np.r_[q, traj.EvalDerivative(tc, 1).ravel()]
+    if t >= t1 or traj.get_number_of_segments() == 0:
+        return np.concatenate((q, np.zeros_like(q)))
+    return np.concatenate((q, traj.EvalDerivative(tc, 1).ravel()))
 
 
 def end_position(traj: PiecewisePolynomial) -> np.ndarray:
