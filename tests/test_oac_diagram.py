@@ -273,3 +273,22 @@ def test_wheel_carries_models_scenarios_and_benchmarks(tmp_path):
               "oac_drake/models/shapes/bunny_like.ply", "oac_drake/scenarios/default.yaml",
               "oac_drake/scenarios/simple_plane.yaml", "oac_drake/benchmarks/reflex.py"):
         assert f in names, f
+
+
+def test_a_grasp_lost_while_verifying_is_a_failed_attempt(ik):
+    """With until="grasped" and verify_frames, an object that falls out while it is turned to
+    be verified makes that attempt a failure (not "grasped"): the robot retreats and goes on."""
+    from oac_drake.accumulation.accumulator import AccumulationState
+
+    cfg = SupervisorConfig(until="grasped", verify_frames=6)
+    sup, ctx, egas = _supervisor(ik, cfg)
+    att = AttemptRecord(0, 0, 4, [0.0] * 7, True, "holding", 0.05)
+    s0 = replace(_judging(egas), mode="rotate", attempts=(att,), width0=0.05, motion_end=0.0,
+                 session=1, frame_index=2, schedule=tuple([np.eye(3)] * 6), verifying=True)
+    ctx.get_mutable_abstract_state(0).set_value(s0)
+    sup.GetInputPort("accumulation_state").FixValue(ctx, AccumulationState.empty())
+    sup.GetInputPort("gripper.width_measured").FixValue(ctx, [0.0005])
+    _run_until(sup, ctx, lambda s: s.mode == "retreat")
+    s = sup.state(ctx)
+    assert not s.attempts[0].success and "lost while turning to verify" in s.attempts[0].reason
+    assert not s.terminal

@@ -39,17 +39,14 @@ def lifecycle_scene(task: dict) -> dict:
     """The task of the sweep: the recognise phase (and its baseline) in scene ``task["k"]``
     with the explored memory saved in ``task["memory"]``, scored against the explore phase's
     identities (ground truth) → the scene's ``lifecycle.json`` figures."""
-    import numpy as np
-
     from oac_drake.oac.knowledge import load_knowledge
     from oac_drake.oac.lifecycle import evaluate_lifecycle, run_lifecycle
     from oac_drake.scenario import load_scenario
 
     sc = load_scenario(task["scenario"])
     res = run_lifecycle(sc, knowledge=load_knowledge(task["memory"]),
-                        recognise_seed=task["scene_seed"])
-    res.identities = dict(task["identities"])
-    res.reference_poses = {k: np.asarray(v, float) for k, v in task["reference_poses"].items()}
+                        recognise_seed=task["scene_seed"], identities=task["identities"],
+                        reference_poses=task["reference_poses"])
     m = evaluate_lifecycle(res, len(sc.objects))
     m["false_successes"] = task["false_successes"]
     m["episode"], m["scene_seed"] = task["k"], task["scene_seed"]
@@ -142,3 +139,29 @@ def main(argv: list[str]) -> int:
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1:]))
+
+
+def markdown(result: dict, part: str | None = None) -> str:
+    """The docs table of a published life-cycle result (figures beside the issue's goals)."""
+    s = result["summary"]
+
+    def f(v, p=2):
+        return "–" if v is None else f"{v:.{p}f}"
+
+    rows = [("objects born (default table)", f"{s['objects_born']}/{s['objects_on_table']} "
+             f"({', '.join(s['born'])})", "every graspable one"),
+            ("false successes (explore)", str(s["false_successes"]), "–"),
+            ("recognition accuracy", f"{f(s['recognition_accuracy'])} "
+             f"({s['recognition_decisions']} decisions)", "≥ 0.90"),
+            ("pose error, median (translation)", f"{f(None if s['pose_translation_error_m'] is None else s['pose_translation_error_m'] * 1000, 1)} mm "
+             f"({s['poses']} poses)", "≤ 5 mm"),
+            ("pose error, median (rotation)", f"{f(s['pose_rotation_error_deg'], 1)}°", "≤ 5°"),
+            ("re-grasp first-attempt success", f"{f(s['regrasp_first_attempt_success'])} "
+             f"({s['regrasp_picks']} picks)", "≥ 0.80 and ≥ 2× the reflex"),
+            ("reflex first-attempt success (baseline)", f"{f(s['reflex_first_attempt_success'])}"
+             f" ({s['reflex_picks']} picks)", "–"),
+            ("plan goal reached", f"{f(s['plan_success_rate'])} ({s['episodes']} scenes)",
+             "≥ 0.90"),
+            ("whole default cycle, wall", f"{s['cycle_wall_seconds']:.0f} s", "≤ 180 s")]
+    return "\n".join(["| figure | measured | goal |", "|---|---|---|"]
+                     + [f"| {a} | {b} | {c} |" for a, b, c in rows])

@@ -81,7 +81,7 @@ def run_episode(text: str, max_attempts: int, hold_squeeze=None, verify_frames: 
     run = run_oac(sc, cfg, t_max=180.0, evaluate=False)
     res = run.result
     obj, lifted = None, False
-    if any(a.success for a in res.attempts):
+    if res.mode == "grasped":
         log = run.oac.logger()
         z0 = {n: p[2] for n, p in log.positions_at(0.0).items()}
         obj, lifted = lifted_object(run.oac, run.context, z0)
@@ -97,7 +97,7 @@ def reflex_episode(task: dict) -> dict:
                                    task.get("verify_frames", 6))
     return dict(
         scene=task["scene"], episode=task["episode"],
-        success=any(a.success for a in res.attempts), grasped=obj, truly_lifted=bool(lifted),
+        success=res.mode == "grasped", grasped=obj, truly_lifted=bool(lifted),
         attempts=len(res.attempts), successes=sum(a.success for a in res.attempts),
         false_successes=sum(a.false_success for a in res.attempts),
         ega_types=[a.ega_type for a in res.attempts],

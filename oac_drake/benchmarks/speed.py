@@ -424,11 +424,13 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--rows", default=",".join(ROWS),
                     help=f"comma-separated rows (default all: {', '.join(ROWS)})")
     ap.add_argument("--repeats", type=int, default=5, help="timed runs per measurement (median)")
-    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true",
                     help="fewer inputs: clouds up to 30k points, 2 pose seeds, 1 NIM repeat")
-    ap.add_argument("--json", default=None, help="write the rows here (strict JSON)")
+    from oac_drake.benchmarks._common import Run, add_bench_arguments
+
+    add_bench_arguments(ap, quick=False, sweep=False)   # --seed --json --publish --quiet
     args = ap.parse_args(argv)
+    run = Run("speed", argv, args)
     names = [n.strip() for n in args.rows.split(",") if n.strip()]
     unknown = [n for n in names if n not in ROWS]
     if unknown:
@@ -463,14 +465,32 @@ def main(argv: list[str]) -> int:
                 print(f"  {c['input']:<26}{c['points']:>8} pts  ours {c['seconds'] * 1e3:8.1f} ms"
                       f"  trimesh {c['trimesh_seconds'] * 1e3:8.1f} ms  time "
                       f"{c['time_ratio']:.2f}x  volume {c['volume_ratio']:.5f}x")
-    if args.json:
-        write_json(args.json, finite({"benchmark": "speed", "seed": args.seed,
-                                      "repeats": args.repeats, "quick": args.quick,
-                                      "load_before": list(load0), "load_after": list(load1),
-                                      "cpu_count": os.cpu_count(), "rows": rows}),
-                   allow_nan=False)
-        print(f"wrote {args.json}")
+    run.finish(finite({"seed": args.seed, "repeats": args.repeats, "quick": args.quick,
+                       "load_before": list(load0), "load_after": list(load1),
+                       "cpu_count": os.cpu_count(), "rows": rows}), seeds=[args.seed])
     return 0
+
+
+def markdown(result: dict, part: str | None = None) -> str:
+    """The docs table of a published speed result: each row with the peer, the ratio, the goal
+    and the accuracy that must not get worse."""
+    def f(v, p=3):
+        return "–" if v is None else (f"{v:.{p}f}" if isinstance(v, float) else str(v))
+
+    lines = ["| row | peer | peer s | ours s | ratio | goal | met | accuracy |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in result["rows"]:
+        acc = r.get("accuracy") or ""
+        if r.get("accuracy_value") is not None:
+            acc += f" {f(r['accuracy_value'])}"
+        if r.get("peer_accuracy_value") is not None:
+            acc += f" (peer {f(r['peer_accuracy_value'])})"
+        lines.append(f"| {r.get('row', r.get('name'))} | {r.get('peer') or '–'} | "
+                     f"{f(r.get('peer_seconds'))} | {f(r.get('seconds'))} | "
+                     f"{f(r.get('ratio'), 2)} | {r.get('goal', '')} | "
+                     f"{'yes' if r.get('passed') else ('no' if r.get('passed') is False else '–')}"
+                     f" | {acc.strip()} |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -130,8 +130,9 @@ def evaluate_birth(oac, root_context, res: EpisodeResult, correct_distance: floa
                    ) -> dict:
     """Ground-truth figures of a born object (evaluation only; the robot never sees them).
 
-    The grasped object is the one nearest the grasp centre; its true surface is expressed in O
-    (G now: the object moved with the hand, no assumption that it did not slip). Returns the
+    The grasped object is the one nearest the grasp centre at the last accumulation frame (from
+    the evaluation logger, else now); its true surface is expressed in O (G at that frame: no
+    assumption that it did not slip before, nor that it stayed in the hand after). Returns the
     within-5 mm fraction, the foreign fraction (> 1 cm: gripper/background left), coverage and
     α, β, γ (:mod:`oac_drake.accumulation.evaluation`)."""
     from oac_drake.accumulation.evaluation import (SurfaceDistance, estimate_rates,
@@ -142,13 +143,25 @@ def evaluate_birth(oac, root_context, res: EpisodeResult, correct_distance: floa
     if res.object_born is None or not res.frames:
         return out
     gt = oac.ground_truth()
-    X_WG = oac.diagram.GetOutputPort("X_WG").Eval(root_context).GetAsMatrix4()
-    name = gt.nearest_object(root_context, X_WG[:3, 3], max_distance=0.25)
+    log = oac.logger()
+    if log is not None and log.times:
+        # where hand and object were at the last accumulation frame (the object may have
+        # slipped out of the hand after it: the frame is what the model describes)
+        t = res.frames[-1].time
+        X_WG = log.X_WG[log.index_at(t)]
+        poses = log.poses_at(t)
+        d = {n: float(np.linalg.norm(P[:3, 3] - X_WG[:3, 3])) for n, P in poses.items()}
+        name = min(d, key=d.get) if d and min(d.values()) <= 0.25 else None
+        X_WO = poses.get(name)
+    else:
+        X_WG = oac.diagram.GetOutputPort("X_WG").Eval(root_context).GetAsMatrix4()
+        name = gt.nearest_object(root_context, X_WG[:3, 3], max_distance=0.25)
+        X_WO = None if name is None else gt.X_WO(root_context, name)
     if name is None:
         return out
     res.grasped_object = name
-    mesh_O = gt.object_mesh_W(root_context, name)
-    mesh_O.apply_transform(np.linalg.inv(X_WG))
+    mesh_O = gt.object_mesh_O(name)
+    mesh_O.apply_transform(np.linalg.inv(X_WG) @ X_WO)
     dist = SurfaceDistance(mesh_O)
     model = res.object_born.model
     jaw = res.timings.get("jaw_offset", 0.0)
@@ -175,11 +188,12 @@ def evaluate_birth(oac, root_context, res: EpisodeResult, correct_distance: floa
 
 
 def lifted_object(oac, root_context, z0: dict, min_rise: float = 0.05) -> tuple[str | None, bool]:
-    """Ground truth (evaluation only): the object nearest the grasp centre and whether it rose
-    at least ``min_rise`` above its height in ``z0`` (name → initial z)."""
+    """Ground truth (evaluation only): the object between the jaws (its surface within 3 cm of
+    the grasp centre) and whether it rose at least ``min_rise`` above its height in ``z0``
+    (name → initial z)."""
     gt = oac.ground_truth()
     X = oac.diagram.GetOutputPort("X_WG").Eval(root_context).GetAsMatrix4()[:3, 3]
-    name = gt.nearest_object(root_context, X, max_distance=0.15)
+    name = gt.object_in_hand(root_context, X)
     if name is None:
         return None, False
     return name, bool(gt.X_WO(root_context, name)[2, 3] - z0[name] > min_rise)

@@ -254,10 +254,13 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
 def run_lifecycle(scenario: Scenario, *, knowledge=None, recognise_seed: int | None = None,
                   meshcat_factory=None, progress=None, baseline: bool = True,
                   t_max_explore: float = 900.0, t_max_recognise: float = 600.0,
-                  max_objects: int = 6) -> LifecycleResult:
+                  max_objects: int = 6, identities: dict | None = None,
+                  reference_poses: dict | None = None) -> LifecycleResult:
     """Run the life cycle on ``scenario`` (module docstring). With ``knowledge`` (a loaded
-    memory holding objects) the explore phase is skipped: the robot starts knowing them.
-    ``meshcat_factory``: a callable returning a fresh ``Meshcat`` per phase (recordings)."""
+    memory holding objects) the explore phase is skipped: the robot starts knowing them; then
+    ``identities`` / ``reference_poses`` (evaluation only: which true object each id is, and its
+    true pose when it was learned) score the run. ``meshcat_factory``: a callable returning a
+    fresh ``Meshcat`` per phase (recordings)."""
     from oac_drake.oac.episode import run_episode
 
     res = LifecycleResult()
@@ -273,6 +276,10 @@ def run_lifecycle(scenario: Scenario, *, knowledge=None, recognise_seed: int | N
         kb = run.oac.knowledge(run.context)
     res.knowledge = kb
     res.identities, res.reference_poses = _identities(res.phases.get("explore"), kb)
+    if "explore" not in res.phases:
+        res.identities = dict(identities or {})
+        res.reference_poses = {k: np.asarray(v, float) for k, v in
+                               (reference_poses or {}).items()}
     scene = recognise_scene(scenario, recognise_seed)
     goal = scene.recognise.goal
     say(f"life cycle, phase 2: recognise, localise, plan ({goal}) in a new scene")

@@ -88,6 +88,21 @@ class GroundTruth:
         name = min(d, key=d.get)
         return name if d[name] <= max_distance else None
 
+    def object_in_hand(self, root_context, p_WG, max_distance: float = 0.03) -> str | None:
+        """The object whose true surface passes nearest the grasp centre ``p_WG`` (the object
+        between the jaws), if within ``max_distance``; unlike :meth:`nearest_object` it finds a
+        tall or long object held far from its frame origin."""
+        import trimesh
+
+        best, best_d = None, np.inf
+        p = np.asarray(p_WG, float).reshape(1, 3)
+        for n in self._objects:
+            m = self.object_mesh_W(root_context, n)
+            d = float(trimesh.proximity.closest_point(m, p)[1][0])
+            if d < best_d:
+                best, best_d = n, d
+        return best if best_d <= max_distance else None
+
     def scene_meshes_W(self, root_context) -> list:
         """Every perceived geometry (objects, table, robot) as a trimesh in W."""
         from oac_drake.systems.stereo_primitives import scene_surface_meshes

@@ -600,6 +600,15 @@ class OacSupervisor(LifecycleModes, LeafSystem):
         w = float(self._in["width"].Eval(context)[0])
         k = s.frame_index
         if not E.still_holding(typ, s.width0, w, cfg.rules):
+            if s.verifying:                   # lost while verifying: this grasp failed
+                att = s.attempts[-1]
+                reason = (f"lost while turning to verify (frame {k}: jaw width "
+                          f"{s.width0 * 1000:.1f} → {w * 1000:.1f} mm)")
+                s = replace(s, attempts=s.attempts[:-1] + (replace(att, success=False,
+                                                                   reason=reason),),
+                            verifying=False)
+                s = self._say(s, t, f"attempt {att.index}: {reason}")
+                return self._start_retreat(context, s, t, typ)
             return self._end_accumulation(context, replace(s, stop_reason=(
                 f"object slipped at frame {k}: jaw width {s.width0 * 1000:.1f} → "
                 f"{w * 1000:.1f} mm; accumulation stopped")), t)
@@ -636,6 +645,15 @@ class OacSupervisor(LifecycleModes, LeafSystem):
 
     def _end_accumulation(self, context, s, t):
         cfg = self._cfg
+        if s.verifying:                       # the verify frames ended early (unreachable)
+            reports = self._in["reports"].Eval(context)
+            if not _any_confirmed(reports):
+                return self._false_success(context, replace(s, verifying=False), t,
+                                           len(s.frames))
+            return self._finish(replace(s, verifying=False), t, "grasped",
+                                f"grasped, lifted and verified: {_confirmed(reports)} "
+                                f"predictions confirmed moving with the hand in "
+                                f"{len(s.frames)} frames ({s.stop_reason})")
         acc = self._in["acc"].Eval(context)
         model = acc.model(cfg.accumulation.keep_confidence,
                           min_observations=cfg.model_min_observations)
@@ -670,6 +688,7 @@ class OacSupervisor(LifecycleModes, LeafSystem):
                   f"object did not move with the hand)")
         att2 = replace(att, success=False, reason=reason, false_success=True)
         s = replace(s, attempts=s.attempts[:-1] + (att2,), false_successes=s.false_successes + 1,
+                    verifying=False,
                     learning=self._learning(s, mode="idle") if s.learning is not None else None)
         s = self._say(s, t, f"attempt {att.index}: {reason}")
         return self._start_retreat(context, s, t, att.ega_type)
