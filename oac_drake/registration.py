@@ -28,7 +28,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from oac_drake.errors import InputError
-from oac_drake.pose.baseline import RegistrationResult
+from oac_drake.pose.baseline import RegistrationResult, fpfh_cloud
 
 __all__ = ["labelled_fpfh_ransac_icp", "class_aware_icp", "kabsch"]
 
@@ -107,16 +107,9 @@ def labelled_fpfh_ransac_icp(ref_points, ref_classes, scene_points, scene_classe
     o3d.utility.random.seed(int(seed))
     t0 = time.perf_counter()
 
-    def prep(X):
-        pc = o3d.geometry.PointCloud()
-        pc.points = o3d.utility.Vector3dVector(X)
-        pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
-        f = reg.compute_fpfh_feature(pc, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel,
-                                                                              max_nn=100))
-        return pc, np.asarray(f.data).T
-
-    pa, fa = prep(A)
-    pb, fb = prep(B)
+    pa, fa = fpfh_cloud(A, voxel)
+    pb, fb = fpfh_cloud(B, voxel)
+    fa, fb = np.asarray(fa.data).T, np.asarray(fb.data).T
     corres = []
     for c in np.intersect1d(np.unique(ca), np.unique(cb)):
         ia, ib = np.flatnonzero(ca == c), np.flatnonzero(cb == c)

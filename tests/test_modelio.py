@@ -163,19 +163,9 @@ def test_pose_model_reloaded_estimates_the_same_pose_without_refitting(tmp_path)
     from oac_drake.pose.primitives import fit_primitive_model, primitive_poses
     from oac_drake.pose.codebook import primitive_appearance
 
-    rng = np.random.default_rng(4)
-    # an object of four coloured straight contours
-    parts = []
-    for k, col in enumerate(((0.9, 0.1, 0.1), (0.1, 0.8, 0.2), (0.1, 0.2, 0.9), (0.9, 0.9, 0.1))):
-        t = np.linspace(-0.03, 0.03, 12)
-        d = np.array([np.cos(k * 0.8), np.sin(k * 0.8), 0.2 * k])
-        d /= np.linalg.norm(d)
-        X = np.array([0.04 * np.cos(k * 1.6), 0.04 * np.sin(k * 1.6), 0.01 * k]) + t[:, None] * d
-        C = np.zeros((12, 3, 3))
-        C[:, 0], C[:, 1], C[:, 2] = 0.1, col, col
-        parts.append(Primitives3D(X + rng.normal(0, 1e-4, X.shape), np.tile(d, (12, 1)),
-                                  np.full(12, np.pi / 2), C, np.ones(12), np.full(12, 0.005), "O"))
-    model_P = Primitives3D.concatenate(parts)
+    from primitivekit import four_contour_object
+
+    model_P = four_contour_object(4)  # four coloured straight contours
     model = fit_primitive_model(model_P, n_classes=4, levels=1, seed=0, n_particles=64,
                                 n_relations=64)
     path = modelio.save_pose_model(tmp_path / "pose.npz", model, "primitives3d",

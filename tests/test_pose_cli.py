@@ -9,27 +9,11 @@ import numpy as np
 
 from oac_drake.cli import main
 from oac_drake.modelio import read_header, save_primitives
-from oac_drake.perception.types import Primitives3D
-
-
-def _object(seed=4) -> Primitives3D:
-    """Four straight contours of different colours (frame O)."""
-    rng = np.random.default_rng(seed)
-    parts = []
-    for k, col in enumerate(((0.9, 0.1, 0.1), (0.1, 0.8, 0.2), (0.1, 0.2, 0.9), (0.9, 0.9, 0.1))):
-        t = np.linspace(-0.03, 0.03, 12)
-        d = np.array([np.cos(k * 0.8), np.sin(k * 0.8), 0.2 * k])
-        d /= np.linalg.norm(d)
-        X = np.array([0.04 * np.cos(k * 1.6), 0.04 * np.sin(k * 1.6), 0.01 * k]) + t[:, None] * d
-        C = np.zeros((12, 3, 3))
-        C[:, 0], C[:, 1], C[:, 2] = 0.1, col, col
-        parts.append(Primitives3D(X + rng.normal(0, 1e-4, X.shape), np.tile(d, (12, 1)),
-                                  np.full(12, np.pi / 2), C, np.ones(12), np.full(12, 0.005), "O"))
-    return Primitives3D.concatenate(parts)
+from primitivekit import four_contour_object
 
 
 def test_pose_command_recovers_X_WO_and_its_saved_model_gives_the_same(tmp_path):
-    P = _object()
+    P = four_contour_object()
     c, s = np.cos(-1.1), np.sin(-1.1)
     T = np.eye(4)
     T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]

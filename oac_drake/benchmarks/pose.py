@@ -89,35 +89,13 @@ def make_scene(name: str, seed: int, n_per_shape: int = 50, clutter: float = 1.0
     """The experiment ``name``: the paper's (:func:`oac_drake.pose.synthetic.make_experiment`)
     or a non-symmetric one, built like the paper's triangle scene (object, a distorted twin about
     3 sizes away, uniform clutter of every class)."""
-    from oac_drake.geometry import quaternion as qt
-    from oac_drake.geometry import se3
-    from oac_drake.pose.synthetic import Experiment, Observations, make_experiment, sample_object
+    from oac_drake.pose.synthetic import make_experiment, scene_experiment
 
     if name in PAPER_EXPERIMENTS:
         return make_experiment(name, seed, n_per_shape)
-    rng = np.random.default_rng([seed, 78])
-    shapes = asymmetric_shapes(name)
-    ref = sample_object(shapes, n_per_shape, rng)
-    center = ref.positions.mean(0)
-    size = float(np.sqrt(np.mean(np.sum((ref.positions - center) ** 2, 1))))
-    T = se3.random_pose(rng, translation_scale=1.0)
-    clean = sample_object(shapes, n_per_shape, rng).transformed(T)
-    obj_scene = sample_object(shapes, n_per_shape, rng).transformed(T)
-    d = rng.normal(size=3)
-    d /= np.linalg.norm(d)
-    T_f = se3.to_matrix(T[:3, 3] + 3.0 * size * 2.0 * d, qt.random_uniform(1, rng)[0])
-    parts = [obj_scene, sample_object(asymmetric_shapes(name, 0.7), n_per_shape,
-                                      rng).transformed(T_f)]
-    m = int(round(clutter * n_per_shape))
-    lo = np.minimum(T[:3, 3], T_f[:3, 3]) - 2.5 * size * 2
-    hi = np.maximum(T[:3, 3], T_f[:3, 3]) + 2.5 * size * 2
-    for lab in sorted({s.label for s in shapes}):
-        parts.append(Observations(rng.uniform(lo, hi, (m, 3)), qt.random_uniform(m, rng),
-                                  np.full(m, lab, int)))
-    noisy = Observations.concatenate(parts)
-    perm = rng.permutation(len(noisy))
-    noisy = Observations(noisy.positions[perm], noisy.quaternions[perm], noisy.classes[perm])
-    return Experiment(name, ref, noisy, clean, T, size, center)
+    return scene_experiment(name, asymmetric_shapes(name),
+                            lambda _rng: asymmetric_shapes(name, 0.7),
+                            np.random.default_rng([seed, 78]), n_per_shape, clutter)
 
 
 def run_seed(seed: int, j: int) -> int:

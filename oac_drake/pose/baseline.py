@@ -34,6 +34,18 @@ def _o3d():
     return o3d
 
 
+def fpfh_cloud(X: np.ndarray, voxel: float):
+    """An Open3D point cloud of ``X`` (N, 3) with normals (radius 2·voxel, 30 neighbours) and
+    its FPFH features (radius 5·voxel, 100 neighbours): ``(PointCloud, Feature)``."""
+    o3d = _o3d()
+    pc = o3d.geometry.PointCloud()
+    pc.points = o3d.utility.Vector3dVector(X)
+    pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
+    f = o3d.pipelines.registration.compute_fpfh_feature(
+        pc, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel, max_nn=100))
+    return pc, f
+
+
 def fpfh_ransac_icp(ref_points, scene_points, voxel: float, seed: int = 0,
                     max_iterations: int = 100000, confidence: float = 0.999) -> RegistrationResult:
     """Register ``ref_points`` (N, 3) onto ``scene_points`` (M, 3); ``voxel`` is the scale unit.
@@ -53,16 +65,8 @@ def fpfh_ransac_icp(ref_points, scene_points, voxel: float, seed: int = 0,
     o3d.utility.random.seed(int(seed))
     t0 = time.perf_counter()
 
-    def prep(X):
-        pc = o3d.geometry.PointCloud()
-        pc.points = o3d.utility.Vector3dVector(X)
-        pc.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2 * voxel, max_nn=30))
-        f = reg.compute_fpfh_feature(pc, o3d.geometry.KDTreeSearchParamHybrid(radius=5 * voxel,
-                                                                              max_nn=100))
-        return pc, f
-
-    pa, fa = prep(A)
-    pb, fb = prep(B)
+    pa, fa = fpfh_cloud(A, voxel)
+    pb, fb = fpfh_cloud(B, voxel)
     dist = 1.5 * voxel
     res = reg.registration_ransac_based_on_feature_matching(
         pa, pb, fa, fb, True, dist,

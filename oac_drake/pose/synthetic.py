@@ -181,29 +181,38 @@ def make_experiment(name: str, seed: int = 0, n_per_shape: int = 50,
         raise InputError(f"unknown experiment {name!r}; expected one of {', '.join(EXPERIMENTS)}")
     rng = np.random.default_rng([seed, 77])
     shapes = object_shapes(name, rng)
+    if name == "blobs":
+        foreign = lambda r: object_shapes("blobs", r)  # noqa: E731 - drawn after the scene
+    elif name == "square":
+        foreign = lambda r: _square(displaced=0.7)  # noqa: E731
+    else:
+        foreign = lambda r: _triangle(distort=0.8)  # noqa: E731
+    c = (1.5 if clutter is None else clutter) if name == "triangle" else None
+    return scene_experiment(name, shapes, foreign, rng, n_per_shape, c)
+
+
+def scene_experiment(name: str, shapes, foreign, rng: np.random.Generator,
+                     n_per_shape: int = 50, clutter: float | None = None) -> Experiment:
+    """The §V scene around an object made of ``shapes``: reference and scene samples at a random
+    pose, a foreign object (``foreign(rng)`` → its shapes) about 3 sizes away in a random
+    direction and, unless ``clutter`` is None, ``clutter · n_per_shape`` uniform observations
+    per class in a box around both, shuffled."""
     ref = sample_object(shapes, n_per_shape, rng)
     center = ref.positions.mean(0)
     size = float(np.sqrt(np.mean(np.sum((ref.positions - center) ** 2, 1))))
     T = se3.random_pose(rng, translation_scale=1.0)
     clean = sample_object(shapes, n_per_shape, rng).transformed(T)
     obj_scene = sample_object(shapes, n_per_shape, rng).transformed(T)
-    # foreign object, placed about 3 sizes away from the object in a random direction
-    if name == "blobs":
-        foreign = object_shapes("blobs", rng)
-    elif name == "square":
-        foreign = _square(displaced=0.7)
-    else:
-        foreign = _triangle(distort=0.8)
+    foreign_shapes = foreign(rng)
     d = rng.normal(size=3)
     d /= np.linalg.norm(d)
     T_f = se3.to_matrix(T[:3, 3] + 3.0 * size * 2.0 * d, qt.random_uniform(1, rng)[0])
-    parts = [obj_scene, sample_object(foreign, n_per_shape, rng).transformed(T_f)]
-    if name == "triangle":
-        m = int(round((1.5 if clutter is None else clutter) * n_per_shape))
-        labels = sorted({s.label for s in shapes})
+    parts = [obj_scene, sample_object(foreign_shapes, n_per_shape, rng).transformed(T_f)]
+    if clutter is not None:
+        m = int(round(clutter * n_per_shape))
         lo = np.minimum(T[:3, 3], T_f[:3, 3]) - 2.5 * size * 2
         hi = np.maximum(T[:3, 3], T_f[:3, 3]) + 2.5 * size * 2
-        for lab in labels:
+        for lab in sorted({s.label for s in shapes}):
             parts.append(Observations(rng.uniform(lo, hi, (m, 3)), qt.random_uniform(m, rng),
                                       np.full(m, lab, int)))
     noisy = Observations.concatenate(parts)
