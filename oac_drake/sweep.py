@@ -132,13 +132,23 @@ def check_task_function(fn: Callable) -> None:
 
 
 def _run_one(fn: Callable, task: Any, threads: int):
-    """Run one task with the thread pools limited to ``threads`` (module level: picklable)."""
-    if threads and threads > 0:
-        from threadpoolctl import threadpool_limits
+    """Run one task with the thread pools limited to ``threads`` (module level: picklable).
 
-        with threadpool_limits(limits=int(threads)):
-            return fn(task)
-    return fn(task)
+    The task's garbage is collected here, in the thread that ran it: a Drake diagram holds
+    reference cycles, and a ``RenderEngineVtk`` destroyed by a collection that happens to run in
+    another thread (a Dask worker's event loop) cannot make its EGL context current there and
+    floods stderr with ``vtkEGLRenderWindow: Unable to eglMakeCurrent`` warnings."""
+    import gc
+
+    try:
+        if threads and threads > 0:
+            from threadpoolctl import threadpool_limits
+
+            with threadpool_limits(limits=int(threads)):
+                return fn(task)
+        return fn(task)
+    finally:
+        gc.collect()
 
 
 def _progress(total: int, desc: str | None, show: bool):

@@ -123,7 +123,9 @@ def main(argv: list[str]) -> int:
     run.record_sweep("episodes")
 
     def fmt(v, p=2):
-        return "-" if v is None else (f"{v:.{p}f}" if isinstance(v, float) else str(v))
+        if v is None or (isinstance(v, float) and not np.isfinite(v)):
+            return "-"      # not measured (e.g. no model): printed as the JSON's null
+        return f"{v:.{p}f}" if isinstance(v, float) else str(v)
 
     print(f"{'object':8s} {'born':>5s} {'EGA':>3s} {'att':>3s} {'model':>5s} {'<5mm':>5s} "
           f"{'cover':>5s} {'foreign':>7s} {'alpha':>5s} {'beta':>5s} {'gamma':>5s} {'wall s':>6s}")
