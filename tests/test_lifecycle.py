@@ -132,6 +132,22 @@ def test_pddl_is_plain_strips_and_the_planner_finds_a_plan(tmp_path):
         pddl.problem_pddl({"object_1": 1}, "all-in:kitchen")
 
 
+def test_plan_is_the_same_in_every_process():
+    """pyperplan's tie-breaking follows Python's string hashing; the plan solve() returns must
+    not: three processes with different PYTHONHASHSEED give the same plan (canonical order)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from oac_drake.oac import pddl; p = pddl.problem_pddl({'object_1': 5, 'object_2': 5, "
+            "'object_3': 3}, 'all-in:bin'); print([str(x) for x in pddl.solve(pddl.DOMAIN, p)])")
+    plans = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            check=True, env=dict(os.environ, PYTHONHASHSEED=str(h))).stdout
+             for h in (1, 2, 4)}
+    assert len(plans) == 1, plans
+    assert plans.pop().startswith("['(pick object_1 table object_1-g0)'")
+
+
 def test_recognise_and_regrasp_on_a_small_scene(explored):
     """A new scene: the known block re-placed at random plus a duck never seen. The robot
     recognises the block and calls the duck unknown, localises the block within 1 cm, plans
@@ -188,3 +204,87 @@ def test_run_cycle_writes_every_output_and_the_report_opens(tmp_path):
     for sec in ("figures", "reduction", "models", "recognition", "plan"):
         assert f'id="{sec}"' in dom, sec
     assert dom.count("data:image/png;base64") >= 3
+
+
+def _record(points_W, X_WO_ref, grasps=()):
+    from oac_drake.oac.knowledge import ObjectRecord
+    from oac_drake.perception.types import Primitives3D
+
+    n = len(points_W)
+    P_O = (np.asarray(points_W) - X_WO_ref[:3, 3]) @ X_WO_ref[:3, :3]
+    model = Primitives3D(P_O, np.tile([1.0, 0, 0], (n, 1)), np.zeros(n), np.zeros((n, 3, 3)),
+                         np.ones(n), np.full(n, 0.01), "O")
+    return ObjectRecord("object_1", model, X_WO_ref, np.zeros((0, 8, 8, 3), np.uint8),
+                        grasps=tuple(grasps))
+
+
+def _box_edges(center, size, step=0.004):
+    """Points along the 12 edges of an axis-aligned box standing on z = 0."""
+    hx, hy, h = size[0] / 2, size[1] / 2, size[2]
+    pts = []
+    for z in (0.0, h):
+        for x in np.arange(-hx, hx, step):
+            pts += [(x, -hy, z), (x, hy, z)]
+        for y in np.arange(-hy, hy, step):
+            pts += [(-hx, y, z), (hx, y, z)]
+    for x in (-hx, hx):
+        for y in (-hy, hy):
+            pts += [(x, y, z) for z in np.arange(0, h, step)]
+    return np.asarray(pts) + np.r_[center[:2], 0.0]
+
+
+def test_yaw_symmetry_comes_from_the_model_alone():
+    """A can's rims map onto themselves under any turn about the vertical axis; a 6×3 cm box's
+    edges only under 180°; a 4×4 cm square block's under every 90°: yaw_symmetry says so from
+    the model points (O anywhere, here a tilted gripper frame beside the object)."""
+    X = np.eye(4)
+    X[:3, :3] = [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]        # a side grasp frame: z horizontal
+    X[:3, 3] = [0.2, 0.1, 0.04]
+    a = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    rims = np.concatenate([np.c_[0.2 + 0.033 * np.cos(a), 0.1 + 0.033 * np.sin(a),
+                                 np.full(120, z)] for z in (0.0, 0.09)])
+    assert _record(rims, X).yaw_symmetry() == (True, ())
+    assert _record(_box_edges((0.2, 0.1), (0.06, 0.03, 0.08)), X).yaw_symmetry() == \
+        (False, (0.0, 180.0))
+    assert _record(_box_edges((0.2, 0.1), (0.04, 0.04, 0.04)), X).yaw_symmetry() == \
+        (False, (0.0, 90.0, 180.0, 270.0))
+
+
+def test_transfer_grasp_meets_a_symmetric_object_from_the_side_that_worked():
+    """A side grasp learned on a can standing at (0.2, 0.1), approaching it away from the base:
+    after the can was put at (−0.1, 0.0) with an estimated yaw of 130° (any yaw fits a can), the
+    transferred grasp still grips the can's axis at the same height and again approaches it away
+    from the base; a box's grasp may only turn by 180°, and an object with no symmetry keeps
+    X_WO · X_OG."""
+    from oac_drake.oac.knowledge import GraspRecord
+
+    base = np.array([0.0, -0.45])
+    X_WO_ref = np.eye(4)                                   # O = G at the grasp: approach +y
+    X_WO_ref[:3, :3] = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]
+    X_WO_ref[:3, 3] = [0.2, 0.1, 0.045]
+    a = np.linspace(0, 2 * np.pi, 120, endpoint=False)
+    rims = np.concatenate([np.c_[0.2 + 0.033 * np.cos(a), 0.1 + 0.033 * np.sin(a),
+                                 np.full(120, z)] for z in (0.0, 0.09)])
+    g = GraspRecord(np.eye(4), 4, 0.07, "reflex", 1, 1)
+    can = _record(rims, X_WO_ref, [g])
+    yaw = np.deg2rad(130.0)
+    M = np.eye(4)                                          # the motion reference → new scene
+    M[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    M[:3, 3] = np.r_[-0.1, 0.0, 0.0] - M[:3, :3] @ np.r_[0.2, 0.1, 0.0]
+    X_WO = M @ X_WO_ref
+    X = can.transfer_grasp(g, X_WO, base_xy=base)
+    assert np.allclose(X[:3, 3], [-0.1, 0.0, 0.045], atol=1e-6)      # on the axis, same height
+    radial = np.r_[-0.1, 0.0] - base
+    cos_then = (X_WO_ref[:2, 2] @ (np.r_[0.2, 0.1] - base)) / np.linalg.norm(np.r_[0.2, 0.1]
+                                                                              - base)
+    cos_now = (X[:2, 2] @ radial) / np.linalg.norm(radial)
+    assert abs(cos_now - cos_then) < 1e-6 and abs(X[2, 2]) < 1e-9       # same side, horizontal
+    plain = X_WO @ g.X_OG
+    assert not np.allclose(X, plain)                  # the plain transfer approaches elsewhere
+    box = _record(_box_edges((0.2, 0.1), (0.06, 0.03, 0.08)), X_WO_ref, [g])
+    Xb = box.transfer_grasp(g, X_WO, base_xy=base)
+    d = plain[:3, :3] @ Xb[:3, :3].T                  # the turn (about W's z) between them
+    turn = abs(np.degrees(np.arctan2(d[1, 0], d[0, 0])))
+    assert min(turn, abs(turn - 180.0)) < 1e-6                          # 0° or 180° only
+    none = can.transfer_grasp(g, X_WO, base_xy=base, symmetry=(False, (0.0,)))
+    assert np.allclose(none, plain)

@@ -101,6 +101,90 @@ class ObjectRecord:
         """Largest horizontal extent of the model as it stood (m)."""
         return horizontal_extent(self.model_W_ref.X)
 
+    @property
+    def axis_point_O(self) -> np.ndarray:
+        """A point (in O) on the object's vertical axis as it stood when it was grasped: the
+        centre of the model's horizontal bounding box in W at X_WO_ref (for a body of revolution,
+        a point of its axis of symmetry)."""
+        X = self.model_W_ref.X if len(self.model_O) else self.X_WO_ref[:3, 3][None]
+        c = np.r_[(X[:, :2].min(0) + X[:, :2].max(0)) / 2, X[:, 2].mean(), 1.0]
+        return (np.linalg.inv(self.X_WO_ref) @ c)[:3]
+
+    def yaw_symmetry(self, step_deg: float = 15.0, tol: float = 0.005,
+                     continuous_min: float = 0.2, flat: float = 0.45,
+                     peak_min: float = 0.4, peak_rel: float = 0.6) -> tuple[bool, tuple]:
+        """The turns about the object's vertical axis (through :attr:`axis_point_O`) that map
+        its learned model onto itself, from the model alone. For each turn θ (every
+        ``step_deg``) the score is the fraction of model points within ``tol`` of a model point
+        after the turn; over the turns at least 45° away from 0 (nearer ones score high on any
+        object) it is compared with its maximum m. A flat score — every such turn ≥
+        ``continuous_min`` and ≥ ``flat`` · m — is a body of revolution: (True, ()). Otherwise
+        (False, 0 and the turns at circular local maxima scoring ≥ max(``peak_min``,
+        ``peak_rel`` · m)): e.g. (0, 180) for a box, (0, 90, 180, 270) for a square block, (0,)
+        for no symmetry. The thresholds were set on the models of the default table's explore
+        phase (development data) and synthetic rims and boxes (tests). Not in the papers."""
+        from scipy.spatial import cKDTree
+
+        if len(self.model_O) < 3:
+            return False, (0.0,)
+        P = self.model_W_ref.X
+        c = (self.X_WO_ref @ np.r_[self.axis_point_O, 1.0])[:3]
+        Q = P - np.r_[c[:2], 0.0]
+        tree = cKDTree(Q)
+        angles = np.arange(0.0, 360.0, step_deg)
+        score = []
+        for deg in angles:
+            a = np.deg2rad(deg)
+            R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+            score.append(float(np.mean(tree.query(Q @ R.T)[0] <= tol)))
+        score = np.array(score)
+        far = (angles >= 45.0) & (angles <= 315.0)
+        m = float(score[far].max())
+        lo = float(score[far].min())
+        if lo >= continuous_min and lo >= flat * m:
+            return True, ()
+        thr = max(peak_min, peak_rel * m)
+        peaks = [0.0] + [float(angles[k]) for k in range(1, len(angles))
+                         if score[k] >= thr and score[k] >= score[k - 1]
+                         and score[k] >= score[(k + 1) % len(angles)]]
+        return False, tuple(peaks)
+
+    def transfer_grasp(self, g: GraspRecord, X_WO: np.ndarray, *, base_xy=(0.0, 0.0),
+                       symmetry: tuple | None = None) -> np.ndarray:
+        """The grasp ``g`` in W with the object at ``X_WO``: X_WG = X_WO · X_OG, turned by the
+        one of the object's self-symmetric turns (:meth:`yaw_symmetry`, or ``symmetry`` if
+        given) about its vertical axis that makes it meet the object from the side it met it
+        at X_WO_ref, as seen from the arm's base at ``base_xy``: the grasp's horizontal
+        direction (the approach's, or for an approach from above the jaws' x axis) makes the
+        angle it made then with the line from the base to the object. A turn that maps the
+        model onto itself is as consistent with what was seen as the estimate itself, and
+        the side that worked is the one the arm is known to reach. Not in the papers."""
+        X = np.asarray(X_WO, float) @ np.asarray(g.X_OG, float)
+        continuous, turns = self.yaw_symmetry() if symmetry is None else symmetry
+        if not continuous and len(turns) <= 1:
+            return X
+        ref = np.asarray(self.X_WO_ref, float) @ np.asarray(g.X_OG, float)
+        c_ref = (self.X_WO_ref @ np.r_[self.axis_point_O, 1.0])[:3]
+        c_now = (np.asarray(X_WO, float) @ np.r_[self.axis_point_O, 1.0])[:3]
+        b = np.asarray(base_xy, float)
+
+        def side(Xg, c):
+            h = Xg[:2, 2] if np.hypot(*Xg[:2, 2]) > 0.3 else Xg[:2, 0]
+            r = c[:2] - b
+            return np.arctan2(h[1], h[0]) - np.arctan2(r[1], r[0])
+
+        want = side(ref, c_ref) - side(X, c_now)
+        if continuous:
+            a = want
+        else:
+            wrap = lambda x: (x + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
+            a = min(np.deg2rad(turns), key=lambda th: abs(wrap(th - want)))
+        R = np.eye(4)
+        R[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+        T = np.eye(4)
+        T[:3, 3] = c_now
+        return T @ R @ np.linalg.inv(T) @ X
+
     def ranked_grasps(self) -> list[GraspRecord]:
         """Grasps by (observed success rate, successes, reflex before box, quality)."""
         return sorted(self.grasps, key=lambda g: (-(g.successes + 1) / (g.tries + 2),

@@ -16,8 +16,11 @@ rank order: the stored reflex grasp, then the box grasps). Goals: ``all-in:bin``
 ``on:object_2:left`` (one object on one location).
 
 The planner is **pyperplan** (PyPI, pure Python, reads STRIPS + typing PDDL, A* / greedy search
-with FF heuristics): small, dependency-free and deterministic, so a plan is reproducible; the
-unified-planning framework would add a modelling layer we do not need here.
+with FF heuristics): small and dependency-free; the unified-planning framework would add a
+modelling layer we do not need here. pyperplan's tie-breaking follows Python's per-process
+string hashing, so the same problem can come back with its objects in another order in another
+process; :func:`solve` therefore returns the plan in a canonical order (:func:`canonical_order`),
+which makes a plan, and the episode executing it, reproducible.
 """
 
 from __future__ import annotations
@@ -119,7 +122,22 @@ def solve(domain_text: str, problem_text: str) -> list[PlanStep]:
         sol = search_plan(str(dom), str(prob), greedy_best_first_search, hFFHeuristic)
     if sol is None:
         return []
-    return [parse_step(op.name) for op in sol]
+    return canonical_order([parse_step(op.name) for op in sol])
+
+
+def canonical_order(steps: list[PlanStep]) -> list[PlanStep]:
+    """The plan with its independent pick-and-place blocks sorted by object id.
+
+    In this domain a block ``(pick o …) (place o …)`` starts and ends with the hand empty and
+    changes only facts of ``o``, so such blocks commute: any order of them reaches the same
+    state. A plan that is not a sequence of such blocks (each object once) is returned as is."""
+    if len(steps) % 2:
+        return list(steps)
+    blocks = [tuple(steps[k:k + 2]) for k in range(0, len(steps), 2)]
+    if not all(a.action == "pick" and b.action == "place" and a.object_id == b.object_id
+               for a, b in blocks) or len({a.object_id for a, _ in blocks}) != len(blocks):
+        return list(steps)
+    return [x for blk in sorted(blocks, key=lambda b: b[0].object_id) for x in blk]
 
 
 def parse_step(text: str) -> PlanStep:

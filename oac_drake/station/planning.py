@@ -136,6 +136,38 @@ def pregrasp_pose(X_WG: np.ndarray, distance: float, side_distance: float) -> np
     return pre
 
 
+def rank_side_pregrasps(X_WG: np.ndarray, points_W: np.ndarray, opening: float,
+                        distances, height: float | None, *, margin: float = 0.003,
+                        step: float = 0.01) -> list[tuple[float, int]]:
+    """Side approach: the pre-grasp distances ``distances`` ranked by how many of ``points_W``
+    (what the robot knows is there, e.g. the object's model placed by its estimated pose and the
+    scene's perceived points) the gripper's boxes (at jaw width ``opening``, inflated by
+    ``margin``) pass through on the straight descent from the approach waypoint
+    (:func:`approach_waypoint`, ``height`` above the grasp) to the pre-grasp, sampled every
+    ``step``: fewest first, then the shorter distance. The final approach, from the pre-grasp to
+    the grasp, is not checked (the fingers are meant to close around the object there).
+
+    Returns [(distance, points hit), ...]."""
+    from oac_drake import gripper as pg70
+
+    X_WG = np.asarray(X_WG, float)
+    pts = np.asarray(points_W, float).reshape(-1, 3)
+    out = []
+    for d in distances:
+        pre = pregrasp_pose(X_WG, 0.0, float(d))
+        above = approach_waypoint(X_WG, pre, height)
+        z0 = pre[2, 3]
+        z1 = above[2, 3] if above is not None else z0
+        hit = np.zeros(len(pts), bool)
+        for z in np.linspace(z0, z1, max(2, int(np.ceil((z1 - z0) / step)) + 1)):
+            X = pre.copy()
+            X[2, 3] = z
+            p_G = (pts - X[:3, 3]) @ X[:3, :3]
+            hit |= pg70.points_in_gripper_boxes(p_G, opening, margin)
+        out.append((float(d), int(hit.sum())))
+    return sorted(out, key=lambda r: (r[1], r[0]))
+
+
 def approach_waypoint(X_WG: np.ndarray, X_pre: np.ndarray, height: float | None
                       ) -> np.ndarray | None:
     """For a side approach, the pose over the pre-grasp at ``height`` above the grasp (same

@@ -90,6 +90,10 @@ class SupervisorConfig:
     # not in the paper: a side approach goes to a point this high above the grasp, over the
     # pre-grasp, and descends to it in a straight line (see planning.approach_waypoint)
     side_approach_height: float | None = 0.10
+    # not in the paper: recognise task, a transferred side grasp descends to the first of these
+    # pre-grasp distances whose descent clears the object's model and the perceived scene
+    # (planning.rank_side_pregrasps); () = side_pregrasp_distance always
+    transfer_side_distances: tuple = (0.04, 0.06, 0.08, 0.10)
     approach_speed: float = 0.10
     lift_height: float = 0.12
     lift_speed: float = 0.08
@@ -468,23 +472,35 @@ class OacSupervisor(LifecycleModes, LeafSystem):
             return s
         cfg = self._cfg
         typ, X, _ = self._ega(s)
-        pre = plan.pregrasp_pose(X, cfg.pregrasp_distance, cfg.side_pregrasp_distance)
-        above = plan.approach_waypoint(X, pre, cfg.side_approach_height)
-        try:
-            if above is not None:
-                first = self._joint_move_to(s, t, above)
-                s1 = self._move(s, t, first, "approach")
-                # then straight down to the pre-grasp, twice the approach speed
-                second = plan.linear_path(self._ik, plan.end_position(first), pre,
-                                          s1.motion_end, speed=2 * cfg.approach_speed,
-                                          q_home=self._q_home, jaw_opening=s.gripper_width)
-                # the settle between the two segments: hold, then the linear segment
-                traj = _with_pause(first, s1.motion_end, second)
-            else:
-                traj = self._joint_move_to(s, t, pre)
-        except IkError as e:
-            return self._attempt_failed(context, s, t, f"motion failed: {e}",
-                                        float(self._in["width"].Eval(context)[0]), ())
+        distances = [cfg.side_pregrasp_distance]
+        if (cfg.task == "recognise" and s.picking is not None and cfg.transfer_side_distances
+                and plan.is_side_approach(X)):
+            # a transferred side grasp: the pre-grasp whose descent clears what is known to be
+            # there (the object's model at its estimated pose, the scene's perceived points)
+            ranked = plan.rank_side_pregrasps(X, self._known_points_W(context, s),
+                                              s.gripper_width, cfg.transfer_side_distances,
+                                              cfg.side_approach_height)
+            distances = [d for d, _ in ranked]
+        for k, d in enumerate(distances):
+            pre = plan.pregrasp_pose(X, cfg.pregrasp_distance, d)
+            above = plan.approach_waypoint(X, pre, cfg.side_approach_height)
+            try:
+                if above is not None:
+                    first = self._joint_move_to(s, t, above)
+                    s1 = self._move(s, t, first, "approach")
+                    # then straight down to the pre-grasp, twice the approach speed
+                    second = plan.linear_path(self._ik, plan.end_position(first), pre,
+                                              s1.motion_end, speed=2 * cfg.approach_speed,
+                                              q_home=self._q_home, jaw_opening=s.gripper_width)
+                    # the settle between the two segments: hold, then the linear segment
+                    traj = _with_pause(first, s1.motion_end, second)
+                else:
+                    traj = self._joint_move_to(s, t, pre)
+                break
+            except IkError as e:
+                if k + 1 == len(distances):
+                    return self._attempt_failed(context, s, t, f"motion failed: {e}",
+                                                float(self._in["width"].Eval(context)[0]), ())
         return self._move(self._enter(s, "pregrasp", t), t, traj, "approach")
 
     def _mode_pregrasp(self, context, s, t):

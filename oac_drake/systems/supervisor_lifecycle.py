@@ -31,6 +31,7 @@ from oac_drake.grasping import ega as E
 from oac_drake.oac.records import Observation
 from oac_drake.perception.types import Primitives3D
 from oac_drake.station import planning as plan
+from oac_drake.station.models import ARM_BASE_XY
 
 
 def _yaw(deg: float) -> np.ndarray:
@@ -285,12 +286,13 @@ class LifecycleModes:
         kb = self._kb(context)
         rec = kb.get(step.object_id)
         X_WO = dict((oid, X) for oid, X, _ in s.poses)[step.object_id]
+        sym = rec.yaw_symmetry()      # the turns about its axis that map its model onto itself
         ranked = rec.ranked_grasps()
         order = [step.grasp_index] + [k for k in range(len(ranked)) if k != step.grasp_index]
         Xs, opening, types, idx = [], [], [], []
         for k in order:
             g = ranked[k]
-            Xs.append(X_WO @ g.X_OG)
+            Xs.append(rec.transfer_grasp(g, X_WO, base_xy=ARM_BASE_XY, symmetry=sym))
             opening.append(g.opening)
             types.append(g.ega_type if g.ega_type in (1, 2, 3, 4) else 4)
             idx.append(next(i for i, x in enumerate(rec.grasps) if x is g))
@@ -308,12 +310,27 @@ class LifecycleModes:
         obs = Observation(len(s.observations), t, frame, 0, 0, Primitives3D.empty(),
                           np.zeros((0, 2), int), egas, egas, table, np.arange(len(egas)), 0.0)
         s = self._say(s, t, f"pick {rec.id}: {len(egas)} grasps transferred "
-                            f"(X_WG = X_WO · X_OG), {sum(ok)} reachable; planned grasp first "
-                            f"among them")
+                            f"(X_WG = X_WO · X_OG"
+                            + ((", any turn about its axis fits its model" if sym[0] else
+                                f", turns {'/'.join(f'{a:.0f}' for a in sym[1])}° fit its "
+                                f"model") + ": met from the side that worked"
+                               if sym[0] or len(sym[1]) > 1 else "")
+                            + f"), {sum(ok)} reachable; planned grasp first among them")
         s = replace(s, observations=s.observations + (obs,), order_position=0,
                     picking=step.object_id, attempts_base=len(s.attempts),
                     observations_base=len(s.observations))
         return self._next_ega(context, s, t)
+
+    def _known_points_W(self, context, s) -> np.ndarray:
+        """What the robot knows is on the table while it picks ``s.picking``: the object's
+        model placed by its estimated X_WO, and every hypothesis's perceived points (W)."""
+        parts = [np.zeros((0, 3))]
+        kb = self._kb(context)
+        X_WO = dict((oid, X) for oid, X, _ in s.poses).get(s.picking)
+        if kb is not None and X_WO is not None and len(kb.get(s.picking).model_O):
+            parts.append(kb.get(s.picking).model_O.transformed(X_WO, "W").X)
+        parts += [np.asarray(h.points, float).reshape(-1, 3) for h in s.hypotheses]
+        return np.concatenate(parts)
 
     def _feedback(self, s, success: bool):
         """The result of the current (transferred) grasp, for the object memory."""
