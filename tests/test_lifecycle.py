@@ -288,3 +288,23 @@ def test_transfer_grasp_meets_a_symmetric_object_from_the_side_that_worked():
     assert min(turn, abs(turn - 180.0)) < 1e-6                          # 0° or 180° only
     none = can.transfer_grasp(g, X_WO, base_xy=base, symmetry=(False, (0.0,)))
     assert np.allclose(none, plain)
+
+
+def test_planning_installs_no_root_log_handler():
+    """pyperplan logs through logging's module functions, which would install a stderr handler
+    on a handler-less root logger (and so print every library's INFO records): solve() must
+    leave the root logger as it found it."""
+    import logging
+
+    from oac_drake.oac import pddl
+
+    root = logging.getLogger()
+    saved = root.handlers[:]
+    for h in saved:
+        root.removeHandler(h)
+    try:
+        pddl.solve(pddl.DOMAIN, pddl.problem_pddl({"object_1": 1}, "all-in:bin"))
+        assert root.handlers == []
+    finally:
+        for h in saved:
+            root.addHandler(h)

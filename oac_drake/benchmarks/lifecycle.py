@@ -16,7 +16,7 @@ time (explore + one new scene + baseline, ≤ 180 s on 2 cores).
     oac-drake bench lifecycle [--episodes N] [--seed S] [--workers N] [--json OUT] [--publish]
 
 The default ``--seed 2000`` was never used while the life cycle was developed (that used the
-scenario's own recognise seed 100 and seeds 7 and 11).
+scenario's own recognise seed 100 and seeds 7, 11, 21, 31, 41 and 51).
 """
 
 from __future__ import annotations

@@ -25,6 +25,7 @@ which makes a plan, and the episode executing it, reproducible.
 
 from __future__ import annotations
 
+import logging
 import re
 import tempfile
 from dataclasses import dataclass
@@ -115,11 +116,22 @@ def solve(domain_text: str, problem_text: str) -> list[PlanStep]:
     from pyperplan.planner import search_plan
     from pyperplan.search import greedy_best_first_search
 
-    with tempfile.TemporaryDirectory() as d:
-        dom, prob = Path(d) / "domain.pddl", Path(d) / "problem.pddl"
-        dom.write_text(domain_text)
-        prob.write_text(problem_text)
-        sol = search_plan(str(dom), str(prob), greedy_best_first_search, hFFHeuristic)
+    # pyperplan logs through the root logger's module functions, which install a stderr
+    # handler on a handler-less root (logging.basicConfig): every library's INFO records (e.g.
+    # Dask's) would then be printed. A NullHandler held on the root during the call prevents it.
+    root = logging.getLogger()
+    guard = logging.NullHandler() if not root.handlers else None
+    if guard is not None:
+        root.addHandler(guard)
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            dom, prob = Path(d) / "domain.pddl", Path(d) / "problem.pddl"
+            dom.write_text(domain_text)
+            prob.write_text(problem_text)
+            sol = search_plan(str(dom), str(prob), greedy_best_first_search, hFFHeuristic)
+    finally:
+        if guard is not None:
+            root.removeHandler(guard)
     if sol is None:
         return []
     return canonical_order([parse_step(op.name) for op in sol])
