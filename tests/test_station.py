@@ -125,6 +125,25 @@ def test_ik_reaches_and_refuses(station):
         ik.solve(grasp_pose_top_down([0.05, 0.05, -0.05], [1, 0, 0]), q_home, q_home)
 
 
+def test_linear_path_is_straight_and_refuses_an_ik_jump(station):
+    """A straight-line motion of G stays on the line (FK of its samples within 3 mm of it); with
+    ``max_joint_step`` smaller than the joints' real steps between waypoints it is refused with
+    an IkError naming the jump, not silently followed."""
+    from oac_drake.station import planning as plan
+    from oac_drake.station.planning import grasp_pose_top_down
+
+    ik, q_home = station.info.ik, station.info.q_home
+    a = grasp_pose_top_down([0.05, 0.05, 0.20], [1, 0, 0])
+    b = grasp_pose_top_down([0.05, 0.05, 0.08], [1, 0, 0])
+    q0 = ik.solve(a, q_home, q_home)
+    traj = plan.linear_path(ik, q0, b, 0.0, jaw_opening=0.07, max_joint_step=0.6)
+    for t in np.linspace(traj.start_time(), traj.end_time(), 15):
+        p = ik.fk(traj.value(t).ravel()).translation()
+        assert np.linalg.norm(p[:2] - [0.05, 0.05]) < 0.003 and 0.077 < p[2] < 0.203
+    with pytest.raises(IkError, match="no continuous straight-line motion"):
+        plan.linear_path(ik, q0, b, 0.0, jaw_opening=0.07, max_joint_step=1e-4)
+
+
 def test_grasp_box_width_and_lift():
     """The station's physics through its ports: a scripted top-down grasp (trajectories fed to
     arm.desired_state and gripper.width_command) closes on the 50 mm block at its width and

@@ -49,6 +49,8 @@ def explore_config(max_objects: int = 6, **kw) -> SupervisorConfig:
 
 
 def recognise_config(goal: str = "all-in:bin", **kw) -> SupervisorConfig:
+    """The supervisor of the recognise phase (straight-line motions checked for IK jumps)."""
+    kw.setdefault("max_joint_step", 0.6)
     return SupervisorConfig(task="recognise", goal=goal,
                             proposal=ProposalParams(roi_hi=RECOGNISE_ROI_HI), **kw)
 

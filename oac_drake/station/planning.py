@@ -47,10 +47,12 @@ def joint_move(q0, q1, t0: float, duration: float | None = None) -> PiecewisePol
 
 def linear_path(ik, q0, X_target, t0: float, *, speed: float = 0.08, q_home=None,
                 jaw_opening: float, check_collision: bool = True,
-                step: float = 0.02) -> PiecewisePolynomial:
+                step: float = 0.02, max_joint_step: float | None = None) -> PiecewisePolynomial:
     """A straight-line motion of G from FK(``q0``) to ``X_target`` (position interpolated,
     orientation slerped), as IK waypoints every ``step`` metres tracked by a cubic at ``speed``
-    m/s. Raises :class:`IkError` if a waypoint has no solution."""
+    m/s. Raises :class:`IkError` if a waypoint has no solution, or — with ``max_joint_step``
+    (rad) — if a joint turns more than that between two waypoints: the IK then jumped to another
+    branch, and the joint-space interpolation between them would sweep G far off the line."""
     X0 = ik.fk(q0)
     X1 = X_target if isinstance(X_target, RigidTransform) else RigidTransform(
         np.asarray(X_target, float))
@@ -63,6 +65,11 @@ def linear_path(ik, q0, X_target, t0: float, *, speed: float = 0.08, q_home=None
         p = (1 - s) * X0.translation() + s * X1.translation()
         q = ik.solve(RigidTransform(RotationMatrix(R0.slerp(s, R1)), p), q, q_home,
                      jaw_opening=jaw_opening, check_collision=check_collision)
+        if max_joint_step is not None and np.max(np.abs(q - qs[-1])) > max_joint_step:
+            raise IkError(f"linear_path: no continuous straight-line motion to p_WG = "
+                          f"{np.round(X1.translation(), 3).tolist()} (a joint turns "
+                          f"{np.degrees(np.max(np.abs(q - qs[-1]))):.0f}° between waypoints "
+                          f"{k - 1} and {k} of {n})")
         qs.append(q)
     d = max(0.3, dist / speed)
     return joint_path(qs, np.linspace(0, d, n + 1), t0)

@@ -94,6 +94,14 @@ class SupervisorConfig:
     # pre-grasp distances whose descent clears the object's model and the perceived scene
     # (planning.rank_side_pregrasps); () = side_pregrasp_distance always
     transfer_side_distances: tuple = (0.04, 0.06, 0.08, 0.10)
+    # a straight-line approach (to the pre-grasp and the grasp) whose IK jumps more than this
+    # (rad) on one joint between two waypoints is refused (planning.linear_path); None: not
+    # checked (the reflex benchmarks were
+    # published without the check; the life cycle's recognise task sets it)
+    max_joint_step: float | None = None
+    # recognise: a pick after other actions first localises the object again in a fresh frame,
+    # in the hypothesis nearest (horizontally, within this radius, m) to where it was; 0: never
+    relocalise_radius: float = 0.06
     approach_speed: float = 0.10
     lift_height: float = 0.12
     lift_speed: float = 0.08
@@ -231,6 +239,13 @@ class SupervisorState:
     step_results: tuple = ()              # (object id, picked, attempts)
     picking: object = None                # object id being picked
     holding: object = None
+    # recognise: before a pick that follows other actions, the object is localised again in a
+    # fresh frame (the earlier ones may have moved it): the step it was done for, the new
+    # segmentation, and the new estimates (object id, X_WO; the latest counts)
+    relocalised_step: int = -1
+    relocalise_resume: bool = False       # ... after a failed attempt of the same pick
+    fresh_hypotheses: tuple = ()
+    pick_poses: tuple = ()
 
     def __deepcopy__(self, memo):
         return self
@@ -371,9 +386,12 @@ class OacSupervisor(LifecycleModes, LeafSystem):
         q = self._ik.solve(X_WG, q0, self._q_home, jaw_opening=s.gripper_width)
         return plan.joint_move(q0, q, t, duration)
 
-    def _linear_to(self, s, t, X_WG, speed, t0=None):
+    def _linear_to(self, s, t, X_WG, speed, t0=None, approach: bool = False):
+        """A straight-line motion to X_WG; ``approach`` (towards a grasp): refused on an IK
+        jump when ``max_joint_step`` is set."""
         return plan.linear_path(self._ik, self._commanded_q(s), X_WG, t if t0 is None else t0,
-                                speed=speed, q_home=self._q_home, jaw_opening=s.gripper_width)
+                                speed=speed, q_home=self._q_home, jaw_opening=s.gripper_width,
+                                max_joint_step=self._cfg.max_joint_step if approach else None)
 
     def _request_frame(self, s: SupervisorState, frame_id: int) -> SupervisorState:
         return replace(s, grab_request=s.grab_request + 1, awaited_frame=frame_id + 1)
@@ -491,7 +509,8 @@ class OacSupervisor(LifecycleModes, LeafSystem):
                     # then straight down to the pre-grasp, twice the approach speed
                     second = plan.linear_path(self._ik, plan.end_position(first), pre,
                                               s1.motion_end, speed=2 * cfg.approach_speed,
-                                              q_home=self._q_home, jaw_opening=s.gripper_width)
+                                              q_home=self._q_home, jaw_opening=s.gripper_width,
+                                              max_joint_step=cfg.max_joint_step)
                     # the settle between the two segments: hold, then the linear segment
                     traj = _with_pause(first, s1.motion_end, second)
                 else:
@@ -508,7 +527,7 @@ class OacSupervisor(LifecycleModes, LeafSystem):
             return s
         typ, X, _ = self._ega(s)
         try:
-            traj = self._linear_to(s, t, X, self._cfg.approach_speed)
+            traj = self._linear_to(s, t, X, self._cfg.approach_speed, approach=True)
         except IkError as e:
             return self._attempt_failed(context, s, t, f"motion failed: {e}",
                                         float(self._in["width"].Eval(context)[0]), ())
@@ -764,6 +783,14 @@ class OacSupervisor(LifecycleModes, LeafSystem):
         if frame.frame_id < s.awaited_frame:
             return s
         if cfg.task == "recognise":           # the next transferred grasp of the same object
+            obs = s.observations[-1]
+            if (cfg.relocalise_radius > 0 and s.picking is not None
+                    and len(s.attempts) - s.attempts_base < cfg.max_attempts
+                    and s.order_position < len(obs.order)
+                    and scene_changed(frame.left_rgb, obs.left_rgb, cfg.scene_change_fraction)):
+                s = self._say(s, t, f"the scene changed: localising {s.picking} again")
+                return self._start_relocalise(context, s, t, s.plan_steps[s.step_index],
+                                              resume=True)
             return self._next_ega(context, s, t)
         if len(s.attempts) - s.attempts_base >= cfg.max_attempts:
             return self._fail(s, t, f"every EGA failed ({len(s.attempts) - s.attempts_base} "

@@ -17,6 +17,9 @@ PDDL, solved by pyperplan: :mod:`oac_drake.oac.pddl`) → execute each step with
 ``pick`` transfers the object's grasps (X_WG = X_WO · X_OG, best first, box grasps as
 alternatives) and runs the grasp modes (open … judge, lift), its result going back to the memory
 as a try/success; a ``place`` puts the object down at the step's location → terminal ``done``.
+A pick that follows other actions first looks again (``relocate``: a fresh frame, segmented;
+``relocalise``: the pose estimator on the hypothesis nearest to where the object was), since a
+failed grasp or a placed object may have moved it.
 """
 
 from __future__ import annotations
@@ -152,7 +155,9 @@ class LifecycleModes:
         return self._start_observation(context, s, t)
 
     # ================================================================== recognise
-    def _mode_segment(self, context, s, t):
+    def _segment(self, context):
+        """The held frame's 3D primitives and the object hypotheses of them and the RGBD cloud
+        (:func:`oac_drake.oac.recognition.segment_objects`)."""
         from oac_drake.oac.recognition import segment_objects
 
         cfg = self._cfg
@@ -162,7 +167,11 @@ class LifecycleModes:
         if self._in["cloud"].HasValue(context):      # the RGBD camera, now (arm at home)
             xyz = self._in["cloud"].Eval(context).xyzs().T
             cloud = xyz[np.all(np.isfinite(xyz), axis=1)]
-        hyps = segment_objects(P, cloud, roi_lo=cfg.proposal.roi_lo, roi_hi=cfg.proposal.roi_hi)
+        return P, segment_objects(P, cloud, roi_lo=cfg.proposal.roi_lo,
+                                  roi_hi=cfg.proposal.roi_hi)
+
+    def _mode_segment(self, context, s, t):
+        P, hyps = self._segment(context)
         s = self._say(s, t, f"{len(P)} 3D primitives → {len(hyps)} object hypotheses")
         frame = self._in["frame"].Eval(context)
         obs = Observation(len(s.observations), t, frame, 0, 0, P, np.zeros((0, 2), int),
@@ -267,6 +276,9 @@ class LifecycleModes:
         while s.step_index < len(s.plan_steps):
             step = s.plan_steps[s.step_index]
             if step.action == "pick":
+                if (s.step_index > 0 and s.relocalised_step != s.step_index
+                        and self._cfg.relocalise_radius > 0):
+                    return self._start_relocalise(context, s, t, step)
                 return self._start_pick(context, s, t, step)
             if step.action == "place":
                 if s.holding != step.object_id:
@@ -279,23 +291,90 @@ class LifecycleModes:
                                           f"{sum(1 for r in s.step_results if r[1])} picks "
                                           f"succeeded")
 
-    def _start_pick(self, context, s, t, step):
+    def _pose_for_pick(self, s, object_id):
+        """The latest estimate of X_WO: from the re-localisation if there was one."""
+        latest = dict((oid, X) for oid, X, _ in s.poses)
+        latest.update(dict(s.pick_poses))
+        return latest[object_id]
+
+    def _start_relocalise(self, context, s, t, step, resume: bool = False):
+        """The actions since the scene was localised may have moved this object (a failed
+        grasp pushes, a placed object lands nearby): look again before picking it
+        (``resume``: before its next grasp, after a failed one changed the scene)."""
+        frame = self._in["frame"].Eval(context)
+        s = replace(s, relocalised_step=s.step_index, localising=step.object_id,
+                    relocalise_resume=bool(resume))
+        return self._enter(self._request_frame(s, frame.frame_id), "relocate", t)
+
+    def _mode_relocate(self, context, s, t):
+        from oac_drake.systems.attention import AttentionCommand
+
+        frame = self._in["frame"].Eval(context)
+        if frame.frame_id < s.awaited_frame:
+            return s
+        oid = s.localising
+        step = s.plan_steps[s.step_index]
+        _, hyps = self._segment(context)
+        kb = self._kb(context)
+        X_old = self._pose_for_pick(s, oid)
+        c_old = (X_old @ np.r_[kb.get(oid).axis_point_O, 1.0])[:2]
+        d = [float(np.linalg.norm(h.centroid_W[:2] - c_old)) for h in hyps]
+        s = replace(s, fresh_hypotheses=tuple(hyps))
+        if not d or min(d) > self._cfg.relocalise_radius:
+            s = self._say(s, t, f"{oid}: no hypothesis within "
+                                f"{self._cfg.relocalise_radius * 100:.0f} cm of where it was "
+                                f"({len(hyps)} hypotheses): picking at the earlier estimate")
+            if s.relocalise_resume:
+                return self._next_ega(context, s, t)
+            return self._start_pick(context, s, t, step)
+        h = hyps[int(np.argmin(d))]
+        cmd = AttentionCommand(h.primitives, oid, s.attention.serial + 1
+                               if s.attention is not None else 1, h.points)
+        return self._enter(replace(s, attention=cmd), "relocalise", t)
+
+    def _mode_relocalise(self, context, s, t):
+        X = self._in["X_WO"].Eval(context).GetAsMatrix4()
+        spread = np.asarray(self._in["pose_spread"].Eval(context), float)
+        oid = s.localising
+        moved = float(np.linalg.norm(X[:3, 3] - self._pose_for_pick(s, oid)[:3, 3]))
+        if np.isfinite(spread[0]) and spread[2] > 0 and moved <= self._cfg.relocalise_radius:
+            s = self._say(s, t, f"{oid} localised again: X_WO at "
+                                f"{np.round(X[:3, 3], 3).tolist()} ({moved * 1000:.0f} mm from "
+                                f"the earlier estimate, {spread[2]:.2f} explained)")
+            s = replace(s, pick_poses=s.pick_poses + ((oid, X),))
+        else:
+            # its hypothesis is where the object was, so an estimate far from there is a wrong fit
+            s = self._say(s, t, f"{oid}: no consistent new estimate ({moved * 1000:.0f} mm from "
+                                f"the earlier one); picking at the earlier one")
+        return self._start_pick(context, replace(s, attention=None), t,
+                                s.plan_steps[s.step_index], resume=s.relocalise_resume)
+
+    def _start_pick(self, context, s, t, step, resume: bool = False):
         """The pick OAC on a localised object: its grasps transferred into W, tried in order
         (the planned one first, then the others by their record; those the arm cannot reach
-        there — no IK solution for the pre-grasp or the grasp — last)."""
+        there — no IK solution for the pre-grasp or the grasp — last). ``resume``: the same
+        pick after a re-localisation, its attempt budget kept and the grasps tried skipped."""
         kb = self._kb(context)
         rec = kb.get(step.object_id)
-        X_WO = dict((oid, X) for oid, X, _ in s.poses)[step.object_id]
+        tried = set()
+        if resume:
+            last = s.observations[-1]
+            tried = {int(last.reduced.pair_id[last.order[k]]) for k in range(s.order_position)}
+        X_WO = self._pose_for_pick(s, step.object_id)
         sym = rec.yaw_symmetry()      # the turns about its axis that map its model onto itself
         ranked = rec.ranked_grasps()
         order = [step.grasp_index] + [k for k in range(len(ranked)) if k != step.grasp_index]
         Xs, opening, types, idx = [], [], [], []
         for k in order:
             g = ranked[k]
+            if next(i for i, x in enumerate(rec.grasps) if x is g) in tried:
+                continue
             Xs.append(rec.transfer_grasp(g, X_WO, base_xy=ARM_BASE_XY, symmetry=sym))
             opening.append(g.opening)
             types.append(g.ega_type if g.ega_type in (1, 2, 3, 4) else 4)
             idx.append(next(i for i, x in enumerate(rec.grasps) if x is g))
+        if not Xs:                                # (resume) every grasp was tried
+            return self._pick_failed(context, s, t)
         # the reachable ones first (pre-grasp and grasp have IK solutions), keeping the order
         feas = plan.IkFeasibility(self._ik, self._q_home, self._cfg.pregrasp_distance,
                                   self._cfg.side_pregrasp_distance)
@@ -317,8 +396,9 @@ class LifecycleModes:
                                if sym[0] or len(sym[1]) > 1 else "")
                             + f"), {sum(ok)} reachable; planned grasp first among them")
         s = replace(s, observations=s.observations + (obs,), order_position=0,
-                    picking=step.object_id, attempts_base=len(s.attempts),
-                    observations_base=len(s.observations))
+                    picking=step.object_id,
+                    attempts_base=s.attempts_base if resume else len(s.attempts),
+                    observations_base=s.observations_base if resume else len(s.observations))
         return self._next_ega(context, s, t)
 
     def _known_points_W(self, context, s) -> np.ndarray:
@@ -326,10 +406,11 @@ class LifecycleModes:
         model placed by its estimated X_WO, and every hypothesis's perceived points (W)."""
         parts = [np.zeros((0, 3))]
         kb = self._kb(context)
-        X_WO = dict((oid, X) for oid, X, _ in s.poses).get(s.picking)
-        if kb is not None and X_WO is not None and len(kb.get(s.picking).model_O):
+        X_WO = self._pose_for_pick(s, s.picking)
+        if kb is not None and len(kb.get(s.picking).model_O):
             parts.append(kb.get(s.picking).model_O.transformed(X_WO, "W").X)
-        parts += [np.asarray(h.points, float).reshape(-1, 3) for h in s.hypotheses]
+        parts += [np.asarray(h.points, float).reshape(-1, 3)
+                  for h in (s.fresh_hypotheses or s.hypotheses)]
         return np.concatenate(parts)
 
     def _feedback(self, s, success: bool):
