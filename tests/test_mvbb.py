@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -128,7 +128,11 @@ def test_bad_input_raises_input_error(bad):
 @settings(max_examples=25, deadline=None)
 @given(arrays(np.float64, st.tuples(st.integers(1, 60), st.just(3)),
               elements=st.floats(-10, 10, allow_nan=False, width=32)))
+@example(np.array([[-7.5, 2.71875, -7.5], [-7.5, -7.5, -7.5], [-7.5, -7.5, 9.0],
+                   [-7.5, 0.0, -7.5]]))      # flat: its box once had volume 1e-12 (rounding)
 def test_property_random_clouds(pts):
+    """Any cloud: the box contains every point, is no bigger than the axis-aligned box, and
+    a flat cloud's box is flat (volume 0)."""
     b = mvbb(pts)
     _assert_contains(b, pts)
     assert b.volume <= aabb(pts).volume * (1 + 1e-9) + 1e-12

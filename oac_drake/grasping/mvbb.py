@@ -400,6 +400,11 @@ def _degenerate_box(pts: np.ndarray, q: np.ndarray, rank: int, R_pca: np.ndarray
         n = R_pca[:, 2]
         R = _proper(_frame_with_axis(q, n, exact=True))
     box = box_from_frame(pts, R)
+    # the flat directions have no extent: what the frame's rounding leaves there (~1e-15 of the
+    # scale) is set to 0, so a flat input's box has volume 0, like its axis-aligned box
+    tol = 1e-10 * max(float(np.abs(q).max()), 1e-300)
+    box = OrientedBox(box.center, box.rotation, np.where(box.extent <= tol, 0.0, box.extent),
+                      box.num_points)
     stats.volume_final = box.volume
     return box
 
