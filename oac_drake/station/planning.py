@@ -82,6 +82,15 @@ def concatenate(first: PiecewisePolynomial, second: PiecewisePolynomial) -> Piec
     return out
 
 
+def with_pause(first, t_resume, second):
+    """``first``, a hold at its end until ``t_resume``, then ``second`` (starting there)."""
+    q = end_position(first)
+    out = concatenate(first, joint_path([q, q], [0.0, t_resume - first.end_time()],
+                                        first.end_time())) \
+        if t_resume > first.end_time() + 1e-9 else first
+    return concatenate(out, second)
+
+
 def desired_state(traj: PiecewisePolynomial, t: float) -> np.ndarray:
     """[q(t), q̇(t)] of ``traj``, holding the end knot (zero velocity) after its end."""
     t0, t1 = traj.start_time(), traj.end_time()

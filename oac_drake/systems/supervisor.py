@@ -512,7 +512,7 @@ class OacSupervisor(LifecycleModes, LeafSystem):
                                               q_home=self._q_home, jaw_opening=s.gripper_width,
                                               max_joint_step=cfg.max_joint_step)
                     # the settle between the two segments: hold, then the linear segment
-                    traj = _with_pause(first, s1.motion_end, second)
+                    traj = plan.with_pause(first, s1.motion_end, second)
                 else:
                     traj = self._joint_move_to(s, t, pre)
                 break
@@ -767,7 +767,7 @@ class OacSupervisor(LifecycleModes, LeafSystem):
                 back = self._joint_move_to(s, t, X)
                 s1 = self._move(s, t, back, "home")
                 home = plan.joint_move(plan.end_position(back), self._q_home, s1.motion_end)
-                traj = _with_pause(back, s1.motion_end, home)
+                traj = plan.with_pause(back, s1.motion_end, home)
             except IkError:
                 traj = plan.joint_move(q0, self._q_home, t)
             return self._move(s, t, traj, "check_scene")
@@ -812,15 +812,6 @@ class OacSupervisor(LifecycleModes, LeafSystem):
     def _finish(self, s, t, mode, outcome):
         s = self._say(s, t, outcome)
         return self._enter(s, mode, t, outcome=outcome, ega_type=0)
-
-
-def _with_pause(first, t_resume, second):
-    """``first``, a hold at its end until ``t_resume``, then ``second`` (starting there)."""
-    q = plan.end_position(first)
-    out = plan.concatenate(first, plan.joint_path([q, q], [0.0, t_resume - first.end_time()],
-                                                  first.end_time())) \
-        if t_resume > first.end_time() + 1e-9 else first
-    return plan.concatenate(out, second)
 
 
 def _confirmed(reports) -> int:

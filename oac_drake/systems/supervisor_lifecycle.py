@@ -134,9 +134,7 @@ class LifecycleModes:
                                  2 * self._cfg.place_speed)
             s1 = self._move(s, t, up, "")
             home = plan.joint_move(plan.end_position(up), self._q_home, s1.motion_end)
-            from oac_drake.systems.supervisor import _with_pause
-
-            traj = _with_pause(up, s1.motion_end, home)
+            traj = plan.with_pause(up, s1.motion_end, home)
         except IkError:
             traj = plan.joint_move(self._commanded_q(s), self._q_home, t)
         return self._move(self._enter(s, "withdraw", t), t, traj, "")
