@@ -247,14 +247,7 @@ def load_view_memory(path):
                          bool(meta.get("prune_empty", True)))
     except (TypeError, KeyError) as e:
         raise DataError(f"{p}: view_memory meta/CCH arrays not understood ({e})") from None
-    mem.nodes = np.asarray(d["nodes"], float)
-    mem.edges = np.asarray(d["edges"], int).reshape(-1, 2)
-    mem.counts = np.asarray(d["counts"], np.int64)
-    mem.object_names = [str(s) for s in d["object_names"]]
-    if mem.counts.shape != (mem.nodes.shape[0], len(mem.object_names)):
-        raise DataError(f"{p}: counts shape {mem.counts.shape} does not match "
-                        f"{mem.nodes.shape[0]} nodes x {len(mem.object_names)} objects")
-    return mem
+    return mem._restore_graph(d, str(p))
 
 
 # ------------------------------------------------------------------------------------------------

@@ -292,11 +292,17 @@ class ViewMemory:
                             f"{FORMAT_VERSION}")
         cch = CCHExtractor.from_arrays(data) if "cch_lut" in data else CCHExtractor()
         mem = cls(cch, GrowingNeuralGas(**meta["gng"]), bool(meta["prune_empty"]))
-        mem.nodes = np.asarray(data["nodes"], float)
-        mem.edges = np.asarray(data["edges"], int).reshape(-1, 2)
-        mem.counts = np.asarray(data["counts"], np.int64)
-        mem.object_names = [str(s) for s in data["object_names"]]
-        if mem.counts.shape != (mem.nodes.shape[0], len(mem.object_names)):
-            raise DataError(f"view memory '{p}': counts shape {mem.counts.shape} does not match "
-                            f"{mem.nodes.shape[0]} nodes × {len(mem.object_names)} objects")
-        return mem
+        return mem._restore_graph(data, f"view memory '{p}'")
+
+    def _restore_graph(self, data, where: str) -> "ViewMemory":
+        """Set the learned graph (nodes, edges, per-node object counts, object names) from the
+        arrays of a saved memory, checking that they fit together (``where`` names the file in
+        the error)."""
+        self.nodes = np.asarray(data["nodes"], float)
+        self.edges = np.asarray(data["edges"], int).reshape(-1, 2)
+        self.counts = np.asarray(data["counts"], np.int64)
+        self.object_names = [str(s) for s in data["object_names"]]
+        if self.counts.shape != (self.nodes.shape[0], len(self.object_names)):
+            raise DataError(f"{where}: counts shape {self.counts.shape} does not match "
+                            f"{self.nodes.shape[0]} nodes × {len(self.object_names)} objects")
+        return self
