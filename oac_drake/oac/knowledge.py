@@ -110,6 +110,11 @@ class ObjectRecord:
         c = np.r_[(X[:, :2].min(0) + X[:, :2].max(0)) / 2, X[:, 2].mean(), 1.0]
         return (np.linalg.inv(self.X_WO_ref) @ c)[:3]
 
+    def axis_point_W(self, X_WO: np.ndarray | None = None) -> np.ndarray:
+        """:attr:`axis_point_O` in W with the object at ``X_WO`` (default: X_WO_ref)."""
+        X = self.X_WO_ref if X_WO is None else np.asarray(X_WO, float)
+        return (X @ np.r_[self.axis_point_O, 1.0])[:3]
+
     def yaw_symmetry(self, step_deg: float = 15.0, tol: float = 0.005,
                      continuous_min: float = 0.2, flat: float = 0.45,
                      peak_min: float = 0.4, peak_rel: float = 0.6) -> tuple[bool, tuple]:
@@ -128,8 +133,7 @@ class ObjectRecord:
         if len(self.model_O) < 3:
             return False, (0.0,)
         P = self.model_W_ref.X
-        c = (self.X_WO_ref @ np.r_[self.axis_point_O, 1.0])[:3]
-        Q = P - np.r_[c[:2], 0.0]
+        Q = P - np.r_[self.axis_point_W()[:2], 0.0]
         tree = cKDTree(Q)
         angles = np.arange(0.0, 360.0, step_deg)
         score = []
@@ -164,8 +168,7 @@ class ObjectRecord:
         if not continuous and len(turns) <= 1:
             return X
         ref = np.asarray(self.X_WO_ref, float) @ np.asarray(g.X_OG, float)
-        c_ref = (self.X_WO_ref @ np.r_[self.axis_point_O, 1.0])[:3]
-        c_now = (np.asarray(X_WO, float) @ np.r_[self.axis_point_O, 1.0])[:3]
+        c_ref, c_now = self.axis_point_W(), self.axis_point_W(X_WO)
         b = np.asarray(base_xy, float)
 
         def side(Xg, c):

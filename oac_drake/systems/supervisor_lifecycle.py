@@ -315,7 +315,7 @@ class LifecycleModes:
         _, hyps = self._segment(context)
         kb = self._kb(context)
         X_old = self._pose_for_pick(s, oid)
-        c_old = (X_old @ np.r_[kb.get(oid).axis_point_O, 1.0])[:2]
+        c_old = kb.get(oid).axis_point_W(X_old)[:2]
         d = [float(np.linalg.norm(h.centroid_W[:2] - c_old)) for h in hyps]
         s = replace(s, fresh_hypotheses=tuple(hyps))
         if not d or min(d) > self._cfg.relocalise_radius:
@@ -365,12 +365,13 @@ class LifecycleModes:
         Xs, opening, types, idx = [], [], [], []
         for k in order:
             g = ranked[k]
-            if next(i for i, x in enumerate(rec.grasps) if x is g) in tried:
+            gi = next(i for i, x in enumerate(rec.grasps) if x is g)   # its index in the memory
+            if gi in tried:
                 continue
             Xs.append(rec.transfer_grasp(g, X_WO, base_xy=ARM_BASE_XY, symmetry=sym))
             opening.append(g.opening)
             types.append(g.ega_type if g.ega_type in (1, 2, 3, 4) else 4)
-            idx.append(next(i for i, x in enumerate(rec.grasps) if x is g))
+            idx.append(gi)
         if not Xs:                                # (resume) every grasp was tried
             return self._pick_failed(context, s, t)
         # the reachable ones first (pre-grasp and grasp have IK solutions), keeping the order
