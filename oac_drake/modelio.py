@@ -29,7 +29,7 @@ Kinds (docs/formats.md lists every array):
     instantiation, so a loaded model gives the same estimate as the fitted one without
     re-fitting.
 ``object_views``
-    what one object of the object memory (:mod:`oac_drake.oac.knowledge`) learned from its
+    what one object of the object memory (:mod:`oac_drake.cognition.knowledge`) learned from its
     views: ``view_images`` (its masked views, paper D), ``study_images`` (NIM study images, paper
     B), and its MVBB leaf boxes in O as ``box_centers``, ``box_rotations``, ``box_extents``
     (paper C).

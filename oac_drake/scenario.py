@@ -81,7 +81,7 @@ class RecognisePart:
     """The life cycle's new scene (``oac-drake run``): the experiment re-places the scenario's
     objects at random free spots with random yaw (seeded by ``seed``, without telling the
     robot), adds ``objects`` never seen before as distractors, and the robot must reach ``goal``
-    (``all-in:bin`` or ``on:OBJECT_ID:LOCATION``, see :mod:`oac_drake.oac.pddl`)."""
+    (``all-in:bin`` or ``on:OBJECT_ID:LOCATION``, see :mod:`oac_drake.cognition.pddl`)."""
 
     objects: list[ObjectEntry] = field(default_factory=list)
     seed: int = 100

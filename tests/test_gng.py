@@ -7,6 +7,7 @@ import pytest
 
 from oac_drake.errors import DataError, InputError
 from oac_drake.memory.gng import GrowingNeuralGas
+from oac_drake import modelio
 from oac_drake.memory.view_memory import ViewMemory
 
 GAMMA = 0.995
@@ -157,8 +158,8 @@ def test_labels_and_activations():
 
 def test_save_load_round_trip(tmp_path):
     mem, X, y = _memory(1)
-    path = mem.save(tmp_path / "mem.npz")
-    back = ViewMemory.load(path)
+    path = modelio.save_view_memory(tmp_path / "mem.npz", mem)
+    back = modelio.load_view_memory(path)
     np.testing.assert_array_equal(back.nodes, mem.nodes)
     np.testing.assert_array_equal(back.counts, mem.counts)
     np.testing.assert_array_equal(back.edges, mem.edges)
@@ -170,10 +171,10 @@ def test_save_load_round_trip(tmp_path):
     with np.load(path, allow_pickle=False) as z:                 # no pickled objects inside
         assert "nodes" in z.files
     with pytest.raises(DataError, match="does not exist"):
-        ViewMemory.load(tmp_path / "missing.npz")
+        modelio.load_view_memory(tmp_path / "missing.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(DataError):
-        ViewMemory.load(tmp_path / "junk.npz")
+        modelio.load_view_memory(tmp_path / "junk.npz")
 
 
 def test_single_object_is_defined():

@@ -55,7 +55,7 @@ def test_explore_births_learns_and_places_the_block(explored):
 def test_memory_save_load_round_trip(explored, tmp_path):
     """A saved memory loads back with the same records, and its relearned view memory gives
     the same answers (same data, same seed)."""
-    from oac_drake.oac.knowledge import load_knowledge, save_knowledge
+    from oac_drake.cognition.knowledge import load_knowledge, save_knowledge
 
     _, _, kb = explored
     d = save_knowledge(kb, tmp_path / "memory")
@@ -75,7 +75,7 @@ def test_memory_save_load_round_trip(explored, tmp_path):
 
 def test_memory_load_errors_name_the_file(tmp_path):
     from oac_drake.errors import OacError
-    from oac_drake.oac.knowledge import load_knowledge
+    from oac_drake.cognition.knowledge import load_knowledge
 
     with pytest.raises(OacError, match="no index.json"):
         load_knowledge(tmp_path)
@@ -114,7 +114,7 @@ def test_grasp_transfer_through_a_known_pose_lands_on_the_object():
 def test_pddl_is_plain_strips_and_the_planner_finds_a_plan(tmp_path):
     """The domain uses only :strips and :typing; pyperplan parses domain and problem and finds
     the pick/place plan putting every object in the bin (or one object on the left)."""
-    from oac_drake.oac import pddl
+    from oac_drake.cognition import pddl
 
     assert re.findall(r":requirements([^)]*)\)", pddl.DOMAIN)[0].split() == [":strips",
                                                                              ":typing"]
@@ -139,7 +139,7 @@ def test_plan_is_the_same_in_every_process():
     import subprocess
     import sys
 
-    code = ("from oac_drake.oac import pddl; p = pddl.problem_pddl({'object_1': 5, 'object_2': 5, "
+    code = ("from oac_drake.cognition import pddl; p = pddl.problem_pddl({'object_1': 5, 'object_2': 5, "
             "'object_3': 3}, 'all-in:bin'); print([str(x) for x in pddl.solve(pddl.DOMAIN, p)])")
     plans = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             check=True, env=dict(os.environ, PYTHONHASHSEED=str(h))).stdout
@@ -207,7 +207,7 @@ def test_run_cycle_writes_every_output_and_the_report_opens(tmp_path):
 
 
 def _record(points_W, X_WO_ref, grasps=()):
-    from oac_drake.oac.knowledge import ObjectRecord
+    from oac_drake.cognition.knowledge import ObjectRecord
     from oac_drake.perception.types import Primitives3D
 
     n = len(points_W)
@@ -256,7 +256,7 @@ def test_transfer_grasp_meets_a_symmetric_object_from_the_side_that_worked():
     transferred grasp still grips the can's axis at the same height and again approaches it away
     from the base; a box's grasp may only turn by 180°, and an object with no symmetry keeps
     X_WO · X_OG."""
-    from oac_drake.oac.knowledge import GraspRecord
+    from oac_drake.cognition.knowledge import GraspRecord
 
     base = np.array([0.0, -0.45])
     X_WO_ref = np.eye(4)                                   # O = G at the grasp: approach +y
@@ -296,7 +296,7 @@ def test_planning_installs_no_root_log_handler():
     leave the root logger as it found it."""
     import logging
 
-    from oac_drake.oac import pddl
+    from oac_drake.cognition import pddl
 
     root = logging.getLogger()
     saved = root.handlers[:]

@@ -130,10 +130,9 @@ def test_view_memory_reloaded_classifies_every_view_the_same(tmp_path):
         a, b = mem.classify(img), back.classify(img)
         assert (a.node, a.objects) == (b.node, b.objects)
         np.testing.assert_array_equal(a.activations, b.activations)
-    # ViewMemory.save writes the same documented format; the older headerless file still loads
-    assert modelio.read_header(mem.save(tmp_path / "via_method.npz"))["kind"] == "view_memory"
+    # the older headerless file still loads
     old = mem._save_legacy(tmp_path / "legacy.npz")
-    assert ViewMemory.load(old).classify(imgs[3]).node == mem.classify(imgs[3]).node
+    assert modelio.load_view_memory(old).classify(imgs[3]).node == mem.classify(imgs[3]).node
 
 
 def test_nim_memory_reloaded_gives_the_same_decisions_and_beliefs(tmp_path):

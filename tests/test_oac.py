@@ -6,7 +6,7 @@ import numpy as np
 
 from oac_drake.jsonio import dumps
 from oac_drake.oac.episode import EpisodeResult, birth_summary
-from oac_drake.oac.records import AttemptRecord, OacRecord
+from oac_drake.cognition.records import AttemptRecord, OacRecord
 from oac_drake.station.planning import rotation_schedule
 from oac_drake.systems.supervisor import scene_changed
 

@@ -14,7 +14,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from oac_drake.grasping.ega import Egas, GraspOutcome, Proposal, ReductionTable
-from oac_drake.oac.records import AttemptRecord, Observation
+from oac_drake.cognition.records import AttemptRecord, Observation
 from oac_drake.perception.types import Primitives3D
 from oac_drake.station import RobotIk
 from oac_drake.station import planning as plan

@@ -39,7 +39,7 @@ def lifecycle_scene(task: dict) -> dict:
     """The task of the sweep: the recognise phase (and its baseline) in scene ``task["k"]``
     with the explored memory saved in ``task["memory"]``, scored against the explore phase's
     identities (ground truth) → the scene's ``lifecycle.json`` figures."""
-    from oac_drake.oac.knowledge import load_knowledge
+    from oac_drake.cognition.knowledge import load_knowledge
     from oac_drake.oac.lifecycle import evaluate_lifecycle, run_lifecycle
     from oac_drake.scenario import load_scenario
 
@@ -67,7 +67,7 @@ def main(argv: list[str]) -> int:
     add_bench_arguments(ap, seed_default=2000, quick=False)
     args = ap.parse_args(argv)
     run = Run("lifecycle", argv, args)
-    from oac_drake.oac.knowledge import save_knowledge
+    from oac_drake.cognition.knowledge import save_knowledge
     from oac_drake.oac.lifecycle import run_lifecycle
     from oac_drake.scenario import load_scenario
     from oac_drake.sweep import run_tasks, sweep_options

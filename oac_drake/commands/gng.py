@@ -311,8 +311,12 @@ def handler(args) -> int:
     report["views_dir"] = str(args.views)
     if not args.quiet:
         print_report(report)
+    from oac_drake.modelio import save_view_memory
+
     save = Path(args.save) if args.save else Path(args.out) / "view_memory.npz"
-    p = art["memory"].save(save)
+    if save.suffix != ".npz":
+        save = save.with_name(save.name + ".npz")
+    p = save_view_memory(save, art["memory"])
     report["memory"] = str(p)
     say(args, f"memory -> {p}")
     if args.plot:

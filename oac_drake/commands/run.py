@@ -76,7 +76,7 @@ def run_cycle(args, sc, out: Path) -> int:
     from oac_drake.commands._common import finish
     from oac_drake.errors import InputError
     from oac_drake.jsonio import write_json
-    from oac_drake.oac.knowledge import load_knowledge, save_knowledge
+    from oac_drake.cognition.knowledge import load_knowledge, save_knowledge
     from oac_drake.oac.lifecycle import run_lifecycle
 
     if args.max_objects < 1:
@@ -140,7 +140,7 @@ def write_cycle_files(res, out: Path, args) -> list[str]:
     import html
 
     from oac_drake.commands.birth import write_birth_files
-    from oac_drake.oac import pddl
+    from oac_drake.cognition import pddl
     from oac_drake.oac.episode import birth_summary, save_meshcat_html
     from oac_drake.report import write_report
 

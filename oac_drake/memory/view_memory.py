@@ -238,24 +238,6 @@ class ViewMemory:
         return out
 
     # -- persistence --------------------------------------------------------------------------
-    def save(self, path: str | Path, command: str | None = None) -> Path:
-        """Write the memory (keyframes, edges, b_{i,x}, names, CCH quantiser) as an oac-drake
-        ``view_memory`` model file (:func:`oac_drake.modelio.save_view_memory`)."""
-        from oac_drake.modelio import save_view_memory
-
-        self._require()
-        p = Path(path)
-        if p.suffix != ".npz":
-            p = p.with_suffix(p.suffix + ".npz") if p.suffix else p.with_suffix(".npz")
-        return save_view_memory(p, self, command=command)
-
-    @classmethod
-    def load(cls, path: str | Path) -> "ViewMemory":
-        """Load a memory written by :meth:`save` (or the older headerless format 1)."""
-        from oac_drake.modelio import load_view_memory
-
-        return load_view_memory(path)
-
     def _save_legacy(self, path: str | Path) -> Path:
         """The headerless format-1 layout (kept so tests can check old files still load)."""
         self._require()

@@ -81,9 +81,9 @@ def add_oac_systems(builder: DiagramBuilder, scenario: Scenario, *,
     connect them; returns their handles. ``frame_period``: the frame grabber's period (s);
     ``grasp_candidates``: :class:`~oac_drake.grasping.ega.Egas` fed to the supervisor's
     ``grasp_candidates`` input (used with ``config.grasp_source="given"``); ``knowledge``: the
-    object memory's initial :class:`~oac_drake.oac.knowledge.KnowledgeBase` (e.g. loaded from a
+    object memory's initial :class:`~oac_drake.cognition.knowledge.KnowledgeBase` (e.g. loaded from a
     directory)."""
-    from oac_drake.oac.knowledge import default_nim_feature_params
+    from oac_drake.cognition.knowledge import default_nim_feature_params
     from oac_drake.systems.attention import AttentionWindow
     from oac_drake.systems.object_memory import ObjectMemory
     from oac_drake.systems.accumulator import Accumulator

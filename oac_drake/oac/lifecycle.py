@@ -292,7 +292,7 @@ def run_lifecycle(scenario: Scenario, *, knowledge=None, recognise_seed: int | N
     res.knowledge = run.oac.knowledge(run.context)
     s = run.oac.episode(run.context)
     res.plan = [str(x) for x in s.plan_steps]
-    from oac_drake.oac import pddl
+    from oac_drake.cognition import pddl
 
     res.domain, res.problem = pddl.DOMAIN, s.problem
     if baseline:

@@ -3,7 +3,7 @@
 Input ports
   ``frame``            the frame grabber's :class:`~oac_drake.systems.frame_grabber.CapturedFrame`
   ``primitives_3d_W``  the scene's 3D primitives (the stereo extractor's, of the same frame)
-  ``knowledge``        the object memory's :class:`~oac_drake.oac.knowledge.KnowledgeBase`
+  ``knowledge``        the object memory's :class:`~oac_drake.cognition.knowledge.KnowledgeBase`
   ``attention``        an :class:`AttentionCommand` from the supervisor
 Output ports
   ``color_image``      ImageRgba8U: the attended hypothesis's region of the left image — the hull
@@ -28,7 +28,7 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from oac_drake.errors import InputError
-from oac_drake.oac.knowledge import STUDY_SIZE, masked_region
+from oac_drake.cognition.knowledge import STUDY_SIZE, masked_region
 from oac_drake.perception.types import Primitives3D
 
 

@@ -1,4 +1,4 @@
-"""``ObjectMemory``: the object knowledge base (:mod:`oac_drake.oac.knowledge`) as a LeafSystem
+"""``ObjectMemory``: the object knowledge base (:mod:`oac_drake.cognition.knowledge`) as a LeafSystem
 that learns while the robot holds a newborn object.
 
 Input ports
@@ -6,7 +6,7 @@ Input ports
   ``box_tree_O``, ``box_grasps_O``  the MVBB planner's decomposition of the born model (paper C)
   ``learning``            a :class:`LearnCommand` from the supervisor
 Output ports
-  ``knowledge``    the :class:`~oac_drake.oac.knowledge.KnowledgeBase`
+  ``knowledge``    the :class:`~oac_drake.cognition.knowledge.KnowledgeBase`
   ``view_memory``  its GNG view memory (paper D; None until an object is known)
   ``nim_memory``   its NIM-CLASS memory (paper B; None until two objects are known)
 
@@ -15,7 +15,7 @@ supervisor's command says:
 
 * ``collect`` — each new frame of the accumulation session is kept (a window of the left image
   around the gripper, with X_WG and the jaw width);
-* ``commit`` — the born object becomes an :class:`~oac_drake.oac.knowledge.ObjectRecord`: in
+* ``commit`` — the born object becomes an :class:`~oac_drake.cognition.knowledge.ObjectRecord`: in
   each kept frame, the hull of the born model's projections at that frame's X_WG, minus the
   projected gripper boxes (paper E Fig. 7), is the object's region — stored (masked, resized) as
   a view labelled with the new object's id (paper D), a few (``study_frames``) as NIM study
@@ -36,7 +36,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from oac_drake.oac.knowledge import (STUDY_SIZE, GraspRecord, KnowledgeBase, ObjectRecord,
+from oac_drake.cognition.knowledge import (STUDY_SIZE, GraspRecord, KnowledgeBase, ObjectRecord,
                                      gripper_polygons, masked_region)
 from oac_drake.errors import InputError
 

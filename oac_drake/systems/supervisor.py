@@ -57,7 +57,7 @@ from oac_drake import gripper as pg70
 from oac_drake.accumulation.accumulator import AccumulationParams, AccumulationState
 from oac_drake.errors import IkError, InputError
 from oac_drake.grasping import ega as E
-from oac_drake.oac.records import AttemptRecord, ObjectBorn, OacRecord, Observation
+from oac_drake.cognition.records import AttemptRecord, ObjectBorn, OacRecord, Observation
 from oac_drake.perception.types import Primitives2D, Primitives3D
 from oac_drake.station import planning as plan
 from oac_drake.systems.supervisor_lifecycle import LifecycleModes
@@ -138,7 +138,7 @@ class SupervisorConfig:
     place_speed: float = 0.05
     saccades: int = 12                    # recognise: NIM-CLASS^TD fixations per hypothesis
     saccade_period: float = 0.05          # (the gaze controller's period in the diagram)
-    goal: str = "all-in:bin"              # recognise: the planner's goal (oac_drake.oac.pddl)
+    goal: str = "all-in:bin"              # recognise: the planner's goal (oac_drake.cognition.pddl)
     locations: dict = field(default_factory=lambda: {
         "bin": PARKING, "left": ((-0.22, -0.22), (-0.30, -0.12)),
         "right": ((0.20, -0.24), (0.12, -0.28))})

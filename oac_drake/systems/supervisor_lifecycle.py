@@ -11,9 +11,9 @@ again, until no EGA succeeds (terminal ``explored``) or ``max_objects`` were bor
 **recognise** (``task="recognise"``) — in a new scene: ``observe`` → ``segment`` (object
 hypotheses from the 3D primitives) → for each hypothesis ``attend`` (the attention window masks
 its image region; the gaze controller makes NIM-CLASS^TD saccades, the GNG memory recalls) and
-``identify`` (:func:`oac_drake.oac.recognition.fuse`: a known object or unknown) → ``localise``
+``identify`` (:func:`oac_drake.cognition.recognition.fuse`: a known object or unknown) → ``localise``
 (the pose estimator with the object's learned model: X_WO) → ``plan`` (the memory and scene as
-PDDL, solved by pyperplan: :mod:`oac_drake.oac.pddl`) → execute each step with the OACs: a
+PDDL, solved by pyperplan: :mod:`oac_drake.cognition.pddl`) → execute each step with the OACs: a
 ``pick`` transfers the object's grasps (X_WG = X_WO · X_OG, best first, box grasps as
 alternatives) and runs the grasp modes (open … judge, lift), its result going back to the memory
 as a try/success; a ``place`` puts the object down at the step's location → terminal ``done``.
@@ -31,7 +31,7 @@ import numpy as np
 from oac_drake import gripper as pg70
 from oac_drake.errors import IkError
 from oac_drake.grasping import ega as E
-from oac_drake.oac.records import Observation
+from oac_drake.cognition.records import Observation
 from oac_drake.perception.types import Primitives3D
 from oac_drake.station import planning as plan
 from oac_drake.station.models import ARM_BASE_XY
@@ -155,8 +155,8 @@ class LifecycleModes:
     # ================================================================== recognise
     def _segment(self, context):
         """The held frame's 3D primitives and the object hypotheses of them and the RGBD cloud
-        (:func:`oac_drake.oac.recognition.segment_objects`)."""
-        from oac_drake.oac.recognition import segment_objects
+        (:func:`oac_drake.cognition.recognition.segment_objects`)."""
+        from oac_drake.cognition.recognition import segment_objects
 
         cfg = self._cfg
         P = self._in["p3"].Eval(context) if self._in["p3"].HasValue(context) \
@@ -191,7 +191,7 @@ class LifecycleModes:
         return self._enter(replace(s, attention=cmd, hyp_index=k), mode, t)
 
     def _mode_attend(self, context, s, t):
-        from oac_drake.oac.recognition import fuse
+        from oac_drake.cognition.recognition import fuse
 
         cfg = self._cfg
         kb = self._kb(context)
@@ -249,7 +249,7 @@ class LifecycleModes:
     # ------------------------------------------------------------------ plan
     def _plan(self, context, s, t):
         from oac_drake.errors import InputError
-        from oac_drake.oac import pddl
+        from oac_drake.cognition import pddl
 
         kb = self._kb(context)
         posed = {oid: X for oid, X, _ in s.poses}

@@ -77,7 +77,7 @@ def segment_objects(P: Primitives3D, cloud_W: np.ndarray | None = None, *, table
     from scipy.spatial import cKDTree
     from sklearn.cluster import DBSCAN
 
-    from oac_drake.oac.knowledge import horizontal_extent
+    from oac_drake.cognition.knowledge import horizontal_extent
 
     def inside(X):
         ok = X[:, 2] > table_z + min_height
