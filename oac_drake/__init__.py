@@ -10,11 +10,13 @@ lazily, so using a core does not load pydrake).
 
 from oac_drake.errors import OacError
 
-__all__ = ["OacError", "__version__", "build_oac_diagram", "load_scenario", "build_station"]
+__all__ = ["OacError", "__version__", "build_oac_diagram", "load_scenario", "build_station",
+           "OacConfig", "load_oac_config"]
 __version__ = "0.1.0"
 
 _LAZY = {"build_oac_diagram": "oac_drake.oac.diagram", "load_scenario": "oac_drake.scenario",
-         "build_station": "oac_drake.station.builder"}
+         "build_station": "oac_drake.station.builder", "OacConfig": "oac_drake.oac.config",
+         "load_oac_config": "oac_drake.oac.config"}
 
 
 def __getattr__(name):

@@ -41,19 +41,27 @@ def test_birth_cli_block_episode(tmp_path):
 
 
 def test_birth_on_an_empty_table_ends_cleanly():
-    """Nothing to grasp: the supervisor ends in 'failed' with a reason, the JSON is strict, and
-    the command exits non-zero (3: ran, nothing born)."""
+    """Nothing to grasp: the task sequencer relaxes the reductions, looks again, and within its
+    budget ends in 'failed' with the stage it failed at (no primitives), the JSON is strict."""
     from oac_drake.jsonio import dumps
     from oac_drake.oac.episode import birth_summary, run_episode
     from oac_drake.scenario import scenario_from_string
-    from oac_drake.systems.supervisor import SupervisorConfig
+    from oac_drake.oac.config import OacConfig
 
     run = run_episode(scenario_from_string("seed: 0\nobjects: []\n"),
-                      SupervisorConfig(frames=2, max_attempts=2), t_max=60.0)
+                      OacConfig().with_(explore__frames=2, explore__max_attempts=2,
+                                        explore__max_observations=2), t_max=60.0)
     s = birth_summary(run.result, run.evaluation)
     assert s["born"] is False and s["mode"] == "failed" and s["successful_ega_type"] is None
     assert s["outcome"] and "t_max" not in s["outcome"]
     assert s["model_num_primitives"] == 0
+    # it says where it failed; for "no EGA", which reduction removed the last ones
+    assert s["stage"] in ("no primitives", "no co-planar pairs", "no EGA after the reductions")
+    # two looks (frames), each proposed at every relaxation level of the reductions
+    assert len({o.frame.frame_id for o in run.result.observations}) == 2
+    assert s["num_observations"] == 6
+    if s["stage"] == "no EGA after the reductions":
+        assert "removed the last ones" in s["outcome"] and "?" not in s["outcome"]
     json.loads(dumps(s), parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
 
 

@@ -1,4 +1,4 @@
-"""Supervisor helpers (no simulation): rotation schedule, scene-change test, records, JSON."""
+"""Sequencing helpers (no simulation): rotation schedule, scene-change test, records, JSON."""
 
 import json
 
@@ -8,7 +8,7 @@ from oac_drake.jsonio import dumps
 from oac_drake.oac.episode import EpisodeResult, birth_summary
 from oac_drake.cognition.records import AttemptRecord, OacRecord
 from oac_drake.station.planning import rotation_schedule
-from oac_drake.systems.supervisor import scene_changed
+from oac_drake.systems.grasp_executor import scene_changed
 
 
 def test_rotation_schedule_5deg_steps_about_two_axes():

@@ -284,8 +284,9 @@ def test_notebook_01_station(notebook_runner):
 def test_station_leaf_systems_with_fixed_inputs():
     from pydrake.math import RigidTransform, RollPitchYaw
 
-    from oac_drake.station.builder import (ArmCommand, GripperPose, GripperWidthCommand, JawWidth,
-                                           look_at)
+    from oac_drake.station.builder import (ArmCommand, GripperForwardKinematics,
+                                           GripperWidthCommand, JawWidth, look_at)
+    from oac_drake.station.ik import RobotIk
 
     jw = JawWidth()
     ctx = jw.CreateDefaultContext()
@@ -305,12 +306,15 @@ def test_station_leaf_systems_with_fixed_inputs():
     assert np.allclose(ac.get_output_port().Eval(ctx), np.r_[q_home, np.zeros(6)])  # holds home
     ac.get_input_port().FixValue(ctx, np.ones(6))
     assert np.allclose(ac.get_output_port().Eval(ctx), np.r_[np.ones(6), np.zeros(6)])
-    X_BG = RigidTransform([0, 0, 0.14])
-    gp = GripperPose(1, X_BG)
-    ctx = gp.CreateDefaultContext()
-    X_WB = RigidTransform(RollPitchYaw(0.1, 0.2, 0.3), [0.1, 0.2, 0.3])
-    gp.get_input_port(0).FixValue(ctx, [RigidTransform(), X_WB])
-    assert np.allclose(gp.get_output_port().Eval(ctx).GetAsMatrix4(), (X_WB @ X_BG).GetAsMatrix4())
+    # X_WG is forward kinematics of the measured joints: the same pose the robot-only IK's
+    # FK gives, for any posture
+    fk = GripperForwardKinematics()
+    ctx = fk.CreateDefaultContext()
+    ik = RobotIk()
+    for q in (np.zeros(6), np.array([0.3, -0.5, 1.2, 0.1, 0.7, -0.4])):
+        fk.get_input_port(0).FixValue(ctx, q)
+        np.testing.assert_allclose(fk.get_output_port().Eval(ctx).GetAsMatrix4(),
+                                   ik.fk(q).GetAsMatrix4(), atol=1e-12)
     X = look_at([0, 1, 1], [0, 0, 0])
     assert np.allclose(X[:3, 2], np.array([0, -1, -1]) / np.sqrt(2))   # +z looks at the target
     assert X[:3, 1] @ [0, 0, 1] < 0                                      # +y points down

@@ -54,12 +54,12 @@ def birth_episode(task: dict) -> dict:
     """The task of the sweep: one birth episode (``task``: object, scene_yaml, frames) → row."""
     from oac_drake.oac.episode import birth_summary, run_episode
     from oac_drake.scenario import scenario_from_string
-    from oac_drake.systems.supervisor import SupervisorConfig
+    from oac_drake.oac.config import OacConfig
 
     name = task["object"]
     t0 = time.perf_counter()
     run = run_episode(scenario_from_string(task["scene_yaml"], f"<birth benchmark {name}>"),
-                      SupervisorConfig(frames=task["frames"]))
+                      OacConfig().with_(explore__frames=task["frames"]))
     res, ev = run.result, run.evaluation
     wall = time.perf_counter() - t0
     s = birth_summary(res, ev)

@@ -3,9 +3,9 @@
 
 Each object alone on the table at the pose of ``oac-drake bench birth`` (position (0, 0, 0), the
 yaw that benchmark draws for it with seed 0). The EGAs of one observation are proposed and
-reduced as the supervisor does (stereo → primitives → EGAs → reductions with the robot-only IK,
+reduced as the robot does (stereo → primitives → EGAs → reductions with the robot-only IK,
 on the scene at rest). Then, per EGA type, reduced EGAs of that type are executed by the OAC
-diagram's supervisor with that EGA as its only candidate (``grasp_source="given"``,
+diagram's task sequencer with that EGA as its only candidate (``grasp_source="given"``,
 ``until="grasped"``: pre-grasp, approach, force-limited close, judge by the jaw width, lift),
 each in a fresh diagram (so a failed try does not disturb the next): in rank order, at most two
 per approach class (from above / from the side / tilted) and at most ``--tries`` per type,
@@ -43,17 +43,17 @@ def _scene(name: str, yaw: float):
 
 
 def _observe(sc, cfg):
-    """The reduced, ranked EGAs of one observation of the scene at rest (the supervisor's
+    """The reduced, ranked EGAs of one observation of the scene at rest (the robot's
     proposal: extractor + EGA proposer with the robot-only IK)."""
     from oac_drake.grasping.ega import propose_egas
     from oac_drake.perception.stereo import extract_primitives_3d
     from oac_drake.station.planning import IkFeasibility
     from oac_drake.station.snapshot import station_snapshot
 
-    snap = station_snapshot(sc, settle=cfg.settle_time)
+    snap = station_snapshot(sc, settle=cfg.explore.settle_time)
     _, _, P = extract_primitives_3d(snap.left_rgb, snap.right_rgb, snap.stereo)
-    feas = IkFeasibility(snap.info.ik, snap.info.q_home, cfg.pregrasp_distance,
-                         cfg.side_pregrasp_distance)
+    feas = IkFeasibility(snap.info.ik, snap.info.q_home, cfg.executor.pregrasp_distance,
+                         cfg.executor.side_pregrasp_distance)
     prop = propose_egas(P, [snap.stereo.left, snap.stereo.right], cfg.proposal, feas.reachable,
                         feas.self_collision_free, cfg.max_ik_checks)
     return prop.reduced
@@ -61,12 +61,10 @@ def _observe(sc, cfg):
 
 def _try(sc, name, cfg, egas=None):
     """One diagram episode until grasped: the reflex (``egas`` None) or the given EGAs."""
-    from dataclasses import replace
-
     from oac_drake.oac.episode import lifted_object, run_episode
 
     if egas is not None:
-        cfg = replace(cfg, grasp_source="given", max_attempts=len(egas))
+        cfg = cfg.with_(explore__grasp_source="given", explore__max_attempts=len(egas))
     run = run_episode(sc, cfg, t_max=180.0, evaluate=False, grasp_candidates=egas)
     ok = [a for a in run.result.attempts if a.success]
     lifted = False
@@ -83,9 +81,9 @@ def _approach_class(egas, i) -> str:
 
 
 def measure(name: str, yaw: float, tries: int = 4) -> dict:
-    from oac_drake.systems.supervisor import SupervisorConfig
+    from oac_drake.oac.config import OacConfig
 
-    cfg = SupervisorConfig(until="grasped")
+    cfg = OacConfig().with_(explore__until="grasped")
     t0 = time.perf_counter()
     sc = _scene(name, yaw)
     res, ok, lifted = _try(sc, name, cfg)

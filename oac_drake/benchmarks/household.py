@@ -5,7 +5,7 @@ millimetres, a two-part bottle GLB, a toy PLY open underneath, all loaded throug
 import path and colliding as CoACD convex pieces — is put alone near the table centre (±2 cm)
 with a random yaw, ``--episodes`` times, and a whole birth episode (paper E) runs in the OAC
 diagram. Per object: the birth rate, the judged grasps that were false successes (caught by the
-supervisor: nothing moved with the hand), and the born models' accuracy against the true surface
+task sequencer: nothing moved with the hand), and the born models' accuracy against the true surface
 (within 5 mm; ground truth, evaluation only). Episode ``(i, k)`` is seeded from
 ``np.random.SeedSequence([seed, i, k])``.
 
@@ -26,10 +26,9 @@ def household_episode(task: dict) -> dict:
     """One birth episode of one household object (``task``: the scenario YAML) → its row."""
     from oac_drake.oac.episode import birth_summary, run_episode
     from oac_drake.scenario import scenario_from_string
-    from oac_drake.systems.supervisor import SupervisorConfig
 
     sc = scenario_from_string(task["scene_yaml"], f"<household {task['object']}>")
-    run = run_episode(sc, SupervisorConfig())
+    run = run_episode(sc)
     s = birth_summary(run.result, run.evaluation)
     return dict(object=task["object"], episode=task["episode"], born=s["born"],
                 outcome=s["outcome"], attempts=s["num_attempts"],

@@ -2,7 +2,7 @@
 a complex one; a success = one of (up to) six EGAs succeeded, footnote c).
 
 Each episode builds the OAC diagram with the objects at random poses and simulates it (one
-``AdvanceTo``) until the supervisor, with ``until="grasped"``, has observed, reduced the EGAs
+``AdvanceTo``) until the task sequencer, with ``until="grasped"``, has observed, reduced the EGAs
 and tried up to six of them (re-observing when a failure changed the scene), judging each by
 the jaw width and by holding the object through the lift. No accumulation.
 
@@ -66,18 +66,18 @@ def _approach_z(params) -> float:
     return round(float(rotation_from_rpy(np.asarray(params[3:6], float))[2, 2]), 3)
 
 
-def run_episode(text: str, max_attempts: int, hold_squeeze=None, verify_frames: int = 6):
+def run_episode(text: str, max_attempts: int, verify_frames: int = 6):
     """One reflex episode through the OAC diagram (``until="grasped"``; with ``verify_frames``
     the lifted object is turned that many 5° frames and the grasp counts only if predictions
     move with the hand — else a false success, and the next EGA); returns (result, grasped
     object, truly lifted) — the last two from ground truth, for the evaluation only."""
     from oac_drake.oac.episode import lifted_object, run_episode as run_oac
     from oac_drake.scenario import scenario_from_string
-    from oac_drake.systems.supervisor import SupervisorConfig
+    from oac_drake.oac.config import OacConfig
 
     sc = scenario_from_string(text, "<reflex benchmark>")
-    cfg = SupervisorConfig(until="grasped", max_attempts=max_attempts, hold_squeeze=hold_squeeze,
-                           verify_frames=verify_frames)
+    cfg = OacConfig().with_(explore__until="grasped", explore__max_attempts=max_attempts,
+                            explore__verify_frames=verify_frames)
     run = run_oac(sc, cfg, t_max=180.0, evaluate=False)
     res = run.result
     obj, lifted = None, False
@@ -90,11 +90,10 @@ def run_episode(text: str, max_attempts: int, hold_squeeze=None, verify_frames: 
 
 def reflex_episode(task: dict) -> dict:
     """The task of the sweep: one episode (``task``: scene, episode, scene_yaml, max_attempts,
-    hold_squeeze in m or None) → its JSON row. Timings are under :data:`TIMING_KEYS`."""
+    verify_frames) → its JSON row. Timings are under :data:`TIMING_KEYS`."""
     text = task["scene_yaml"]
     t0 = time.perf_counter()
-    res, obj, lifted = run_episode(text, task["max_attempts"], task["hold_squeeze"],
-                                   task.get("verify_frames", 6))
+    res, obj, lifted = run_episode(text, task["max_attempts"], task.get("verify_frames", 6))
     return dict(
         scene=task["scene"], episode=task["episode"],
         success=res.mode == "grasped", grasped=obj, truly_lifted=bool(lifted),
@@ -148,9 +147,6 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--objects", default=",".join(SIMPLE_OBJECTS),
                     help="objects cycled through in the single-object scene")
     ap.add_argument("--max-attempts", type=int, default=6)
-    ap.add_argument("--hold-squeeze", type=float, default=None,
-                    help="after a successful close hold at measured width - this (mm); default: "
-                         "keep closing (the coupled PG 70 jaws centre the object themselves)")
     ap.add_argument("--verify-frames", type=int, default=6,
                     help="after a lift, turn the object this many 5-degree frames and count the "
                          "grasp only if primitives move with the hand (0: the jaw width alone, "
@@ -164,12 +160,11 @@ def main(argv: list[str]) -> int:
     scenes = [s for s in args.scenes.split(",") if s]
     from oac_drake.sweep import run_tasks, sweep_options, task_rng
 
-    hold = None if args.hold_squeeze is None else args.hold_squeeze / 1000.0
     tasks = []
     for scene in scenes:
         for k in range(n):
             tasks.append(dict(scene=scene, episode=k, max_attempts=args.max_attempts,
-                              hold_squeeze=hold, verify_frames=args.verify_frames,
+                              verify_frames=args.verify_frames,
                               scene_yaml=scene_text(scene, k, task_rng(args.seed, k), objects)))
     rows = run_tasks(reflex_episode, tasks, desc="reflex episodes", **sweep_options(args))
     run.record_sweep("episodes")

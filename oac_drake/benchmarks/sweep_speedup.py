@@ -43,7 +43,7 @@ def main(argv: list[str]) -> int:
         raise InputError("--workers: give the N (>= 2) to compare with one worker")
     run = Run("sweep_speedup", argv, args)
     scenes = [s for s in args.scenes.split(",") if s]
-    tasks = [dict(scene=sc, episode=k, max_attempts=args.max_attempts, hold_squeeze=None,
+    tasks = [dict(scene=sc, episode=k, max_attempts=args.max_attempts,
                   scene_yaml=scene_text(sc, k, task_rng(args.seed, k), SIMPLE_OBJECTS))
              for sc in scenes for k in range(args.episodes)]
     out = {}

@@ -10,10 +10,51 @@ below are plain dataclasses so a run can be written to JSON.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from enum import Enum
 
 import numpy as np
 
 from oac_drake.perception.types import Primitives3D
+
+
+class Stage(str, Enum):
+    """Where an attempt — or an object's whole birth — failed (``NONE``: it did not).
+
+    Attempt stages (set by the grasp executor and the birth sequencer): ``MOTION`` (no
+    collision-free motion to the pre-grasp or the grasp), ``CLOSED_ON_NOTHING`` (fully closed,
+    or for EGA2 fully open: paper E §3.1), ``TOO_WIDE`` (a pinch halted too wide),
+    ``NOT_HALTED`` (the jaws were still moving when judged), ``LOST_AT_LIFT``,
+    ``SLIPPED_TURNING`` (lost while turning in front of the cameras), ``FALSE_SUCCESS``
+    (judged holding, but nothing moved with the hand), ``MODEL_TOO_SMALL`` (turned, but too few
+    features were confirmed for a model). Episode stages (set by the task sequencer when it
+    gives up): ``NO_PRIMITIVES``, ``NO_PAIRS``, ``NO_EGA`` (no EGA survived the reductions;
+    the record says which reduction removed the last ones), ``BUDGET`` (attempts or
+    observations used up), ``TIME_BUDGET``."""
+
+    NONE = ""
+    MOTION = "motion failed"
+    CLOSED_ON_NOTHING = "closed on nothing"
+    TOO_WIDE = "halted too wide"
+    NOT_HALTED = "jaws still moving"
+    LOST_AT_LIFT = "lost at lift"
+    SLIPPED_TURNING = "slipped while turning"
+    FALSE_SUCCESS = "false success"
+    MODEL_TOO_SMALL = "model too small"
+    NO_PRIMITIVES = "no primitives"
+    NO_PAIRS = "no co-planar pairs"
+    NO_EGA = "no EGA after the reductions"
+    BUDGET = "attempt budget"
+    TIME_BUDGET = "time budget"
+
+
+def judged_stage(reason: str) -> Stage:
+    """The stage of a failed jaw-width judgement (:func:`oac_drake.grasping.ega.judge_grasp`'s
+    reason)."""
+    if reason.startswith("fully"):
+        return Stage.CLOSED_ON_NOTHING
+    if reason.startswith("halted too wide"):
+        return Stage.TOO_WIDE
+    return Stage.NOT_HALTED
 
 
 @dataclass
@@ -34,10 +75,14 @@ class AttemptRecord:
     t_judge: float = 0.0                          # ... when the closed jaws were judged
     t_end: float = 0.0
     false_success: bool = False   # the jaws said "holding" but nothing moved with the hand
+    stage: str = ""               # a Stage value: where it failed ("" = success)
+    candidate: int = -1           # index of the grasp candidate in its request (memory grasp
+    #                               index for transferred grasps)
 
     def as_dict(self) -> dict:
         d = asdict(self)
         d["width_trace"] = [round(float(w), 5) for w in self.width_trace]
+        d["stage"] = str(Stage(self.stage).value) if self.stage else ""
         return d
 
 
@@ -108,3 +153,17 @@ class ObjectBorn:
                     model_num_primitives=len(self.model), frames_used=self.frames_used,
                     grasp_width=self.grasp_width, stop_reason=self.stop_reason,
                     X_WG_grasp=np.asarray(self.X_WG_grasp).round(5).tolist())
+
+
+@dataclass(frozen=True)
+class AccumulationFrame:
+    """Proprioception and counts at one accumulation frame (for the figures and JSON)."""
+
+    frame: int
+    time: float
+    X_WG: np.ndarray
+    width: float
+    jaw_offset: float
+    num_accumulated: int
+    num_model: int
+    eliminated_gripper: int

@@ -1,7 +1,7 @@
 """``oac-drake birth``: one "birth of the object" episode in the OAC diagram (paper E §3–§4).
 
 Builds the OAC diagram of the scenario (:func:`oac_drake.oac.diagram.build_oac_diagram`),
-simulates it with one ``Simulator.AdvanceTo`` until the supervisor reaches a terminal mode
+simulates it with one ``Simulator.AdvanceTo`` until the task sequencer reaches a terminal mode
 (observe → propose EGAs → reduce (Table 1) → try EGAs until one succeeds (jaw width) → rotate
 the object 5°/frame in front of the stereo head and accumulate its primitives → object model),
 then evaluates the model against ground truth (evaluation only) and writes to ``--out``:
@@ -56,13 +56,13 @@ def scenario_for(args):
 def handler(args) -> int:
     from oac_drake.commands._common import finish
     from oac_drake.errors import InputError
-    from oac_drake.systems.supervisor import SupervisorConfig
+    from oac_drake.oac.config import OacConfig
 
     if args.frames < 1 or args.max_attempts < 1 or not args.t_max > 0:
         raise InputError(f"--frames ({args.frames}) and --max-attempts ({args.max_attempts}) "
                          f"must be >= 1 and --t-max ({args.t_max}) > 0")
     scenario = scenario_for(args)
-    cfg = SupervisorConfig(frames=args.frames, max_attempts=args.max_attempts)
+    cfg = OacConfig().with_(explore__frames=args.frames, explore__max_attempts=args.max_attempts)
     run, summary = run_and_write(scenario, cfg, Path(args.out), meshcat=not args.no_meshcat,
                                  quiet=args.quiet, t_max=args.t_max)
     return finish(args, summary, ok=run.result.born,

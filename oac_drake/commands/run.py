@@ -1,7 +1,7 @@
 """``oac-drake run``: the main job — the OAC life cycle on a scenario (default: ``default``).
 
 By default the whole cycle, each phase one simulation of the OAC diagram (one
-``Simulator.AdvanceTo`` until its supervisor reaches a terminal mode): **explore** the table —
+``Simulator.AdvanceTo`` until its task sequencer reaches a terminal mode): **explore** the table —
 every object the grasp reflex can pick up is born (paper E), learned into the object memory
 (views, NIM samples, pose model, boxes, the grasp that worked) and put down in the known-objects
 area; then, in a **new scene** (the scenario's objects re-placed at random by the experiment,

@@ -30,7 +30,7 @@ collision with table/floor (the gripper's bounding boxes at the EGA's opening), 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -588,6 +588,13 @@ class ReductionTable:
     def as_dicts(self) -> list[dict]:
         return [dict(stage=s, initial=a, deleted=d, remaining=r) for s, a, d, r in self.rows]
 
+    def emptied_by(self) -> str | None:
+        """The reduction that removed the last EGAs (None when some remain or none came in)."""
+        for stage, initial, _, remaining in self.rows:
+            if initial > 0 and remaining == 0:
+                return stage
+        return None
+
     def format(self) -> str:
         lines = [f"{'reduction':34s} {'initial':>8s} {'deleted':>8s} {'remaining':>9s}"]
         lines += [f"{s:34s} {a:8d} {d:8d} {r:9d}" for s, a, d, r in self.rows]
@@ -779,6 +786,22 @@ class ProposalParams:
     snap_vertical_deg: float | None = 15.0     # see snap_vertical_planes (None: off)
     ega: EgaParams = EgaParams()
     table: dict = field(default_factory=dict)     # kwargs of filter_table_collision
+    collinear_groups: bool = True     # the collinear-group reduction (one EGA per group)
+    cocolority: bool = True           # the co-colority reduction
+
+    def relaxed(self, level: int, roi_margin: float = 0.05) -> "ProposalParams":
+        """The reductions relaxed, for a robot that found no EGA to try (not in the paper):
+        level 1 widens the region of interest by ``roi_margin`` on each horizontal side; level
+        2 also keeps every EGA of a collinear group and skips co-colority, so EGAs from other
+        pairs are tried. Level 0: these parameters."""
+        if level <= 0:
+            return self
+        lo = (self.roi_lo[0] - roi_margin, self.roi_lo[1] - roi_margin) + tuple(self.roi_lo[2:])
+        hi = (self.roi_hi[0] + roi_margin, self.roi_hi[1] + roi_margin) + tuple(self.roi_hi[2:])
+        out = replace(self, roi_lo=lo, roi_hi=hi)
+        if level >= 2:
+            out = replace(out, collinear_groups=False, cocolority=False)
+        return out
 
 
 @dataclass(frozen=True)
@@ -821,8 +844,10 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
     if params.snap_vertical_deg is not None and len(pairs):
         normals = snap_vertical_planes(normals, params.snap_vertical_deg, params.ega.up)
     egas = generate_egas(P, pairs, normals, scores, params.ega)
-    cocolor = rel.cocolority(P, pairs, cams[0]) if len(pairs) else np.zeros(0, bool)
-    cur, table = reduce_egas(egas, groups=groups, pair_cocolor=cocolor,
+    cocolor = (rel.cocolority(P, pairs, cams[0]) if len(pairs) else np.zeros(0, bool)) \
+        if params.cocolority else None
+    cur, table = reduce_egas(egas, groups=groups if params.collinear_groups else None,
+                             pair_cocolor=cocolor,
                              roi=(params.roi_lo, params.roi_hi), table_kwargs=dict(params.table))
     cur = cur.subset(rank_egas(cur, params.type_priority, plane_support(cur, P)))
     if max_ik_checks is not None and len(cur) > max_ik_checks:

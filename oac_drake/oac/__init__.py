@@ -1,1 +1,1 @@
-"""OAC records and the supervisor that sequences the behaviours."""
+"""The OAC diagram: its builder, its configuration, running and evaluating episodes, the life cycle."""

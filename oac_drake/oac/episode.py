@@ -1,9 +1,9 @@
 """Run an OAC diagram to a terminal mode, then read and evaluate what happened.
 
 :func:`simulate_episode` is the whole episode: one ``Simulator.AdvanceTo(t_max)`` with a monitor
-that stops at a terminal mode of the supervisor (``born``, ``failed``, ``grasped``). Time
-advances nowhere else. :func:`episode_result` turns the supervisor's and the accumulator's final
-state into an :class:`EpisodeResult` (what the figures and the JSON are made from);
+that stops at a terminal mode of the task sequencer (``born``, ``failed``, ``grasped``,
+``explored``, ``done``). Time advances nowhere else. :func:`episode_result` turns the task
+sequencer's episode record and the accumulator's final state into an :class:`EpisodeResult` (what the figures and the JSON are made from);
 :func:`evaluate_birth` measures a born model against ground truth — evaluation only, after the
 episode, never seen by the robot.
 """
@@ -18,7 +18,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
 from oac_drake.errors import OacError
-from oac_drake.systems.supervisor import TERMINAL
+from oac_drake.systems.sequencing import TERMINAL
 
 
 @dataclass
@@ -44,6 +44,8 @@ class EpisodeResult:
     wall_seconds: float = 0.0
     timings: dict = field(default_factory=dict)
     grasped_object: str | None = None
+    stage: str = ""                          # where it failed (a Stage value), if it did
+    rounds: list = field(default_factory=list)
 
     @property
     def successful_ega_type(self) -> int | None:
@@ -55,13 +57,13 @@ class EpisodeResult:
 
 
 def terminal_monitor(oac):
-    """A simulator monitor that stops at a terminal mode of the supervisor."""
+    """A simulator monitor that stops at a terminal mode of the task sequencer."""
     port = oac.diagram.GetOutputPort("mode")
 
     def monitor(root_context):
         mode = port.Eval(root_context)
         if mode in TERMINAL:
-            return EventStatus.ReachedTermination(oac.diagram, f"supervisor reached '{mode}'")
+            return EventStatus.ReachedTermination(oac.diagram, f"task sequencer reached '{mode}'")
         return EventStatus.Succeeded()
 
     return monitor
@@ -69,7 +71,7 @@ def terminal_monitor(oac):
 
 def simulate_episode(oac, t_max: float = 240.0, *, simulator: Simulator | None = None,
                      record: bool = False) -> tuple[Simulator, EpisodeResult]:
-    """Simulate ``oac`` (an :class:`~oac_drake.oac.diagram.OacDiagram`) until the supervisor
+    """Simulate ``oac`` (an :class:`~oac_drake.oac.diagram.OacDiagram`) until the task sequencer
     reaches a terminal mode or ``t_max``; returns the simulator and the episode's result.
     ``record``: record the Meshcat animation (publish it with :func:`save_meshcat_html`)."""
     sim = simulator or Simulator(oac.diagram)
@@ -109,20 +111,22 @@ def save_meshcat_html(oac, path) -> str:
 
 def episode_result(oac, root_context) -> EpisodeResult:
     """The :class:`EpisodeResult` of the diagram's current state."""
-    s = oac.episode(root_context)
+    ep = oac.episode(root_context)
+    mode = oac.mode(root_context)
     acc = oac.accumulator_state(root_context)
     reports = list(oac.accumulator_reports(root_context))
+    accumulated = bool(ep.frames)
     res = EpisodeResult(
-        born=s.mode == "born", outcome=s.outcome, mode=s.mode,
-        observations=list(s.observations), attempts=list(s.attempts),
-        oac_records=list(s.oac_records), object_born=s.object_born,
-        state=acc if s.session else None, reports=reports if s.session else [],
-        frames=list(s.frames), accumulation_images=list(s.images), log=list(s.log),
-        objects_born=s.objects_born, false_successes=s.false_successes,
-        sim_seconds=float(root_context.get_time()))
-    if s.frames:
-        res.timings["jaw_offset"] = float(s.frames[-1].jaw_offset)
-    res.timings["proposal_s"] = float(sum(o.seconds for o in s.observations))
+        born=mode == "born", outcome=ep.outcome, mode=mode,
+        observations=list(ep.observations), attempts=list(ep.attempts),
+        oac_records=list(ep.oac_records), object_born=ep.object_born,
+        state=acc if accumulated else None, reports=reports if accumulated else [],
+        frames=list(ep.frames), accumulation_images=list(ep.images), log=list(ep.log),
+        objects_born=ep.objects_born, false_successes=ep.false_successes,
+        sim_seconds=float(root_context.get_time()), stage=ep.stage, rounds=list(ep.rounds))
+    if ep.frames:
+        res.timings["jaw_offset"] = float(ep.frames[-1].jaw_offset)
+    res.timings["proposal_s"] = float(sum(o.seconds for o in ep.observations))
     return res
 
 
@@ -216,6 +220,7 @@ def birth_summary(res: EpisodeResult, evaluation: dict | None = None) -> dict:
         model_num_primitives=0 if ob is None else len(ob.model),
         frames_used=0 if ob is None else ob.frames_used,
         stop_reason=None if ob is None else ob.stop_reason,
+        stage=res.stage,
         object_born=None if ob is None else ob.as_dict(),
         oac_records=[r.as_dict() for r in res.oac_records],
         sim_seconds=round(res.sim_seconds, 3),

@@ -1,7 +1,7 @@
 """The OAC life cycle, run and measured: explore → remember → recognise → localise → re-grasp → plan.
 
 Two simulations of the OAC diagram, each one ``Simulator.AdvanceTo`` to a terminal mode of its
-supervisor (the time between them is the experimenter's: a new scene is set up):
+task sequencer (the time between them is the experimenter's: a new scene is set up):
 
 1. **explore** the scenario (``task="explore"``): every object the reflex can pick up is born,
    learned into the object memory and put down in the known-objects area;
@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from oac_drake.grasping.ega import ProposalParams
+from oac_drake.oac.config import OacConfig
 from oac_drake.scenario import ObjectEntry, RecognisePart, Scenario
-from oac_drake.systems.supervisor import PARKING, SupervisorConfig
 
 #: the exploration's region of interest: the workspace, not the known-objects area (x > 0.25)
 EXPLORE_ROI_HI = (0.25, 0.35, 0.30)
@@ -42,17 +42,18 @@ RECOGNISE_ROI_HI = (0.30, 0.35, 0.30)
 BIN_LO, BIN_HI = (0.22, -0.36), (0.48, 0.16)
 
 
-def explore_config(max_objects: int = 6, **kw) -> SupervisorConfig:
-    """The supervisor of the explore phase (birth after birth, ROI off the known-objects area)."""
-    return SupervisorConfig(task="explore", max_objects=max_objects,
-                            proposal=ProposalParams(roi_hi=EXPLORE_ROI_HI), **kw)
+def explore_config(max_objects: int = 6, **kw) -> OacConfig:
+    """The explore phase (birth after birth, ROI off the known-objects area); ``kw``: changes
+    as for :meth:`OacConfig.with_`."""
+    return OacConfig(task="explore", proposal=ProposalParams(roi_hi=EXPLORE_ROI_HI)).with_(
+        explore__max_objects=max_objects, **kw)
 
 
-def recognise_config(goal: str = "all-in:bin", **kw) -> SupervisorConfig:
-    """The supervisor of the recognise phase (straight-line motions checked for IK jumps)."""
-    kw.setdefault("max_joint_step", 0.6)
-    return SupervisorConfig(task="recognise", goal=goal,
-                            proposal=ProposalParams(roi_hi=RECOGNISE_ROI_HI), **kw)
+def recognise_config(goal: str = "all-in:bin", **kw) -> OacConfig:
+    """The recognise phase (straight-line motions checked for IK jumps); ``kw``: changes as for
+    :meth:`OacConfig.with_`."""
+    return OacConfig(task="recognise", proposal=ProposalParams(roi_hi=RECOGNISE_ROI_HI)).with_(
+        recognise__goal=goal, **kw)
 
 
 def recognise_scene(scenario: Scenario, seed: int | None = None) -> Scenario:
@@ -187,8 +188,7 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
                                           true_id=truth, said=r.object_id, correct=bool(ok)))
         # a known object in the new scene that no hypothesis was taken for is a miss too
         seen = {x["true_object"] for x in m["recognitions"]}
-        lo, hi = rec.run.oac.supervisor.config.proposal.roi_lo, \
-            rec.run.oac.supervisor.config.proposal.roi_hi
+        lo, hi = rec.run.oac.config.proposal.roi_lo, rec.run.oac.config.proposal.roi_hi
         for name in known_names:
             p = true0.get(name)
             if p is None or name in seen or not (lo[0] <= p[0, 3] <= hi[0]
@@ -326,9 +326,10 @@ def _reflex_baseline(scene, episode, identities) -> list[dict]:
             continue
         pts = episode.hypotheses[h].points
         lo, hi = pts.min(axis=0) - 0.02, pts.max(axis=0) + 0.02
-        cfg = SupervisorConfig(until="grasped", max_attempts=3, proposal=ProposalParams(
+        cfg = OacConfig(proposal=ProposalParams(
             roi_lo=(float(lo[0]), float(lo[1]), -0.005), roi_hi=(float(hi[0]), float(hi[1]),
-                                                                  0.30)))
+                                                                  0.30))).with_(
+            explore__until="grasped", explore__max_attempts=3)
         run = run_episode(scene, cfg, t_max=240.0, evaluate=False)
         atts = run.result.attempts
         lifted = None

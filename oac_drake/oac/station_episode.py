@@ -4,7 +4,7 @@ diagram, with a **scripted grasp planned from ground truth**.
 The grasp is a top-down grasp of one object planned from its true pose and size
 (:func:`oac_drake.station.ground_truth.top_down_grasp_for`): this episode checks the station
 (IK, tracking, force-limited closing, jaw width, lifting), not the robot's perception. It is fed
-to the supervisor as its only grasp candidate (``grasp_source="given"``, ``until="grasped"``),
+to the task sequencer as its only grasp candidate (``grasp_source="given"``, ``until="grasped"``),
 so it runs the same modes as the grasp reflex: pre-grasp, straight approach, close until the jaw
 width settles, judge, lift. Writes the cameras at the end as stereo files (``left.png``,
 ``right.png``, ``stereo.yaml``, ``left.yaml``/``right.yaml``, ``depth.png`` in mm, ``depth.npy``),
@@ -44,7 +44,7 @@ def run_station_episode(scenario: Scenario, out_dir: str | Path, *, meshcat: boo
 
     from oac_drake.jsonio import write_json
     from oac_drake.oac.episode import run_episode, save_meshcat_html
-    from oac_drake.systems.supervisor import SupervisorConfig
+    from oac_drake.oac.config import OacConfig
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -61,7 +61,8 @@ def run_station_episode(scenario: Scenario, out_dir: str | Path, *, meshcat: boo
         from pydrake.geometry import Meshcat
 
         mc = Meshcat()
-    cfg = SupervisorConfig(until="grasped", grasp_source="given", max_attempts=1, settle_time=0.3)
+    cfg = OacConfig().with_(explore__until="grasped", explore__grasp_source="given",
+                            explore__max_attempts=1, explore__settle_time=0.3)
     say = (lambda m: print(m, flush=True)) if progress else None
     run = run_episode(scenario, cfg, meshcat=mc, t_max=60.0, progress=say, evaluate=False,
                       grasp_candidates=egas)

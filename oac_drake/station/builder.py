@@ -21,8 +21,9 @@ Output ports
   ``left.rgb_image``, ``right.rgb_image`` (stereo pair), ``rgbd.rgb_image``, ``rgbd.depth_image``
   (32F, m), ``rgbd.point_cloud_W`` (cameras=True only); ``gripper.width_measured`` (1),
   ``gripper.jaw_positions`` (q_left, q_right), ``arm.position_measured`` (6),
-  ``arm.velocity_estimated`` (6), ``X_WG`` (RigidTransform of the grasp frame G),
-  ``query_object``, ``body_poses`` and ``plant_state`` (for visualisers and for evaluation code).
+  ``arm.velocity_estimated`` (6), ``X_WG`` (RigidTransform of the grasp frame G: forward
+  kinematics of the measured joint angles); simulation only (visualisers, evaluation code, never
+  the robot's decisions): ``query_object``, ``body_poses``, ``plant_state``.
 
 Cameras render only when their port is evaluated; :class:`oac_drake.systems.frame_grabber.FrameGrabber`
 samples them at a frame rate in the OAC diagram. Ground truth (true object poses and meshes) is not
@@ -168,20 +169,30 @@ class JawWidth(LeafSystem):
         output.SetFromVector(self.get_input_port(0).Eval(context)[:2])
 
 
-class GripperPose(LeafSystem):
-    """``X_WG``: pose of the grasp frame G in W, from the plant's body poses."""
+class GripperForwardKinematics(LeafSystem):
+    """``X_WG`` from the measured arm joint angles: forward kinematics of the grasp frame G on a
+    robot-only plant (arm + PG 70, no objects), as a real controller computes it from its
+    encoders, not the simulator's body pose. The plant and its context are this system's own
+    (a cache of the calculation, never shared)."""
 
-    def __init__(self, body_index: int, X_BG: RigidTransform):
+    def __init__(self):
         super().__init__()
-        self._i = int(body_index)
-        self._X_BG = X_BG
-        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        from pydrake.multibody.plant import MultibodyPlant as _Plant
+
+        plant = _Plant(0.0)
+        arm, grip = add_robot(plant, Parser(plant))
+        plant.Finalize()
+        self._plant, self._arm = plant, arm
+        self._ctx = plant.CreateDefaultContext()
+        self._G = plant.GetFrameByName("grasp_frame", grip)
+        self._q = self.DeclareVectorInputPort("arm.position_measured", 6)
         self.DeclareAbstractOutputPort("X_WG", lambda: AbstractValue.Make(RigidTransform()),
-                                       self._calc)
+                                       self._calc, {self._q.ticket()})
 
     def _calc(self, context, output):
-        poses = self.get_input_port(0).Eval(context)
-        output.set_value(poses[self._i] @ self._X_BG)
+        self._plant.SetPositions(self._ctx, self._arm, self._q.Eval(context))
+        output.set_value(self._plant.CalcRelativeTransform(self._ctx, self._plant.world_frame(),
+                                                           self._G))
 
 
 # --------------------------------------------------------------------------------------------
@@ -330,11 +341,9 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras
     builder.Connect(plant.get_state_output_port(grip), jaw.get_input_port(0))
     builder.ExportOutput(jaw.GetOutputPort("width_measured"), "gripper.width_measured")
     builder.ExportOutput(jaw.GetOutputPort("jaw_positions"), "gripper.jaw_positions")
-    body = plant.GetBodyByName("pg70_body", grip)
-    gp = builder.AddNamedSystem("gripper_pose", GripperPose(int(body.index()),
-                                                            RigidTransform(pg70.X_BG())))
-    builder.Connect(plant.get_body_poses_output_port(), gp.get_input_port(0))
-    builder.ExportOutput(gp.get_output_port(), "X_WG")
+    fk = builder.AddNamedSystem("gripper_forward_kinematics", GripperForwardKinematics())
+    builder.Connect(demux.get_output_port(0), fk.get_input_port(0))
+    builder.ExportOutput(fk.get_output_port(), "X_WG")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(plant.get_state_output_port(), "plant_state")

@@ -1,6 +1,6 @@
 """Ground truth of the simulated station: true object poses and surfaces. **Evaluation only.**
 
-The robot (the supervisor, the perception and grasping systems) never reads this module; the
+The robot (the sequencers, the perception and grasping systems) never reads this module; the
 evaluation of an episode does (model accuracy against the true surface, which object was
 lifted, which objects a failed grasp moved). Code that uses it for a decision (e.g. the scripted
 top-down grasp of ``oac-drake station``) says so in its help and docs.

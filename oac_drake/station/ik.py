@@ -61,8 +61,15 @@ class RobotIk:
     """Inverse kinematics of the grasp frame G on a robot-only plant, with collision checks
     against the table, the floor and the robot itself.
 
+    Every answer is a pure function of its arguments: the random restarts of :meth:`solve` are
+    drawn from a generator seeded by ``seed`` and the call's own inputs (pose, seed joints,
+    jaw opening), and the plant's context is only scratch space set before each use. So two
+    systems asking the same question get the same answer whatever else was asked before, in
+    any order (no hidden state shared through the IK); still, each system of the OAC diagram
+    owns its own instance, as a controller owns its own solver.
+
     Args:
-        seed: seed of the random restarts (reproducible for the same sequence of calls).
+        seed: seed of the random restarts.
     """
 
     def __init__(self, seed: int = 1):
@@ -79,7 +86,7 @@ class RobotIk:
         self.G = plant.GetFrameByName("grasp_frame", grip)
         self.lower = np.deg2rad(arm_model.JOINT_LIMITS_DEG[:, 0])
         self.upper = np.deg2rad(arm_model.JOINT_LIMITS_DEG[:, 1])
-        self.rng = np.random.default_rng(seed)
+        self.seed = int(seed)
         self._arm_idx = [plant.GetJointByName(n, arm).position_start()
                          for n in arm_model.JOINT_NAMES]
         self._jaw_idx = [plant.GetJointByName(n, grip).position_start()
@@ -129,7 +136,8 @@ class RobotIk:
         q_seed = np.asarray(q_seed, float)
         seeds = [q_seed] + ([] if q_home is None else [np.asarray(q_home, float)])
         n_fixed = len(seeds)
-        seeds += [self.rng.uniform(self.lower * 0.8, self.upper * 0.8) for _ in range(restarts)]
+        rng = self._restart_rng(X.GetAsMatrix4(), q_seed, jaw_opening)
+        seeds += [rng.uniform(self.lower * 0.8, self.upper * 0.8) for _ in range(restarts)]
         best, best_cost, reason = None, np.inf, "no solver result"
         for k, seed in enumerate(seeds):
             q, ok = self._solve_once(X, seed, q_seed, position_tol, angle_tol_deg, jaw_opening,
@@ -154,6 +162,16 @@ class RobotIk:
                           f"{np.round(np.rad2deg(RollPitchYaw(X.rotation()).vector()), 1).tolist()} deg: "
                           f"{reason}")
         return best
+
+    def _restart_rng(self, X: np.ndarray, q_seed: np.ndarray, jaw_opening: float):
+        """The random restarts' generator: seeded by ``seed`` and the question (rounded to
+        1e-9, so a bit of float noise in the pose does not draw other restarts)."""
+        import hashlib
+
+        key = np.round(np.concatenate([np.asarray(X, float).ravel(), q_seed.ravel(),
+                                       [float(jaw_opening)]]), 9) + 0.0
+        h = hashlib.blake2b(key.tobytes(), digest_size=8).digest()
+        return np.random.default_rng([self.seed, int.from_bytes(h, "little")])
 
     def _solve_once(self, X, seed, q_nominal, position_tol, angle_tol_deg, jaw_opening,
                     min_distance=None):

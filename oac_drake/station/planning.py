@@ -45,6 +45,14 @@ def joint_move(q0, q1, t0: float, duration: float | None = None) -> PiecewisePol
     return joint_path([q0, q1], [0.0, d], t0)
 
 
+def joint_move_to(ik, q0, X_WG, t0: float, *, q_home=None, jaw_opening: float,
+                  duration: float | None = None) -> PiecewisePolynomial:
+    """A joint-space move from ``q0`` to the IK solution (nearest ``q0``) for ``X_WG``; raises
+    :class:`IkError` when there is none."""
+    q = ik.solve(X_WG, q0, q_home, jaw_opening=jaw_opening)
+    return joint_move(q0, q, t0, duration)
+
+
 def linear_path(ik, q0, X_target, t0: float, *, speed: float = 0.08, q_home=None,
                 jaw_opening: float, check_collision: bool = True,
                 step: float = 0.02, max_joint_step: float | None = None) -> PiecewisePolynomial:
@@ -197,6 +205,91 @@ def approach_waypoint(X_WG: np.ndarray, X_pre: np.ndarray, height: float | None
     above = np.array(X_pre, float, copy=True)
     above[2, 3] = z
     return above
+
+
+class ArmMotions:
+    """Trajectories of one arm from the joints it last commanded, with an IK of the caller's
+    (pure: every call plans from its arguments). ``settle``: the pause (s) between two
+    segments."""
+
+    def __init__(self, ik, q_home, settle: float = 0.25):
+        self.ik, self.q_home, self.settle = ik, np.asarray(q_home, float), float(settle)
+
+    def fk(self, q) -> np.ndarray:
+        return self.ik.fk(q).GetAsMatrix4()
+
+    def joint_to(self, q0, X_WG, t0: float, width: float, duration=None):
+        return joint_move_to(self.ik, q0, X_WG, t0, q_home=self.q_home, jaw_opening=width,
+                             duration=duration)
+
+    def linear_to(self, q0, X_WG, t0: float, width: float, speed: float, max_joint_step=None):
+        return linear_path(self.ik, q0, X_WG, t0, speed=speed, q_home=self.q_home,
+                           jaw_opening=width, max_joint_step=max_joint_step)
+
+    def home_via(self, q0, X_away, t0: float, width: float, speed: float | None = None):
+        """To ``X_away`` (a straight line at ``speed``, else a joint move), a pause, then home;
+        straight home when ``X_away`` has no IK solution."""
+        try:
+            first = (self.linear_to(q0, X_away, t0, width, speed) if speed
+                     else self.joint_to(q0, X_away, t0, width))
+        except IkError:
+            return joint_move(q0, self.q_home, t0)
+        t1 = first.end_time() + self.settle
+        return with_pause(first, t1, joint_move(end_position(first), self.q_home, t1))
+
+
+def pregrasp_motion(ik, q0, X_WG, t0: float, *, q_home, jaw_opening: float, distance: float,
+                    side_distance: float, side_height: float | None, speed: float,
+                    settle: float, max_joint_step: float | None = None, known_points_W=None,
+                    side_distances=()) -> PiecewisePolynomial:
+    """The motion from ``q0`` to the pre-grasp of ``X_WG`` (:func:`pregrasp_pose`): a joint
+    move; for a side approach, a joint move to the waypoint above (:func:`approach_waypoint`),
+    a pause of ``settle``, then straight down at ``speed``. With ``known_points_W`` and
+    ``side_distances`` a side pre-grasp is tried at each distance, fewest known points swept
+    first (:func:`rank_side_pregrasps`). Raises :class:`IkError` when no distance works."""
+    distances = [side_distance]
+    if len(side_distances) and known_points_W is not None and is_side_approach(X_WG):
+        distances = [d for d, _ in rank_side_pregrasps(X_WG, known_points_W, jaw_opening,
+                                                       side_distances, side_height)]
+    err = None
+    for d in distances:
+        pre = pregrasp_pose(X_WG, distance, d)
+        above = approach_waypoint(X_WG, pre, side_height)
+        try:
+            if above is None:
+                return joint_move_to(ik, q0, pre, t0, q_home=q_home, jaw_opening=jaw_opening)
+            first = joint_move_to(ik, q0, above, t0, q_home=q_home, jaw_opening=jaw_opening)
+            t1 = first.end_time() + settle
+            second = linear_path(ik, end_position(first), pre, t1, speed=speed, q_home=q_home,
+                                 jaw_opening=jaw_opening, max_joint_step=max_joint_step)
+            return with_pause(first, t1, second)
+        except IkError as e:
+            err = e
+    raise err
+
+
+def place_motion(ik, q0, X_WG_grasp, spots, t0: float, *, q_home, jaw_opening: float,
+                 clearance: float, approach: float,
+                 yaws_deg=(0.0, 90.0, -90.0, 180.0, 45.0, -45.0)):
+    """Where to put a held object down: the first of ``spots`` ((x, y) in W) where G, in the
+    grasp's orientation turned about the vertical by one of ``yaws_deg``, as high above the
+    table as at the grasp (+ ``clearance``: the object stands as it stood when picked), and
+    ``approach`` above that, both have IK solutions. Returns (the joint move to the pose above,
+    the place pose X_WG, the spot's index); raises :class:`IkError` when no spot works."""
+    X_g = np.asarray(X_WG_grasp, float)
+    for k, (x, y) in enumerate(spots):
+        for yaw in yaws_deg:
+            X = np.eye(4)
+            X[:3, :3] = _rot([0, 0, 1], yaw) @ X_g[:3, :3]
+            X[:3, 3] = [x, y, X_g[2, 3] + clearance]
+            try:
+                traj = joint_move_to(ik, q0, lifted_pose(X, approach), t0, q_home=q_home,
+                                     jaw_opening=jaw_opening)
+                ik.solve(X, end_position(traj), q_home, jaw_opening=jaw_opening)
+            except IkError:
+                continue
+            return traj, X, k
+    raise IkError(f"place: no reachable free spot among {len(spots)}")
 
 
 def lifted_pose(X_WG: np.ndarray, dz: float) -> np.ndarray:

@@ -1,10 +1,10 @@
-"""``AttentionWindow``: what the supervisor attends to in the held frame — one object hypothesis.
+"""``AttentionWindow``: what the recogniser attends to in the held frame — one object hypothesis.
 
 Input ports
   ``frame``            the frame grabber's :class:`~oac_drake.systems.frame_grabber.CapturedFrame`
   ``primitives_3d_W``  the scene's 3D primitives (the stereo extractor's, of the same frame)
   ``knowledge``        the object memory's :class:`~oac_drake.cognition.knowledge.KnowledgeBase`
-  ``attention``        an :class:`AttentionCommand` from the supervisor
+  ``attention``        an :class:`AttentionCommand` from the recogniser
 Output ports
   ``color_image``      ImageRgba8U: the attended hypothesis's region of the left image — the hull
                        of its projected primitives and points, masked (black elsewhere) and resized to
@@ -12,10 +12,12 @@ Output ports
                        the ``gaze_controller`` (NIM-CLASS^TD) and the ``gng_memory``.
   ``primitives_3d_W``  the attended hypothesis's primitives (for the ``pose_estimator``)
   ``pose_model``       the :class:`~oac_drake.systems.pose_estimator.PoseModelRef` of the object
-                       the supervisor asks about (None when none)
+                       the recogniser asks about (None when none)
   ``points_W``         the hypothesis's RGBD points (its seen extent; None when none)
+  ``attention_serial`` BasicVector(1): the command's serial, for consumers that answer it later
+                       (the gaze controller echoes it in its state)
 
-All outputs are computed when pulled (the supervisor pulls what it needs), from the inputs only.
+All outputs are computed when pulled (the recogniser pulls what it needs), from the inputs only.
 """
 
 from __future__ import annotations
@@ -74,6 +76,8 @@ class AttentionWindow(LeafSystem):
                                        self._calc_model)
         self.DeclareAbstractOutputPort("points_W", lambda: AbstractValue.Make(None),
                                        lambda c, o: o.set_value(self._command(c).points_W))
+        self.DeclareVectorOutputPort("attention_serial", 1,
+                                     lambda c, o: o.SetAtIndex(0, float(self._command(c).serial)))
 
     def _command(self, context) -> AttentionCommand:
         return self._cmd.Eval(context) if self._cmd.HasValue(context) else AttentionCommand()

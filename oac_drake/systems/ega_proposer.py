@@ -1,15 +1,26 @@
 """``EgaProposer``: 3D primitives → ranked, reduced EGAs (paper E §3; thin wrapper over
-:func:`oac_drake.grasping.ega.propose_egas`).
+:func:`oac_drake.grasping.ega.propose_egas`), and the same reductions for grasps from elsewhere.
 
 Ports:
     input ``primitives_3d_W`` (abstract :class:`~oac_drake.perception.types.Primitives3D`)
+    input ``relaxation`` (vector 1, optional; 0 when unconnected): how far the reductions are
+        relaxed (:meth:`~oac_drake.grasping.ega.ProposalParams.relaxed`: 1 a wider region of
+        interest, 2 also EGAs from every pair of a collinear group, no co-colority) — what a
+        robot that found nothing to try does next.
+    input ``candidates_W`` (abstract :class:`~oac_drake.grasping.ega.Egas`, optional): grasps
+        from elsewhere (e.g. transferred from the object memory by X_WG = X_WO · X_OG).
     output ``egas_W`` (abstract :class:`~oac_drake.grasping.ega.Egas`, in trial order)
     output ``reduction_table`` (abstract list of dicts, the Table 1 rows)
     output ``proposal`` (abstract :class:`~oac_drake.grasping.ega.Proposal`: primitives, pairs,
         every EGA generated, the reduced ranked ones and the table)
+    output ``candidates_reduced`` (abstract :class:`~oac_drake.grasping.ega.Proposal` with no
+        primitives or pairs): ``candidates_W`` through the same table-collision, reachability
+        and self-collision stages, their order kept — one reachability filter for every grasp.
 
-The proposal is computed once per input value (a cache entry shared by the outputs), and only
-when an output is evaluated: in the OAC diagram the supervisor pulls it when it observes.
+Each result is computed once per input value (a cache entry), and only when an output is
+evaluated: in the OAC diagram the task sequencer pulls it when it observes. The proposer owns
+its robot-only IK (:class:`~oac_drake.station.ik.RobotIk`, a pure function of its questions), so
+evaluating its ports changes nothing another system computes.
 """
 
 from __future__ import annotations
@@ -18,8 +29,14 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from oac_drake.grasping.ega import Egas, Proposal, ProposalParams, ReductionTable, propose_egas
+from oac_drake.grasping.ega import (Egas, Proposal, ProposalParams, ReductionTable, propose_egas,
+                                    reduce_egas)
 from oac_drake.perception.types import Primitives3D, StereoCalibration
+
+
+def _empty_proposal() -> Proposal:
+    return Proposal(Primitives3D.empty(), np.zeros((0, 2), int), Egas.empty(), Egas.empty(),
+                    ReductionTable(), np.zeros(0, int))
 
 
 class EgaProposer(LeafSystem):
@@ -28,49 +45,81 @@ class EgaProposer(LeafSystem):
     Args:
         stereo: calibration (collinearity and co-colority use the 2D projections).
         params: :class:`~oac_drake.grasping.ega.ProposalParams`.
-        reachable, self_collision_free: optional callables ``(X_WG, δ) -> bool``.
-        max_ik_checks: IK budget (best ranked EGAs only).
+        q_home: the arm's home joints; with it the reachability and self-collision stages use
+            an IK of the proposer's own (:class:`~oac_drake.station.planning.IkFeasibility`).
+        pregrasp_distance, side_pregrasp_distance: the pre-grasps the reachability test
+            checks (as the grasp executor moves).
+        max_ik_checks: IK budget (best ranked EGAs only; doubled at relaxation ≥ 1).
+        reachable, self_collision_free: instead of ``q_home``, callables ``(X_WG, δ) -> bool``.
     """
 
     def __init__(self, stereo: StereoCalibration, params: ProposalParams = ProposalParams(),
-                 reachable=None, self_collision_free=None, max_ik_checks: int | None = None):
+                 q_home=None, pregrasp_distance: float = 0.08,
+                 side_pregrasp_distance: float = 0.04, max_ik_checks: int | None = None,
+                 reachable=None, self_collision_free=None, ik_seed: int = 1):
         super().__init__()
         self._stereo = stereo
         self._params = params
+        if q_home is not None and reachable is None:
+            from oac_drake.station.ik import RobotIk
+            from oac_drake.station.planning import IkFeasibility
+
+            feas = IkFeasibility(RobotIk(seed=ik_seed), q_home, pregrasp_distance,
+                                 side_pregrasp_distance)
+            reachable, self_collision_free = feas.reachable, feas.self_collision_free
         self._reach = reachable
         self._self = self_collision_free
         self._budget = max_ik_checks
         self._in = self.DeclareAbstractInputPort("primitives_3d_W",
                                                  AbstractValue.Make(Primitives3D.empty()))
+        self._relax = self.DeclareVectorInputPort("relaxation", 1)
+        self._cand = self.DeclareAbstractInputPort("candidates_W",
+                                                   AbstractValue.Make(Egas.empty()))
         cache = self.DeclareCacheEntry(
             "proposal", ValueProducer(allocate=lambda: AbstractValue.Make(_Holder()),
                                       calc=self._calc_proposal),
-            {self.input_port_ticket(self._in.get_index())})
-        self._cache = cache
+            {self._in.ticket(), self._relax.ticket()})
+        cand = self.DeclareCacheEntry(
+            "candidates", ValueProducer(allocate=lambda: AbstractValue.Make(_Holder()),
+                                        calc=self._calc_candidates), {self._cand.ticket()})
+        self._cache, self._cand_cache = cache, cand
         self.DeclareAbstractOutputPort("egas_W", lambda: AbstractValue.Make(Egas.empty()),
-                                       self._calc_egas, {cache.ticket()})
+                                       lambda c, o: o.set_value(self._proposal(c).reduced),
+                                       {cache.ticket()})
         self.DeclareAbstractOutputPort("reduction_table", lambda: AbstractValue.Make([]),
-                                       self._calc_table, {cache.ticket()})
+                                       lambda c, o: o.set_value(
+                                           self._proposal(c).table.as_dicts()),
+                                       {cache.ticket()})
+        self.DeclareAbstractOutputPort("proposal", lambda: AbstractValue.Make(_empty_proposal()),
+                                       lambda c, o: o.set_value(self._proposal(c)),
+                                       {cache.ticket()})
         self.DeclareAbstractOutputPort(
-            "proposal", lambda: AbstractValue.Make(Proposal(
-                Primitives3D.empty(), np.zeros((0, 2), int), Egas.empty(), Egas.empty(),
-                ReductionTable(), np.zeros(0, int))),
-            lambda c, o: o.set_value(self._proposal(c)), {cache.ticket()})
+            "candidates_reduced", lambda: AbstractValue.Make(_empty_proposal()),
+            lambda c, o: o.set_value(self._cand_cache.Eval(c).proposal), {cand.ticket()})
+
+    def params_at(self, level: int) -> ProposalParams:
+        return self._params.relaxed(int(level))
 
     def _calc_proposal(self, context, holder):
         P = self._in.Eval(context)
-        prop = propose_egas(P, [self._stereo.left, self._stereo.right], self._params,
-                            self._reach, self._self, self._budget)
+        level = int(round(self._relax.Eval(context)[0])) if self._relax.HasValue(context) else 0
+        budget = self._budget if self._budget is None or level == 0 else 2 * self._budget
+        prop = propose_egas(P, [self._stereo.left, self._stereo.right], self.params_at(level),
+                            self._reach, self._self, budget)
         holder.set_value(_Holder(prop))
+
+    def _calc_candidates(self, context, holder):
+        egas = self._cand.Eval(context) if self._cand.HasValue(context) else Egas.empty()
+        kept, table = reduce_egas(egas, table_kwargs=dict(self._params.table),
+                                  reachable=self._reach, self_collision_free=self._self)
+        t0 = ReductionTable()
+        t0.add("candidates given", len(egas), len(egas))
+        t0.rows += table.rows
+        holder.set_value(_Holder(Proposal(Primitives3D.empty(), np.zeros((0, 2), int), egas,
+                                          kept, t0, np.zeros(0, int))))
 
     def _proposal(self, context):
         return self._cache.Eval(context).proposal
-
-    def _calc_egas(self, context, output):
-        output.set_value(self._proposal(context).reduced)
-
-    def _calc_table(self, context, output):
-        output.set_value(self._proposal(context).table.as_dicts())
 
 
 class _Holder:

@@ -4,7 +4,9 @@ rate and not at every simulation step.
 Input ports
   ``left.rgb_image``, ``right.rgb_image`` (ImageRgba8U; the station's stereo pair),
   ``X_WG`` (RigidTransform), ``gripper.width_measured`` (1), ``gripper.jaw_positions`` (2)
-  (proprioception at the instant of the frame), ``grab_request`` (1, optional: a counter).
+  (proprioception at the instant of the frame), ``grab_request`` (``num_requesters``, optional:
+  one counter per system that asks for frames; a frame is grabbed when their sum exceeds the
+  requests served).
 Output ports
   ``left.rgb_image``, ``right.rgb_image`` (the held frame), ``X_WG``, ``gripper.width_measured``,
   ``jaw_offset`` ((q_left - q_right)/2) at the frame's instant, ``frame`` (the whole
@@ -69,7 +71,7 @@ class FrameGrabber(LeafSystem):
     """
 
     def __init__(self, width: int, height: int, period: float = 0.05, continuous: bool = False,
-                 offset: float = 0.0):
+                 offset: float = 0.0, num_requesters: int = 1):
         super().__init__()
         self._blank = CapturedFrame(0, 0.0, np.zeros((height, width, 4), np.uint8),
                                     np.zeros((height, width, 4), np.uint8), np.eye(4), 0.0, 0.0)
@@ -80,7 +82,7 @@ class FrameGrabber(LeafSystem):
         self._X = self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
         self._w = self.DeclareVectorInputPort("gripper.width_measured", 1)
         self._jaws = self.DeclareVectorInputPort("gripper.jaw_positions", 2)
-        self._req = self.DeclareVectorInputPort("grab_request", 1)
+        self._req = self.DeclareVectorInputPort("grab_request", int(num_requesters))
         # state: (frame, requests served)
         self._state = self.DeclareAbstractState(AbstractValue.Make((self._blank, 0)))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._tick)
@@ -110,7 +112,8 @@ class FrameGrabber(LeafSystem):
 
     def _tick(self, context, state):
         frame, served = context.get_abstract_state(self._state).get_value()
-        wanted = int(round(self._req.Eval(context)[0])) if self._req.HasValue(context) else served
+        wanted = (int(round(float(np.sum(self._req.Eval(context)))))
+                  if self._req.HasValue(context) else served)
         if not self._continuous and wanted <= served:
             return EventStatus.DidNothing()
         jaws = self._jaws.Eval(context)

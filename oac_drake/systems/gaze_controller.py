@@ -6,6 +6,11 @@ Input ports
   ``nim_memory``      optional :class:`NimMemory` (or None): when connected, saccades use this
                       memory (e.g. the object memory's, learned during the simulation) instead
                       of the constructor's; its classes must be at most ``max_classes``.
+  ``attention_serial`` optional BasicVector(1): the serial number of the request the image
+                      answers (the attention window's ``attention_serial``); a new serial starts
+                      a new episode even on the same image, and ``gaze_state.serial`` echoes the
+                      serial its beliefs belong to, so a consumer never fuses the beliefs of an
+                      earlier request.
 Output ports
   ``fixation_px``     BasicVector(2): the current fixation (u, v) in pixels ((−1, −1) only before
                       the initialisation event has made the first saccade).
@@ -51,6 +56,7 @@ class GazeState:
     fixations_px: np.ndarray       # (k, 2) pixels (u, v)
     probabilities: np.ndarray      # (n,) normalised beliefs
     decision: int                  # current class (-1 before the first saccade)
+    serial: int = 0                # the attention request these beliefs answer
 
     @property
     def n_fixations(self) -> int:
@@ -102,6 +108,7 @@ class GazeController(LeafSystem):
                           np.full(n, 1.0 / max(n, 1)), -1)
         self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U(2, 2)))
         self._mem_in = self.DeclareAbstractInputPort("nim_memory", AbstractValue.Make(None))
+        self._serial_in = self.DeclareVectorInputPort("attention_serial", 1)
         self._state = self.DeclareAbstractState(AbstractValue.Make(empty))
         self.DeclareVectorOutputPort("fixation_px", 2, self._calc_fixation)
         self.DeclareVectorOutputPort("class_beliefs", n, self._calc_beliefs)
@@ -148,7 +155,9 @@ class GazeController(LeafSystem):
         if not rgb.any():
             return EventStatus.DidNothing()       # a blank frame (nothing attended)
         key, feats = self.image_features(rgb)
-        key = key + bytes([memory.n_classes % 256])
+        serial = (int(round(self._serial_in.Eval(context)[0]))
+                  if self._serial_in.HasValue(context) else 0)
+        key = key + bytes([memory.n_classes % 256]) + serial.to_bytes(8, "little", signed=True)
         prev: GazeState = context.get_abstract_state(self._state).get_value()
         if prev.image_key == key:
             if prev.n_fixations >= len(feats):
@@ -160,7 +169,7 @@ class GazeController(LeafSystem):
         sess.step()
         fix = np.asarray(sess.fixations, np.int64)
         new = GazeState(key, sess.beliefs.copy(), fix, feats.xy[fix].copy(),
-                        sess.probabilities.copy(), sess.decision)
+                        sess.probabilities.copy(), sess.decision, serial)
         state.get_mutable_abstract_state(self._state).set_value(new)
 
     # -- outputs -------------------------------------------------------------------------------

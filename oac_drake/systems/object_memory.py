@@ -4,14 +4,14 @@ that learns while the robot holds a newborn object.
 Input ports
   ``frame``               the frame grabber's :class:`~oac_drake.systems.frame_grabber.CapturedFrame`
   ``box_tree_O``, ``box_grasps_O``  the MVBB planner's decomposition of the born model (paper C)
-  ``learning``            a :class:`LearnCommand` from the supervisor
+  ``learning``            a :class:`LearnCommand` from the task sequencer
 Output ports
   ``knowledge``    the :class:`~oac_drake.cognition.knowledge.KnowledgeBase`
   ``view_memory``  its GNG view memory (paper D; None until an object is known)
   ``nim_memory``   its NIM-CLASS memory (paper B; None until two objects are known)
 
 A periodic unrestricted update (after the accumulator's at the same instant) does what the
-supervisor's command says:
+task sequencer's command says:
 
 * ``collect`` — each new frame of the accumulation session is kept (a window of the left image
   around the gripper, with X_WG and the jaw width);
@@ -22,7 +22,7 @@ supervisor's command says:
   images (paper B); its model in O, X_WO_ref = X_WG at the grasp (O = G then), a hierarchical pose model (paper A)
   fitted on the model at X_WO_ref, the MVBB boxes and box grasps (paper C), the reflex grasp that
   worked (X_OG = I, its EGA type), and the memories over all objects are learned again;
-* ``feedback`` events (a serial number and (object id, grasp index, success)) count tries and
+* ``feedback`` events (a serial number and ((object id, grasp index, success), ...)) count tries and
   successes of the grasps.
 
 The initial knowledge base is a parameter (e.g. loaded with ``oac-drake run --memory DIR``).
@@ -43,7 +43,7 @@ from oac_drake.errors import InputError
 
 @dataclass(frozen=True)
 class LearnCommand:
-    """What the supervisor asks of the object memory (see :class:`ObjectMemory`)."""
+    """What the task sequencer asks of the object memory (see :class:`ObjectMemory`)."""
 
     mode: str = "idle"            # "idle", "collect" or "commit"
     object_id: str = ""
@@ -55,7 +55,7 @@ class LearnCommand:
     opening: float = 0.0
     born_at: float = 0.0
     feedback_serial: int = 0      # raised once per grasp result
-    feedback: tuple = ()          # (object_id, grasp_index, success)
+    feedback: tuple = ()          # ((object_id, grasp_index, success), ...) since the last serial
 
     def __deepcopy__(self, memo):
         return self
@@ -141,9 +141,9 @@ class ObjectMemory(LeafSystem):
             kb2 = self._commit(context, cmd, col, kb)
             col2 = _Collect(commit_serial=cmd.commit_serial, feedback_serial=col2.feedback_serial)
         if cmd.feedback_serial > col2.feedback_serial and cmd.feedback:
-            oid, k, ok = cmd.feedback
-            if oid in kb2.ids:
-                kb2 = kb2.with_grasp_result(oid, int(k), bool(ok))
+            for oid, k, ok in cmd.feedback:
+                if oid in kb2.ids:
+                    kb2 = kb2.with_grasp_result(oid, int(k), bool(ok))
             col2 = replace(col2, feedback_serial=cmd.feedback_serial)
         if col2 is col and kb2 is kb:
             return EventStatus.DidNothing()

@@ -12,7 +12,7 @@ Ports:
         points (e.g. its RGBD segment) for the planar refinement's extent term.
     input ``pose_model`` (abstract :class:`PoseModelRef` or None, optional): when connected, the
         model (and its reference pose) to use instead of the constructor's — e.g. the model of
-        the object the supervisor attends to, from the object memory.
+        the object the recogniser attends to, from the object memory.
     output ``X_WO`` (abstract ``RigidTransform``): X_WO = t · X_WO_reference with t the
         estimated motion reference → scene.
     output ``spread`` (vector, 3): δt translation (m), δt rotation (deg), fraction of primitives
