@@ -317,7 +317,7 @@ def test_mug_pinched_on_its_rim_and_lifted_only_with_convex_pieces():
     the mug >= 5 cm with the convex-piece collision; with the old solid hull the inner finger
     lands on the hull's top and the jaws close on nothing."""
     from oac_drake.objects import get_object
-    from oac_drake.systems.grasp_physics import simulate_grasp
+    from oac_drake.station.grasp_physics import simulate_grasp
 
     mug = get_object("mug")
     X = _top_down([-0.038, 0.0, 0.07], [1.0, 0.0, 0.0])     # closing radially across the wall
@@ -332,7 +332,7 @@ def test_mug_pinched_on_its_rim_and_lifted_only_with_convex_pieces():
 def test_bowl_rim_and_mug_handle_can_be_pinched():
     """The bowl's rim wall and the mug's handle are held and lifted >= 5 cm."""
     from oac_drake.objects import get_object
-    from oac_drake.systems.grasp_physics import simulate_grasp
+    from oac_drake.station.grasp_physics import simulate_grasp
 
     bowl = simulate_grasp("bowl", _top_down([-0.068, 0.0, 0.04], [1.0, 0.0, 0.0]), opening=0.03)
     assert bowl.success and bowl.lift_achieved >= 0.05, bowl

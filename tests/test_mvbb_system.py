@@ -54,7 +54,7 @@ def test_mvbb_planner_empty_cloud_gives_empty_outputs():
 
 
 def test_physics_top_grasp_of_block_succeeds_and_air_grasp_fails():
-    from oac_drake.systems.grasp_physics import simulate_grasp
+    from oac_drake.station.grasp_physics import simulate_grasp
 
     X = np.eye(4)
     X[:3, :3] = np.diag([1.0, -1.0, -1.0])  # approach straight down, close along -y

@@ -101,10 +101,10 @@ def test_sweep_arguments():
 
 @pytest.mark.slow
 def test_grasp_trials_through_the_sweep_match_in_process():
-    """grasping.physics_sweep.simulate_grasps (the executor grasp-boxes --simulate can call)
+    """station.physics_sweep.simulate_grasps (the executor grasp-boxes --simulate can call)
     returns the same trial outcomes, in order, in-process and on 2 workers."""
     from oac_drake.grasping.mvbb_pipeline import best_box_grasp
-    from oac_drake.grasping.physics_sweep import simulate_grasps
+    from oac_drake.station.physics_sweep import simulate_grasps
     from oac_drake.grasping.shapes import object_surface_points
     from oac_drake.objects import get_object
 

@@ -156,7 +156,7 @@ def mvbb_physics_task(task: dict) -> dict:
     from oac_drake.grasping.antipodal import random_antipodal_grasps
     from oac_drake.grasping.mvbb_pipeline import best_box_grasp
     from oac_drake.grasping.shapes import object_surface_points
-    from oac_drake.systems.grasp_physics import simulate_grasp
+    from oac_drake.station.grasp_physics import simulate_grasp
 
     name, yaw, ss = task["object"], task["yaw_deg"], task["sample_seed"]
     X_WO = _pose(yaw)

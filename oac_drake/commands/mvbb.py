@@ -201,7 +201,7 @@ def _grasp_boxes(args) -> int:
     data = _tree_json(points, tree, seconds)
     data["hypotheses"] = hyps.as_dicts()
     if args.simulate:
-        from oac_drake.grasping.physics_sweep import simulate_grasps
+        from oac_drake.station.physics_sweep import simulate_grasps
 
         idx = np.flatnonzero(hyps.valid)
         if args.max_sim is not None:

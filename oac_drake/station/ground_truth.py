@@ -105,7 +105,6 @@ class GroundTruth:
 
     def scene_meshes_W(self, root_context) -> list:
         """Every perceived geometry (objects, table, robot) as a trimesh in W."""
-        from oac_drake.systems.stereo_primitives import scene_surface_meshes
 
         return scene_surface_meshes(self.scene_graph, root_context)
 
@@ -201,3 +200,50 @@ def top_down_grasp_for(gt: GroundTruth, root_context, name: str, approach_height
     X_pre = X_grasp.copy()
     X_pre[2, 3] += approach_height
     return X_pre, X_grasp, width
+
+
+def scene_surface_meshes(scene_graph, root_context, role=None,
+                         exclude_prefixes: tuple[str, ...] = ()) -> list:
+    """Trimesh (in W) of every ``role`` geometry (default: perception) of ``scene_graph`` at
+    ``root_context`` (ground truth, for evaluation: :mod:`oac_drake.perception.evaluation`).
+
+    Boxes, cylinders, spheres, capsules, ellipsoids and mesh/convex files are supported; other
+    shapes are skipped. Geometry names starting with one of ``exclude_prefixes`` are skipped.
+    """
+    import trimesh
+    from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Role, Sphere
+
+    role = Role.kPerception if role is None else role
+    ctx = scene_graph.GetMyContextFromRoot(root_context)
+    query = scene_graph.get_query_output_port().Eval(ctx)
+    inspector = query.inspector()
+    out = []
+    for gid in inspector.GetAllGeometryIds(role):
+        name = inspector.GetName(gid)
+        if any(name.startswith(p) for p in exclude_prefixes):
+            continue
+        s = inspector.GetShape(gid)
+        if isinstance(s, Box):
+            m = trimesh.creation.box(extents=(s.width(), s.depth(), s.height()))
+        elif isinstance(s, Cylinder):
+            m = trimesh.creation.cylinder(radius=s.radius(), height=s.length(), sections=64)
+        elif isinstance(s, Sphere):
+            m = trimesh.creation.icosphere(subdivisions=3, radius=s.radius())
+        elif isinstance(s, Capsule):
+            m = trimesh.creation.capsule(height=s.length(), radius=s.radius())
+        elif isinstance(s, Ellipsoid):
+            m = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+            m.apply_scale((s.a(), s.b(), s.c()))
+        elif isinstance(s, (Mesh, Convex)):
+            src = s.source()
+            if not src.is_path():
+                continue
+            m = trimesh.load(str(src.path()), force="mesh")
+            m.apply_scale(np.asarray(s.scale3()))
+            if isinstance(s, Convex):
+                m = m.convex_hull
+        else:
+            continue
+        m.apply_transform(query.GetPoseInWorld(gid).GetAsMatrix4())
+        out.append(m)
+    return out

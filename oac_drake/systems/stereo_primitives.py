@@ -9,8 +9,6 @@
   so the extraction runs once per change of the input images.
 * :class:`Primitives3DVisualizer` — draws a ``primitives_3d_W`` input in Meshcat as short
   segments along Θ coloured by their middle colour (:func:`draw_primitives_3d`).
-* :func:`scene_surface_meshes` — every perception-role geometry of a SceneGraph as a trimesh in
-  W (ground truth for :mod:`oac_drake.perception.evaluation`).
 """
 
 from __future__ import annotations
@@ -18,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Meshcat, Rgba, Role
+from pydrake.geometry import Meshcat, Rgba
 from pydrake.systems.framework import LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageRgba8U
 
@@ -28,7 +26,7 @@ from oac_drake.perception.stereo import StereoParams, extract_primitives_3d
 from oac_drake.perception.types import Primitives2D, Primitives3D, StereoCalibration
 
 __all__ = ["StereoPrimitiveExtractor", "Primitives3DVisualizer", "draw_primitives_3d",
-           "scene_surface_meshes", "image_to_rgb"]
+           "image_to_rgb"]
 
 
 def image_to_rgb(image) -> np.ndarray:
@@ -147,48 +145,3 @@ class Primitives3DVisualizer(LeafSystem):
 
     def _publish(self, context):
         draw_primitives_3d(self._meshcat, self._in.Eval(context), self._path, self._line_width)
-
-
-def scene_surface_meshes(scene_graph, root_context, role: Role = Role.kPerception,
-                         exclude_prefixes: tuple[str, ...] = ()) -> list:
-    """Trimesh (in W) of every ``role`` geometry of ``scene_graph`` at ``root_context``.
-
-    Boxes, cylinders, spheres, capsules, ellipsoids and mesh/convex files are supported; other
-    shapes are skipped. Geometry names starting with one of ``exclude_prefixes`` are skipped.
-    """
-    import trimesh
-    from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
-
-    ctx = scene_graph.GetMyContextFromRoot(root_context)
-    query = scene_graph.get_query_output_port().Eval(ctx)
-    inspector = query.inspector()
-    out = []
-    for gid in inspector.GetAllGeometryIds(role):
-        name = inspector.GetName(gid)
-        if any(name.startswith(p) for p in exclude_prefixes):
-            continue
-        s = inspector.GetShape(gid)
-        if isinstance(s, Box):
-            m = trimesh.creation.box(extents=(s.width(), s.depth(), s.height()))
-        elif isinstance(s, Cylinder):
-            m = trimesh.creation.cylinder(radius=s.radius(), height=s.length(), sections=64)
-        elif isinstance(s, Sphere):
-            m = trimesh.creation.icosphere(subdivisions=3, radius=s.radius())
-        elif isinstance(s, Capsule):
-            m = trimesh.creation.capsule(height=s.length(), radius=s.radius())
-        elif isinstance(s, Ellipsoid):
-            m = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
-            m.apply_scale((s.a(), s.b(), s.c()))
-        elif isinstance(s, (Mesh, Convex)):
-            src = s.source()
-            if not src.is_path():
-                continue
-            m = trimesh.load(str(src.path()), force="mesh")
-            m.apply_scale(np.asarray(s.scale3()))
-            if isinstance(s, Convex):
-                m = m.convex_hull
-        else:
-            continue
-        m.apply_transform(query.GetPoseInWorld(gid).GetAsMatrix4())
-        out.append(m)
-    return out

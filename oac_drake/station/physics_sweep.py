@@ -1,7 +1,7 @@
 """Grasp trials in Drake physics as a sweep (:mod:`oac_drake.sweep`): many grasps of one object,
 or many (object, pose) trials, over ``--workers`` processes or a Dask cluster.
 
-Each trial is :func:`oac_drake.systems.grasp_physics.simulate_grasp` (approach, close, lift,
+Each trial is :func:`oac_drake.station.grasp_physics.simulate_grasp` (approach, close, lift,
 shake with the free-floating PG 70) run by the module-level task :func:`grasp_trial`; the
 arguments are plain data (the object's :class:`~oac_drake.objects.ObjectSpec` or built-in name,
 4×4 poses as arrays), so they pickle to any worker. A trial is deterministic, so the results
@@ -9,7 +9,7 @@ do not depend on the worker count.
 
 ``oac-drake grasp-boxes --simulate`` can run its hypotheses through :func:`simulate_grasps`::
 
-    from oac_drake.grasping.physics_sweep import simulate_grasps
+    from oac_drake.station.physics_sweep import simulate_grasps
     results = simulate_grasps(spec, hyps.X_WG[idx], hyps.opening[idx], X_WO,
                               workers=args.workers, address=args.address)
     # -> list of GraspTrialResult, in the order of idx
@@ -27,8 +27,8 @@ __all__ = ["grasp_trial", "simulate_grasps"]
 def grasp_trial(task: dict):
     """Task: one physics trial. ``task``: ``object`` (ObjectSpec or built-in name), ``X_WG``
     (4×4), ``opening`` (m), ``X_WO`` (4×4 or None), optional ``params`` (TrialParams).
-    Returns the :class:`~oac_drake.systems.grasp_physics.GraspTrialResult`."""
-    from oac_drake.systems.grasp_physics import simulate_grasp
+    Returns the :class:`~oac_drake.station.grasp_physics.GraspTrialResult`."""
+    from oac_drake.station.grasp_physics import simulate_grasp
 
     return simulate_grasp(task["object"], np.asarray(task["X_WG"], float),
                           float(task["opening"]),
