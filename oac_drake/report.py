@@ -67,7 +67,7 @@ def recognition_figure(episode, cam, kb=None):
     said = {r.hypothesis: r.object_id for r in episode.recognitions}
     colors = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:cyan",
               "tab:pink", "tab:olive"]
-    P = episode.scene
+    P = obs.primitives           # the scene's 3D primitives the hypotheses index
     for h in episode.hypotheses:
         uv, z = cam.project(P.X[h.primitives])
         c = colors[h.index % len(colors)]

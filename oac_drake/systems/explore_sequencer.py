@@ -29,12 +29,13 @@ from enum import Enum
 import numpy as np
 from pydrake.common.value import AbstractValue
 
+from oac_drake.cognition.exploration import Budget, nothing_to_try, trial_order
 from oac_drake.cognition.records import ObjectBorn, OacRecord, Observation, Stage
 from oac_drake.grasping import ega as E
 from oac_drake.perception.types import Primitives2D, Primitives3D
 from oac_drake.systems.messages import (Action, BirthRequest, BirthResult, BirthStatus,
                                         GraspRequest, Status)
-from oac_drake.systems.sequencing import SequencerBase, near_tried
+from oac_drake.systems.sequencing import SequencerBase
 
 # the known-objects area: free spots at the table's right side, reachable, outside the workspace
 PARKING = ((0.34, -0.25), (0.34, -0.13), (0.34, -0.01), (0.34, 0.09), (0.26, -0.28),
@@ -103,6 +104,7 @@ class _Work:
     held: object = None                   # the ExecutorResult that holds the object
     spots_used: tuple = ()
     learning_id: str = ""
+    regions: tuple = ()                   # explore: (x, y) of regions given up
 
     def __deepcopy__(self, memo):
         return self
@@ -121,6 +123,7 @@ class ExploreSequencer(SequencerBase):
         from oac_drake.systems.object_memory import LearnCommand
 
         self._cfg = config
+        self._budget = Budget(config.max_attempts, config.max_observations, config.max_seconds)
         super().__init__(_Work(learning=LearnCommand()), config.period, offset, frame_size,
                          progress)
         empty = E.Proposal(Primitives3D.empty(), np.zeros((0, 2), int), E.Egas.empty(),
@@ -158,17 +161,9 @@ class ExploreSequencer(SequencerBase):
         return Mode.PROPOSE, ep, wk
 
     def _budget_left(self, ep, wk, t, observe: bool = True) -> str | None:
-        """Why the object's budget is used up for another attempt (``observe``: and another
-        look first); None when it is not."""
-        cfg = self._cfg
-        if len(ep.attempts) - wk.attempts0 >= cfg.max_attempts:
-            return f"{cfg.max_attempts} attempts"
+        """Why the object's budget is used up (:meth:`Budget.used_up`); None when it is not."""
         looks = len({o.frame.frame_id for o in ep.observations[wk.observations0:]})
-        if observe and looks >= cfg.max_observations:
-            return f"{cfg.max_observations} observations"
-        if t - wk.t0 >= cfg.max_seconds:
-            return f"{cfg.max_seconds:.0f} s"
-        return None
+        return self._budget.used_up(len(ep.attempts) - wk.attempts0, looks, t - wk.t0, observe)
 
     def _do_propose(self, context, t, ep, wk):
         cfg = self._cfg
@@ -185,8 +180,7 @@ class ExploreSequencer(SequencerBase):
         n2 = [len(p.Eval(context)) if p.HasValue(context) else 0 for p in self._p2]
         tried = [ep.observations[a.observation].reduced.X_WG[a.candidate]   # failed, this object
                  for a in ep.attempts[wk.attempts0:] if not a.success]
-        demote = near_tried(prop.reduced.X_WG, tried)
-        order = np.r_[np.flatnonzero(~demote), np.flatnonzero(demote)].astype(int)
+        order, n_last = trial_order(prop.reduced.X_WG, tried, wk.regions)
         obs = Observation(len(ep.observations), t, frame, n2[0], n2[1], prop.primitives,
                           prop.pairs, prop.egas, prop.reduced, prop.table, order,
                           _time.perf_counter() - w0)
@@ -195,13 +189,12 @@ class ExploreSequencer(SequencerBase):
                              f"{n2[0]}/{n2[1]} 2D, {len(prop.primitives)} 3D primitives, "
                              f"{len(prop.pairs)} co-planar pairs, {len(prop.egas)} EGAs, "
                              f"{len(prop.reduced)} after reduction"
-                             + (f" ({int(demote.sum())} near tried ones, last)"
-                                if demote.any() else ""))
+                             + (f" ({n_last} near tried ones, last)" if n_last else ""))
         ep = self.say(ep, t, prop.table.format())
-        if len(prop.reduced) == 0 or not (~demote).any():
-            return self._nothing_to_try(context, ep, wk, t, prop)
+        if len(order) - n_last == 0:
+            return self._nothing_to_try(context, ep, wk, t, prop, len(order) - n_last)
         if (why := self._budget_left(ep, wk, t, observe=False)) is not None:
-            return self._give_up(ep, wk, t, f"every EGA failed ({why})", Stage.BUDGET)
+            return self._give_up(context, ep, wk, t, f"every EGA failed ({why})", Stage.BUDGET)
         cand = prop.reduced.subset(order)
         wk = self.ask_executor(wk, action=Action.GRASP, candidates=cand,
                                candidate_ids=tuple(int(i) for i in order),
@@ -210,20 +203,11 @@ class ExploreSequencer(SequencerBase):
                                reference_rgb=frame.left_rgb)
         return Mode.GRASP, ep, wk
 
-    def _nothing_to_try(self, context, ep, wk, t, prop):
-        """No EGA (or only ones like those that failed): relax the reductions, then look again
-        (the scene may change: an earlier attempt may have moved something), within budget."""
+    def _nothing_to_try(self, context, ep, wk, t, prop, fresh):
+        """Nothing new to try: relax the reductions, then look again (an earlier attempt may
+        have moved something), within budget."""
         cfg = self._cfg
-        if len(prop.primitives) == 0 and cfg.grasp_source == "egas":
-            stage, detail = Stage.NO_PRIMITIVES, "no 3D primitives"
-        elif len(prop.pairs) == 0:
-            stage, detail = Stage.NO_PAIRS, "no co-planar pairs of primitives"
-        elif len(prop.reduced) == 0:
-            stage = Stage.NO_EGA
-            detail = f"no EGA survived the reductions ({prop.table.emptied_by() or '?'} " \
-                     f"removed the last ones)"
-        else:
-            stage, detail = Stage.BUDGET, "every EGA left is like one that failed"
+        stage, detail = nothing_to_try(prop, fresh, cfg.grasp_source == "given")
         ep = self.say(ep, t, detail)
         if wk.relaxation < cfg.max_relaxation and cfg.grasp_source == "egas" \
                 and len(prop.pairs) > 0:
@@ -233,7 +217,7 @@ class ExploreSequencer(SequencerBase):
         if self._budget_left(ep, wk, t) is None:
             ep = self.say(ep, t, "looking again")
             return Mode.OBSERVE, ep, replace(self.request_frame(context, wk), relaxation=0)
-        return self._give_up(ep, wk, t, detail, stage)
+        return self._give_up(context, ep, wk, t, detail, stage)
 
     # ------------------------------------------------------------------ grasp, birth
     def _do_grasp(self, context, t, ep, wk):
@@ -245,7 +229,7 @@ class ExploreSequencer(SequencerBase):
             return self._held(context, ep, replace(wk, held=res), t, res)
         why = self._budget_left(ep, wk, t)
         if why is not None:
-            return self._give_up(ep, wk, t, f"every EGA failed ({why})", Stage.BUDGET)
+            return self._give_up(context, ep, wk, t, f"every EGA failed ({why})", Stage.BUDGET)
         if res.status == Status.SCENE_CHANGED:
             ep = self.say(ep, t, "the scene changed: observing again")
             return Mode.OBSERVE, ep, replace(self.request_frame(context, wk), relaxation=0)
@@ -321,7 +305,7 @@ class ExploreSequencer(SequencerBase):
             return None
         why = self._budget_left(ep, wk, t)
         if why is not None:
-            return self._give_up(ep, wk, t, f"no object born ({why})", Stage.BUDGET)
+            return self._give_up(context, ep, wk, t, f"no object born ({why})", Stage.BUDGET)
         return Mode.OBSERVE, ep, replace(self.request_frame(context, wk), relaxation=0)
 
     # ------------------------------------------------------------------ explore: learn, place
@@ -380,12 +364,23 @@ class ExploreSequencer(SequencerBase):
                  born=bool(born), stage=stage, outcome=outcome)
         return replace(ep, rounds=ep.rounds + (r,))
 
-    def _give_up(self, ep, wk, t, outcome, stage):
+    def _give_up(self, context, ep, wk, t, outcome, stage):
+        """The budget of this object is used up. Birth: failed. Explore: the region of its
+        failed attempts is given up and the robot turns to the rest of the table (a new round,
+        a new budget); explored when a round had nothing to try at all."""
         ep = self._close_round(ep, wk, t, False, stage.value, outcome)
-        if self._cfg.task == "explore":
+        tried = [a.params[:2] for a in ep.attempts[wk.attempts0:]]
+        if self._cfg.task != "explore":
+            return self._end(ep, wk, t, Mode.FAILED, outcome, stage)
+        if not tried or len(wk.regions) >= 3 * self._cfg.max_objects:
             return self._end(ep, wk, t, Mode.EXPLORED, f"explored: {ep.objects_born} objects "
                                                        f"born; then {outcome}", stage)
-        return self._end(ep, wk, t, Mode.FAILED, outcome, stage)
+        c = tuple(float(v) for v in np.mean(np.asarray(tried, float), axis=0))
+        ep = self.say(ep, t, f"{outcome}: giving up around ({c[0]:.2f}, {c[1]:.2f}); trying "
+                             f"the rest of the table")
+        return Mode.OBSERVE, ep, replace(self.request_frame(context, wk), regions=wk.regions + (
+            c,), attempts0=len(ep.attempts), observations0=len(ep.observations), t0=t,
+            relaxation=0)
 
     def _end(self, ep, wk, t, mode, outcome, stage=Stage.NONE):
         if mode in (Mode.BORN, Mode.GRASPED):

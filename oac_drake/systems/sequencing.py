@@ -130,20 +130,3 @@ class SequencerBase(ModeMachine):
     def finish(self, ep: Episode, t: float, mode, outcome: str, stage: str = ""):
         ep = self.say(ep, t, outcome)
         return mode, replace(ep, outcome=outcome, stage=stage)
-
-
-def near_tried(X_a: np.ndarray, X_tried, tol_m: float = 0.01, tol_deg: float = 20.0
-                      ) -> np.ndarray:
-    """(M,) True where a candidate pose (M, 4, 4) is near (≤ ``tol_m``, ≤ ``tol_deg``) one of
-    the poses in ``X_tried`` — a grasp the robot already tried in this scene."""
-    X_a = np.asarray(X_a, float).reshape(-1, 4, 4)
-    out = np.zeros(len(X_a), bool)
-    c = np.cos(np.deg2rad(tol_deg))
-    for X in X_tried:
-        X = np.asarray(X, float)
-        d = np.linalg.norm(X_a[:, :3, 3] - X[:3, 3], axis=1)
-        # the jaws are symmetric about the approach: the closing axis's sign does not matter
-        same_z = np.einsum("mi,i->m", X_a[:, :3, 2], X[:3, 2]) >= c
-        same_y = np.abs(np.einsum("mi,i->m", X_a[:, :3, 1], X[:3, 1])) >= c
-        out |= (d <= tol_m) & same_z & same_y
-    return out

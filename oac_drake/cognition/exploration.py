@@ -1,0 +1,86 @@
+"""What the exploring robot decides before each grasp, as pure functions (no Drake): which of
+an observation's EGAs to try in which order, why there is nothing to try, and whether an
+object's budget is used up. The explore sequencer (:mod:`oac_drake.systems.explore_sequencer`)
+calls them; none of this is in paper E, which stops after its first failure."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from oac_drake.cognition.records import Stage
+
+
+@dataclass(frozen=True)
+class Budget:
+    """The patient reflex's budget per object: attempts, looks (frames observed) and simulated
+    seconds."""
+
+    attempts: int = 12
+    looks: int = 10
+    seconds: float = 300.0
+
+    def used_up(self, attempts: int, looks: int, seconds: float,
+                another_look: bool = True) -> str | None:
+        """Why the budget is used up for another attempt (``another_look``: and a look before
+        it); None when it is not."""
+        if attempts >= self.attempts:
+            return f"{self.attempts} attempts"
+        if another_look and looks >= self.looks:
+            return f"{self.looks} observations"
+        if seconds >= self.seconds:
+            return f"{self.seconds:.0f} s"
+        return None
+
+
+def near_tried(X_a: np.ndarray, X_tried, tol_m: float = 0.01, tol_deg: float = 20.0
+               ) -> np.ndarray:
+    """(M,) True where a candidate pose (M, 4, 4) is near (≤ ``tol_m``, ≤ ``tol_deg``) one of
+    the poses in ``X_tried`` — a grasp the robot already tried in this scene."""
+    X_a = np.asarray(X_a, float).reshape(-1, 4, 4)
+    out = np.zeros(len(X_a), bool)
+    c = np.cos(np.deg2rad(tol_deg))
+    for X in X_tried:
+        X = np.asarray(X, float)
+        d = np.linalg.norm(X_a[:, :3, 3] - X[:3, 3], axis=1)
+        # the jaws are symmetric about the approach: the closing axis's sign does not matter
+        same_z = np.einsum("mi,i->m", X_a[:, :3, 2], X[:3, 2]) >= c
+        same_y = np.abs(np.einsum("mi,i->m", X_a[:, :3, 1], X[:3, 1])) >= c
+        out |= (d <= tol_m) & same_z & same_y
+    return out
+
+
+def in_regions(p_W: np.ndarray, regions, radius: float = 0.06) -> np.ndarray:
+    """(M,) True where a position (M, ≥2) lies within ``radius`` (horizontally) of one of the
+    ``regions`` ((x, y) centres the explorer gave up)."""
+    p = np.asarray(p_W, float).reshape(len(p_W), -1)[:, :2]
+    out = np.zeros(len(p), bool)
+    for c in regions:
+        out |= np.linalg.norm(p - np.asarray(c, float), axis=1) <= radius
+    return out
+
+
+def trial_order(X_WG: np.ndarray, X_tried, regions=()) -> tuple[np.ndarray, int]:
+    """The order in which to try ranked EGAs (M, 4, 4): their rank order, those near an
+    attempt that failed last, those in a given-up region left out. Returns (indices, how many
+    were moved last)."""
+    X_WG = np.asarray(X_WG, float).reshape(-1, 4, 4)
+    demote = near_tried(X_WG, X_tried)
+    keep = ~in_regions(X_WG[:, :3, 3], regions)
+    order = np.r_[np.flatnonzero(keep & ~demote), np.flatnonzero(keep & demote)].astype(int)
+    return order, int(np.sum(keep & demote))
+
+
+def nothing_to_try(proposal, fresh: int, given: bool = False) -> tuple[Stage, str]:
+    """Why an observation gives nothing to try (``fresh``: candidates not like a failed one):
+    no primitives, no co-planar pairs, no EGA after the reductions (naming the reduction that
+    removed the last ones), or only EGAs like those that failed."""
+    if len(proposal.primitives) == 0 and not given:
+        return Stage.NO_PRIMITIVES, "no 3D primitives"
+    if len(proposal.pairs) == 0:
+        return Stage.NO_PAIRS, "no co-planar pairs of primitives"
+    if len(proposal.reduced) == 0:
+        return Stage.NO_EGA, (f"no EGA survived the reductions "
+                              f"({proposal.table.emptied_by() or '?'} removed the last ones)")
+    return Stage.BUDGET, "every EGA left is like one that failed or where the robot gave up"

@@ -1,0 +1,51 @@
+"""The exploring robot's pure decisions (cognition/exploration.py): trial order, why there is
+nothing to try, the budget."""
+
+import numpy as np
+
+from oac_drake.cognition.exploration import (Budget, in_regions, near_tried, nothing_to_try,
+                                             trial_order)
+from oac_drake.grasping.ega import Egas, Proposal, ReductionTable
+from oac_drake.perception.types import Primitives3D
+from oac_drake.station.planning import grasp_pose_top_down
+
+
+def _poses(xs, axis=(1, 0, 0)):
+    return np.array([grasp_pose_top_down([x, 0.0, 0.05], axis) for x in xs])
+
+
+def test_tried_grasps_go_last_and_given_up_regions_are_left_out():
+    """A candidate within 1 cm / 20° of a failed attempt is tried after the fresh ones (the
+    jaws' closing sign does not matter); one inside a given-up region is not tried at all."""
+    X = _poses([0.0, 0.03, 0.10, 0.20])
+    tried = [_poses([0.005], (-1, 0, 0))[0]]            # the same grasp, jaws flipped
+    assert near_tried(X, tried).tolist() == [True, False, False, False]
+    order, last = trial_order(X, tried, regions=[(0.21, 0.0)])
+    assert order.tolist() == [1, 2, 0] and last == 1
+    turned = _poses([0.0], (0, 1, 0))                   # same place, closing across: fresh
+    assert not near_tried(turned, tried)[0]
+    assert in_regions(np.array([[0.0, 0.05], [0.0, 0.07]]), [(0.0, 0.0)]).tolist() == [True,
+                                                                                        False]
+
+
+def test_nothing_to_try_names_the_stage_and_the_reduction():
+    empty = Proposal(Primitives3D.empty(), np.zeros((0, 2), int), Egas.empty(), Egas.empty(),
+                     ReductionTable(), np.zeros(0, int))
+    assert nothing_to_try(empty, 0)[0].value == "no primitives"
+    P = Primitives3D(np.zeros((2, 3)), np.tile([1.0, 0, 0], (2, 1)), np.zeros(2),
+                     np.zeros((2, 3, 3)), np.ones(2), np.ones(2), "W")
+    t = ReductionTable()
+    t.add("collinear groups (one per group)", 10, 4)
+    t.add("to reachable configurations", 4, 0)
+    prop = Proposal(P, np.array([[0, 1]]), Egas.empty(), Egas.empty(), t, np.zeros(0, int))
+    stage, detail = nothing_to_try(prop, 0)
+    assert stage.value == "no EGA after the reductions"
+    assert "to reachable configurations removed the last ones" in detail
+
+
+def test_budget():
+    b = Budget(attempts=3, looks=2, seconds=100.0)
+    assert b.used_up(2, 1, 50.0) is None
+    assert b.used_up(3, 0, 0.0) == "3 attempts"
+    assert b.used_up(0, 2, 0.0) == "2 observations" and b.used_up(0, 2, 0.0, False) is None
+    assert b.used_up(0, 0, 100.0) == "100 s"
