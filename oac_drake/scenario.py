@@ -81,7 +81,9 @@ class RecognisePart:
     """The life cycle's new scene (``oac-drake run``): the experiment re-places the scenario's
     objects at random free spots with random yaw (seeded by ``seed``, without telling the
     robot), adds ``objects`` never seen before as distractors, and the robot must reach ``goal``
-    (``all-in:bin`` or ``on:OBJECT_ID:LOCATION``, see :mod:`oac_drake.cognition.pddl`)."""
+    (``all-in:bin`` or ``on:OBJECT_ID:LOCATION`` for the current supervisor, or a PDDL goal
+    such as ``(and (in object_1 bin) (on object_2 object_1))`` for the task planner, see
+    :mod:`oac_drake.cognition.pddl`)."""
 
     objects: list[ObjectEntry] = field(default_factory=list)
     seed: int = 100
@@ -183,10 +185,18 @@ def validate(sc: Scenario, base_dir: Path | None = None) -> Scenario:
         _check_objects(r.objects, src, base_dir, "recognise.objects",
                        taken={o.name for o in sc.objects})
         parts = str(r.goal).split(":")
-        if not ((len(parts) == 2 and parts[0] == "all-in") or (len(parts) == 3 and
-                                                                parts[0] == "on")):
-            raise ScenarioError(f"{_loc(src, 'recognise.goal')}: expected 'all-in:LOCATION' or "
-                                f"'on:OBJECT_ID:LOCATION', got {r.goal!r}")
+        if str(r.goal).strip().startswith("("):
+            from oac_drake.cognition.pddl import check_goal_syntax
+
+            try:      # a PDDL goal; its names are checked when the robot knows its objects
+                check_goal_syntax(r.goal)
+            except OacError as e:
+                raise ScenarioError(f"{_loc(src, 'recognise.goal')}: {e}") from None
+        elif not ((len(parts) == 2 and parts[0] == "all-in") or (len(parts) == 3 and
+                                                                  parts[0] == "on")):
+            raise ScenarioError(f"{_loc(src, 'recognise.goal')}: expected 'all-in:LOCATION', "
+                                f"'on:OBJECT_ID:LOCATION' or a PDDL goal such as "
+                                f"'(and (in object_1 bin))', got {r.goal!r}")
     for cname, cam in (("stereo.camera", sc.stereo.camera), ("rgbd", sc.rgbd)):
         if not (isinstance(cam.width, int) and isinstance(cam.height, int) and cam.width >= 16
                 and cam.height >= 16):

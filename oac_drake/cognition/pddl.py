@@ -45,8 +45,8 @@ Goals (:func:`parse_goal`): a PDDL goal ``(and (in box bin) (on block box))`` ov
 a free storage spot is ``stored`` and as many bin spots as the objects fitting them can take are
 ``filled`` — which objects go to the bin is the planner's choice.
 
-Solving (:func:`solve_task`): pyperplan's greedy best-first search with the FF heuristic
-(pure Python, PyPI). pyperplan's sets of fact strings iterate in Python's per-process hash
+Solving (:func:`pyperplan_plan`): pyperplan's A* search with the FF heuristic (pure Python,
+PyPI). pyperplan's sets of fact strings iterate in Python's per-process hash
 order, so the same problem could give another plan in another process; the grounded task's
 facts are therefore given a hash that does not change between processes and its operators a
 sorted order (:func:`_deterministic_task`): the same problem gives the same plan everywhere.
@@ -142,10 +142,15 @@ class TaskStep:
       where it stands: spot ``spot`` of ``destination`` (``"workspace"``, spot -1: where it was
       found) or the object ``on_object``.
     * ``place`` — put the held ``object_id`` down at spot ``spot`` of ``destination`` (bin,
-      tray, table): its bottom face's centre at ``target_W`` (x, y, z), turned about the
-      vertical as the spot needs.
+      tray, table), centred on ``target_W`` (the spot, z = 0), turned about the vertical so its
+      long side lies along the spot's (:func:`~oac_drake.cognition.task_state.place_pose`):
+      the object then stands at ``X_WO_target`` (believed);
     * ``stack`` — put the held ``object_id`` on the object ``on_object``: its bottom face's
-      centre at ``target_W``, the centre of that object's believed top face.
+      centre at ``target_W``, the centre of that object's believed top face (no turn); it then
+      stands at ``X_WO_target``.
+
+    Poses follow the objects as the plan moves them (a pick after a put-down uses the pose the
+    put-down gave).
 
     ``pddl`` is the planner's action; ``blockers`` (pick) the neighbours its grasp would have hit
     had they not been moved first."""
@@ -158,6 +163,7 @@ class TaskStep:
     on_object: str = ""
     X_WG: np.ndarray | None = None
     target_W: np.ndarray | None = None
+    X_WO_target: np.ndarray | None = None
     pddl: str = ""
     blockers: tuple = ()
 
@@ -181,7 +187,9 @@ class TaskStep:
                     pddl=self.pddl, blockers=list(self.blockers),
                     X_WG=None if self.X_WG is None else np.asarray(self.X_WG).tolist(),
                     target_W=None if self.target_W is None else np.asarray(
-                        self.target_W).tolist())
+                        self.target_W).tolist(),
+                    X_WO_target=None if self.X_WO_target is None else np.asarray(
+                        self.X_WO_target).tolist())
 
 
 @dataclass(frozen=True)
@@ -235,13 +243,31 @@ def _sexpr(text: str):
     return e
 
 
+def check_goal_syntax(text: str) -> None:
+    """Check a PDDL goal's form without a scene: balanced parentheses, a conjunction of atoms
+    of the goal predicates with their argument counts (InputError naming what is wrong). The
+    names are checked against a belief by :func:`parse_goal`."""
+    e = _sexpr(text)
+    atoms = e[1:] if isinstance(e, list) and e and str(e[0]).lower() == "and" else [e]
+    for a in atoms:
+        if not isinstance(a, list) or not a or isinstance(a[0], list):
+            raise InputError(f"goal {text!r}: expected atoms like '(in box bin)', got {a!r}")
+        pred = a[0].lower()
+        if pred not in GOAL_PREDICATES:
+            raise InputError(f"goal {text!r}: unknown or unsupported predicate {a[0]!r}; "
+                             f"expected a conjunction of {', '.join(GOAL_PREDICATES)}")
+        if len(a) - 1 != len(GOAL_PREDICATES[pred]) or any(isinstance(x, list) for x in a[1:]):
+            raise InputError(f"goal {text!r}: ({pred} …) takes {len(GOAL_PREDICATES[pred])} "
+                             f"name(s) ({', '.join(GOAL_PREDICATES[pred])})")
+
+
 def parse_goal(text: str, state, slots=None) -> tuple:
     """The atoms of a PDDL goal over ``state``'s objects and destinations, as tuples
     (predicate, id or name, …) with the object ids as the state spells them. Object names may
     be written with '_' or '-' and in any case. InputError names the unknown object,
     destination, slot or predicate, the wrong argument count or kind, or a negation."""
     e = _sexpr(text)
-    atoms = e[1:] if isinstance(e, list) and e and e[0] == "and" else [e]
+    atoms = e[1:] if isinstance(e, list) and e and str(e[0]).lower() == "and" else [e]
     by_sym = {_symbol(o.id): o.id for o in state.objects}
     dests = {_symbol(d.name): d.name for d in state.destinations}
     slot_names = set(slots or ())
@@ -517,12 +543,14 @@ class _QuietRoot:
 
 
 def pyperplan_plan(domain_text: str, problem_text: str) -> list[str] | None:
-    """Solve with pyperplan (greedy best-first search, FF heuristic) on the texts (no files);
-    the plan's actions as PDDL text, None when no plan exists."""
+    """Solve with pyperplan (A* search with the FF heuristic: not admissible, so not always a
+    shortest plan, but on the task families it found shorter plans than greedy best-first
+    search in the same time) on the texts (no files); the plan's actions as PDDL text, None
+    when no plan exists."""
     from pyperplan.grounding import ground
     from pyperplan.heuristics.relaxation import hFFHeuristic
     from pyperplan.pddl.parser import Parser
-    from pyperplan.search import greedy_best_first_search
+    from pyperplan.search import astar_search
 
     with _QuietRoot():
         parser = Parser(None)
@@ -531,20 +559,66 @@ def pyperplan_plan(domain_text: str, problem_text: str) -> list[str] | None:
         parser.probInput = problem_text
         prob = parser.parse_problem(dom, read_from_file=False)
         task = _deterministic_task(ground(prob))
-        sol = greedy_best_first_search(task, hFFHeuristic(task))
-    return None if sol is None else [op.name for op in sol]
+        sol = astar_search(task, hFFHeuristic(task))
+    return None if sol is None else shorten_plan(task, [op.name for op in sol])
+
+
+_PUTS = ("(place ", "(put-down ", "(stack ")
+_PICKS = ("(pick ", "(pick-past ", "(pick-past-two ", "(unstack ")
+
+
+def shorten_plan(task, names: list[str]) -> list[str]:
+    """Remove detours from a plan, keeping it valid for the grounded ``task``: an object put
+    down somewhere and later moved on is put at its later place at once (its intermediate
+    pick and put dropped), and a pick with its put that the goal does not need is dropped —
+    each change kept only if the shorter plan still applies step by step and reaches the goal
+    (the FF heuristic is not admissible, so A* may return such detours)."""
+    ops = {op.name: op for op in task.operators}
+
+    def valid(seq):
+        st = task.initial_state
+        for n in seq:
+            op = ops.get(n)
+            if op is None or not op.applicable(st):
+                return False
+            st = op.apply(st)
+        return task.goal_reached(st)
+
+    def obj(n):
+        return n.strip("()").split()[1]
+
+    seq = list(names)
+    changed = True
+    while changed:
+        changed = False
+        for i, a in enumerate(seq):
+            if not a.startswith(_PUTS):
+                continue
+            o = obj(a)
+            later = [j for j in range(i + 1, len(seq)) if obj(seq[j]) == o]
+            if len(later) >= 2 and seq[later[0]].startswith(_PICKS) and \
+                    seq[later[1]].startswith(_PUTS):
+                j, k = later[0], later[1]
+                cand = seq[:i] + [seq[k]] + [x for m, x in enumerate(seq[i + 1:], i + 1)
+                                             if m not in (j, k)]
+                if valid(cand):
+                    seq, changed = cand, True
+                    break
+            if i > 0 and seq[i - 1].startswith(_PICKS) and obj(seq[i - 1]) == o:
+                cand = seq[:i - 1] + seq[i + 1:]
+                if valid(cand):
+                    seq, changed = cand, True
+                    break
+    return seq
 
 
 def steps_from_actions(actions, problem: TaskProblem, state) -> tuple:
     """The plan's PDDL actions as :class:`TaskStep` s, with the grasp poses and targets at the
     believed poses, following the objects as the plan moves them."""
-    from oac_drake.cognition.task_state import bottom_face, top_face
+    from oac_drake.cognition.task_state import bottom_face, place_pose, top_face
 
     p = state.params
-    base = {o.id: bottom_face(o, p).center.copy() for o in state.objects}
-    start = {k: v.copy() for k, v in base.items()}
-    height = {o.id: float(top_face(o, p).center[2] - bottom_face(o, p).center[2])
-              for o in state.objects}
+    X_now = {o.id: np.array(o.X_WO, float) for o in state.objects}
     out = []
     for text in actions:
         tok = str(text).strip("() \n").split()
@@ -562,9 +636,7 @@ def steps_from_actions(actions, problem: TaskProblem, state) -> tuple:
                 raise InputError(f"plan step {text!r}: unknown grasp {gsym!r}")
             _, gi, blockers = problem.grasps[gsym]
             g = next(x for x in o.grasps if x.index == gi)
-            T = np.eye(4)
-            T[:3, 3] = base[oid] - start[oid]
-            X_WG = T @ o.X_WO @ g.X_OG
+            X_WG = X_now[oid] @ g.X_OG
             if act == "unstack":
                 out.append(TaskStep("pick", oid, gi, on_object=problem.objects[args[1]],
                                     X_WG=X_WG, pddl=f"({' '.join(tok)})"))
@@ -575,16 +647,19 @@ def steps_from_actions(actions, problem: TaskProblem, state) -> tuple:
                                     pddl=f"({' '.join(tok)})", blockers=past))
         elif act in ("place", "put-down"):
             d, k = problem.slots[args[1]]
-            xy = np.asarray(state.destination(d).spots[k], float)
-            base[oid] = np.r_[xy, 0.0]
-            out.append(TaskStep("place", oid, destination=d, spot=k, target_W=base[oid].copy(),
-                                pddl=f"({' '.join(tok)})"))
+            dest = state.destination(d)
+            X_now[oid] = place_pose(o.moved_to(X_now[oid]), dest.spots[k], dest.spot_size)
+            out.append(TaskStep("place", oid, destination=d, spot=k,
+                                target_W=np.r_[np.asarray(dest.spots[k], float), 0.0],
+                                X_WO_target=X_now[oid].copy(), pddl=f"({' '.join(tok)})"))
         elif act == "stack":
             b = problem.objects[args[1]]
-            tgt = np.r_[base[b][:2], base[b][2] + height[b]]
-            base[oid] = tgt
-            out.append(TaskStep("stack", oid, on_object=b, target_W=tgt.copy(),
-                                pddl=f"({' '.join(tok)})"))
+            top = top_face(state.get(b).moved_to(X_now[b]), p).center
+            base = bottom_face(o.moved_to(X_now[oid]), p).center
+            X_now[oid] = X_now[oid].copy()
+            X_now[oid][:3, 3] += top - base
+            out.append(TaskStep("stack", oid, on_object=b, target_W=top.copy(),
+                                X_WO_target=X_now[oid].copy(), pddl=f"({' '.join(tok)})"))
         else:
             raise InputError(f"plan step {text!r}: unknown action {act!r}")
     return tuple(out)

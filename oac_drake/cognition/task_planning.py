@@ -109,7 +109,7 @@ def plan_request(req: PlanningRequest) -> Plan:
     from oac_drake.cognition.plan_check import validate_plan
 
     state = req.state.excluding(*req.excluded)
-    planner = "pyperplan (greedy best-first, h_FF)" if req.mode == "planner" else \
+    planner = "pyperplan (A*, h_FF)" if req.mode == "planner" else \
         "fixed-order loop (baseline)"
     try:
         problem = pddl.task_problem(state, req.goal)

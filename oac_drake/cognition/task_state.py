@@ -51,11 +51,11 @@ START_AREA = ((-0.25, -0.15), (0.25, 0.22))
 #: the known-objects area ("bin") on the table's right: two rectangles that keep >= 4 cm from
 #: the start area (the old single rectangle from x = 0.22 overlapped it) and hold the explore
 #: phase's parking spots (``systems.supervisor.PARKING``); the planner's bin spots are a 2 × 3
-#: grid in it, 9 × 14 cm apart
-BIN_REGIONS = (((0.29, -0.36), (0.48, 0.16)), ((0.22, -0.36), (0.48, -0.20)))
-BIN_SPOTS = ((0.34, -0.26), (0.34, -0.12), (0.34, 0.02), (0.43, -0.26), (0.43, -0.12),
-             (0.43, 0.02))
-BIN_SPOT_SIZE = (0.085, 0.13)
+#: grid in it, 10 × 14 cm apart
+BIN_REGIONS = (((0.29, -0.36), (0.49, 0.16)), ((0.22, -0.36), (0.49, -0.20)))
+BIN_SPOTS = ((0.34, -0.26), (0.34, -0.12), (0.34, 0.02), (0.44, -0.26), (0.44, -0.12),
+             (0.44, 0.02))
+BIN_SPOT_SIZE = (0.095, 0.13)
 #: a tray of small compartments (7 × 7 cm) on the table's left
 TRAY_SPOTS = ((-0.34, -0.20), (-0.34, -0.11), (-0.34, -0.02), (-0.43, -0.20), (-0.43, -0.11),
               (-0.43, -0.02))
@@ -405,18 +405,43 @@ def can_stand_on(obj: ObjectBelief, support: ObjectBelief,
                                              + 2 * p.stack_slack))
 
 
-def footprint(obj: ObjectBelief) -> np.ndarray:
-    """Sides (short, long) of the smallest rectangle around the object's boxes seen from
-    above (1° steps)."""
+def footprint_rectangle(obj: ObjectBelief) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The smallest rectangle around the object's boxes seen from above (1° steps): its sides
+    (short, long), the direction of its long side (unit, in W's x-y plane) and its centre."""
     P = np.vstack([b.corners() for b in obj.boxes_W])[:, :2]
     best = None
     for deg in range(0, 90):
         a = np.deg2rad(deg)
-        Q = P @ np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-        d = Q.max(0) - Q.min(0)
-        if best is None or d[0] * d[1] < best[0] * best[1] - 1e-12:
-            best = d
-    return np.sort(best)
+        u, v = np.array([np.cos(a), np.sin(a)]), np.array([-np.sin(a), np.cos(a)])
+        qu, qv = P @ u, P @ v
+        d = np.array([qu.max() - qu.min(), qv.max() - qv.min()])
+        if best is None or d[0] * d[1] < best[0][0] * best[0][1] - 1e-12:
+            c = u * (qu.max() + qu.min()) / 2 + v * (qv.max() + qv.min()) / 2
+            best = (d, u if d[0] >= d[1] else v, c)
+    d, long_dir, c = best
+    return np.sort(d), long_dir, c
+
+
+def footprint(obj: ObjectBelief) -> np.ndarray:
+    """Sides (short, long) of :func:`footprint_rectangle`."""
+    return footprint_rectangle(obj)[0]
+
+
+def place_pose(obj: ObjectBelief, xy, spot_size) -> np.ndarray:
+    """Where a put-down puts the object: turned about the vertical (by less than 90°) so its
+    footprint's long side lies along the spot's long side, the footprint's centre on ``xy``,
+    its bottom on the table."""
+    _, long_dir, c = footprint_rectangle(obj)
+    want = np.array([0.0, 1.0]) if spot_size[1] >= spot_size[0] else np.array([1.0, 0.0])
+    a = np.arctan2(want[1], want[0]) - np.arctan2(long_dir[1], long_dir[0])
+    a = (a + np.pi / 2) % np.pi - np.pi / 2
+    R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    X = np.array(obj.X_WO, float)
+    X[:3, :3] = R @ X[:3, :3]
+    X[:3, 3] = R @ (X[:3, 3] - np.r_[c, 0.0]) + np.r_[c, 0.0]
+    z = bottom_face(obj.moved_to(X)).center[2]
+    X[:3, 3] += np.r_[np.asarray(xy, float)[:2] - c, -z]
+    return X
 
 
 def fits_spot(obj: ObjectBelief, dest: Destination) -> bool:

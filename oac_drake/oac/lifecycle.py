@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from oac_drake.cognition.task_state import BIN_REGIONS, TABLE_REGIONS, TRAY_REGIONS, in_regions
 from oac_drake.grasping.ega import ProposalParams
 from oac_drake.scenario import ObjectEntry, RecognisePart, Scenario
 from oac_drake.systems.supervisor import PARKING, SupervisorConfig
@@ -38,8 +39,11 @@ EXPLORE_ROI_HI = (0.25, 0.35, 0.30)
 #: recognition looks at the whole workspace, where the experiment may put objects (their
 #: centres at |x| <= 0.25, so their sides reach 0.30)
 RECOGNISE_ROI_HI = (0.30, 0.35, 0.30)
-#: where the "bin" (the known-objects area) is, for the goal check (ground truth)
-BIN_LO, BIN_HI = (0.22, -0.36), (0.48, 0.16)
+#: where the destinations are, for the goal check (ground truth): the "bin" (the known-objects
+#: area) is two rectangles clear of the area objects start in (the old single rectangle from
+#: x = 0.22 overlapped it, so objects that started there counted as put in the bin); see
+#: oac_drake.cognition.task_state.check_destinations
+GOAL_REGIONS = {"bin": BIN_REGIONS, "tray": TRAY_REGIONS, "table": TABLE_REGIONS}
 
 
 def explore_config(max_objects: int = 6, **kw) -> SupervisorConfig:
@@ -230,27 +234,61 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
         posed = [oid for oid, _, _ in s.poses]
         if res.plan or posed:
             end = gt.poses(ctx)
-            targets = [res.identities.get(o) for o in res.identities]
-            ok_all = []
-            parts = goal.split(":")
-            if parts[0] == "all-in":
-                targets = [res.identities[o] for o in res.identities if o in posed
-                           or res.identities[o] in end]
-            else:
-                targets = [res.identities.get(parts[1])]
-            for name in targets:
-                if name is None or name not in end:
-                    ok_all.append(False)
-                    continue
-                p = end[name][:3, 3]
-                ok_all.append(bool(BIN_LO[0] <= p[0] <= BIN_HI[0] and BIN_LO[1] <= p[1]
-                                   <= BIN_HI[1]) if parts[-1] == "bin" else False)
-            m["plan_success"] = bool(ok_all and all(ok_all))
+            m["plan_success"] = goal_reached_truth(goal, end, res.identities, posed,
+                                                   gt.object_mesh_O)
     if res.baseline:
         m["reflex_first_attempt_success"] = float(np.mean(
             [b["first_attempt_success"] for b in res.baseline]))
         m["reflex_baseline"] = res.baseline
     return m
+
+
+def goal_reached_truth(goal: str, end: dict, identities: dict, posed, mesh_of) -> bool:
+    """Whether ``goal`` holds at the end (ground truth; evaluation only). ``end``: true name →
+    X_WO; ``identities``: learned id → true name; ``posed``: the ids the robot localised;
+    ``mesh_of(name)``: the true mesh in O. Goals: ``all-in:LOC`` (every localised known object,
+    or every known one still on the table, in LOC), ``on:ID:LOC``, or a PDDL conjunction of
+    ``(in ID DEST)`` and ``(on ID ID)`` (an object is in a destination when the centre of its
+    bottom face (the origin of O) lies in the destination's regions, less than 6 cm above the
+    table (standing, or fallen on its side there); on
+    another when its bottom lies within 1.5 cm of that one's top, inside its outline)."""
+    def in_dest(name, loc):
+        p = end[name][:3, 3]
+        return loc in GOAL_REGIONS and in_regions(p, GOAL_REGIONS[loc]) and p[2] < 0.06
+
+    def on(a, b):
+        pa, Xb = end[a][:3, 3], end[b]
+        V = np.asarray(mesh_of(b).vertices, float) @ Xb[:3, :3].T + Xb[:3, 3]
+        lo, hi = V.min(0), V.max(0)
+        return bool(abs(pa[2] - hi[2]) <= 0.015 and np.all(pa[:2] >= lo[:2] - 0.005)
+                    and np.all(pa[:2] <= hi[:2] + 0.005))
+
+    goal = str(goal).strip()
+    if goal.startswith("("):
+        import re
+
+        atoms = re.findall(r"\(\s*(in|on)\s+([^\s()]+)\s+([^\s()]+)\s*\)", goal)
+        if not atoms:
+            return False
+        norm = {k.lower().replace("_", "-"): v for k, v in identities.items()}
+        ok = []
+        for pred, a, b in atoms:
+            na = norm.get(a.lower().replace("_", "-"))
+            if na is None or na not in end:
+                ok.append(False)
+            elif pred == "in":
+                ok.append(in_dest(na, b.lower()))
+            else:
+                nb = norm.get(b.lower().replace("_", "-"))
+                ok.append(nb is not None and nb in end and on(na, nb))
+        return bool(ok and all(ok))
+    parts = goal.split(":")
+    if parts[0] == "all-in":
+        targets = [identities[o] for o in identities if o in posed or identities[o] in end]
+    else:
+        targets = [identities.get(parts[1])]
+    ok = [name is not None and name in end and in_dest(name, parts[-1]) for name in targets]
+    return bool(ok and all(ok))
 
 
 def run_lifecycle(scenario: Scenario, *, knowledge=None, recognise_seed: int | None = None,
