@@ -13,8 +13,8 @@ The planner is a pure function of the request (:func:`~oac_drake.cognition.task_
 plan_request`); the system computes it once per new serial, in a periodic (and a forced)
 unrestricted update, and holds the answer in its abstract state — so a request held on the
 input for many steps is planned once, and a sequencer waits until ``plan.serial`` equals the
-serial it sent. A request whose serial is < 1 or equals the held plan's is ignored. No files
-are written and no logging is configured.
+serial it sent. A request whose serial is < 1 or equals the held plan's is ignored; a value
+that is not a request is an InputError. No files are written and no logging is configured.
 """
 
 from __future__ import annotations
@@ -62,8 +62,8 @@ class TaskPlanner(LeafSystem):
         if req is None:
             return EventStatus.DidNothing()
         if not isinstance(req, PlanningRequest):
-            return EventStatus.Failed(self, f"planning_request: expected a PlanningRequest, "
-                                            f"got {type(req).__name__}")
+            raise InputError(f"task_planner: planning_request: expected a PlanningRequest or "
+                             f"None, got {type(req).__name__}")
         held = self.plan(context)
         if req.serial < 1 or req.serial == held.serial:
             return EventStatus.DidNothing()

@@ -1,0 +1,78 @@
+"""Task families, the symbolic execution of both arms and ``bench tasks --symbolic``
+(oac_drake/oac/task_families.py, task_sim.py, benchmarks/tasks.py)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from oac_drake.cognition.task_state import START_AREA, default_destinations
+from oac_drake.oac.task_families import (FAMILIES, goal_holds, scene_belief, scene_world,
+                                         task_scene)
+from oac_drake.oac.task_sim import run_fixed_order, run_planner
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_scenes_are_valid_scenarios_starting_away_from_destinations(family):
+    """Two seeds per family: a valid Scenario, the same scene from the same seed, objects in
+    the start area and in no destination, the goal not yet reached, the belief not the truth."""
+    dests = default_destinations()
+    for seed in (0, 1):
+        sc = task_scene(family, seed)
+        assert task_scene(family, seed).poses.keys() == sc.poses.keys()
+        assert all(np.allclose(sc.poses[n], task_scene(family, seed).poses[n]) for n in sc.poses)
+        assert [o.name for o in sc.scenario.objects] == sc.names
+        (x0, y0), (x1, y1) = START_AREA
+        for n, X in sc.poses.items():
+            assert x0 <= X[0, 3] <= x1 and y0 <= X[1, 3] <= y1, (family, seed, n)
+            assert not any(d.contains(X[:2, 3]) for d in dests)
+        assert goal_holds(sc, scene_world(sc))[0] is False
+        b = scene_belief(sc, np.random.default_rng(0))
+        assert any(not np.allclose(o.X_WO, sc.poses[o.id]) for o in b.objects)
+
+
+def test_blocked_scene_the_planner_reaches_the_goal_where_the_loop_does_not():
+    """Development scene 2 of the blocked family: the loop tries the target first and every
+    grasp hits a neighbour; the planner clears two opposite neighbours first."""
+    sc = task_scene("blocked", 2)
+    p = run_planner(sc, np.random.default_rng([2, 1]))
+    f = run_fixed_order(sc, np.random.default_rng([2, 1]))
+    assert p.reached and not f.reached and "target" in f.why
+    assert any("the gripper hits" in line for line in f.log)
+    assert all(pl.validated for pl in p.plans)
+
+
+def test_failure_scene_is_replanned_with_the_failure_excluded():
+    """Development scene 1 of the failure family: the knock-over is seen (an object moved) and
+    the slipped grasp is excluded in the next plan; the goal is reached."""
+    sc = task_scene("failure", 1)
+    p = run_planner(sc, np.random.default_rng([1, 1]))
+    assert p.reached and p.knocked and len(p.plans) >= 3
+    reasons = [pl.reason for pl in p.plans[1:]]
+    assert any("moved since the last look" in r for r in reasons)
+    slip = next(r for r in reasons if "slipped" in r)
+    obj, g = sc.slips[0]
+    assert f"grasp {g} of {obj}" in slip
+    later = p.plans[[pl.reason for pl in p.plans].index(slip):]
+    assert all(not (s.object_id == obj and s.grasp_index == g) for pl in later for s in pl.steps)
+
+
+def test_bench_tasks_symbolic_writes_figures(tmp_path, capsys):
+    """One scene per family: the printed table and the strict JSON with the per-family goal
+    figures, every plan validated, Fast Downward agreeing."""
+    from oac_drake.benchmarks.tasks import main
+    from oac_drake.jsonio import strict_loads
+
+    out = tmp_path / "tasks.json"
+    assert main(["--symbolic", "--scenes", "1", "--seed", "0", "--quiet", "--json",
+                 str(out)]) == 0
+    rep = strict_loads(out.read_text())
+    s = rep["summary"]
+    assert set(s) == set(FAMILIES) | {"all"} and s["all"]["scenes"] == 4
+    assert s["all"]["plans_validated"] == 1.0 and s["all"]["second_planner_agrees"] == 1.0
+    assert rep["provenance"]["seeds"][0] == [0, 0]
+    assert main(["--scenes", "1"]) == 2
+    assert "--symbolic" in capsys.readouterr().err
+    json.dumps(rep)
