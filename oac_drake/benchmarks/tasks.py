@@ -151,5 +151,24 @@ def main(argv: list[str]) -> int:
     return EXIT_OK if rows else EXIT_NOT_ACHIEVED
 
 
+
+def markdown(result: dict, part: str | None = None) -> str:
+    """The docs table of a published ``bench tasks`` result (per family, beside the goals)."""
+    s = result["summary"]
+
+    def f(v):
+        return "–" if v is None else f"{v:.2f}"
+
+    rows = ["| family | scenes | planner: goal reached | loop: goal reached | plans validated "
+            "| re-plans | goal reached after a failure | Fast Downward agrees |",
+            "|---|---|---|---|---|---|---|---|"]
+    for fam, x in s.items():
+        rows.append(f"| {fam} | {x['scenes']} | {f(x['planner_goal_reached'])} | "
+                    f"{f(x['loop_goal_reached'])} | {f(x['plans_validated'])} | {x['replans']} | "
+                    f"{f(x['goal_reached_after_failure'])} | {f(x['second_planner_agrees'])} |")
+    rows.append("| goal (issue) | | ≥ 0.90 | ≤ 0.50 (blocked, capacity) | 1.00 | | ≥ 0.80 | |")
+    return "\n".join(rows)
+
+
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1:]))
