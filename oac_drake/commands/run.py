@@ -154,9 +154,11 @@ def write_cycle_files(res, out: Path, args) -> list[str]:
         files += ["birth.json", "attempts.json", "reduction_table.txt", "summary.png"]
         if ex.run.result.object_born is not None:
             files += ["model.ply", "model.png"]
-    (out / "domain.pddl").write_text(pddl.DOMAIN)
+    (out / "domain.pddl").write_text(pddl.TASK_DOMAIN)
     (out / "problem.pddl").write_text(res.problem or "")
-    (out / "plan.txt").write_text("\n".join(res.plan) + ("\n" if res.plan else ""))
+    # every planner call: why it was asked, what it decided, its steps and their validation
+    (out / "plan.txt").write_text("\n\n".join(p["text"] for p in res.plans)
+                                  + ("\n" if res.plans else ""))
     from oac_drake.jsonio import write_json
 
     write_json(out / "oac_records.json", pddl.oac_records(
@@ -184,6 +186,7 @@ def write_cycle_files(res, out: Path, args) -> list[str]:
         table = ex.run.result.observations[0].table.format()
     write_report(out / "report.html", res.metrics, kb=res.knowledge,
                  explore=ex.run if ex else None, recognise=rec.run if rec else None,
-                 plan=res.plan, cam=cam, reduction_table=table)
+                 plan=[p["text"] for p in res.plans] or res.plan, cam=cam,
+                 reduction_table=table)
     files.append("report.html")
     return files

@@ -133,7 +133,11 @@ def add_oac_systems(builder: DiagramBuilder, scenario: Scenario, *,
                                          offset=0.001))
     mvbb = add("mvbb_planner", MvbbPlanner(MvbbParams(table_z=None), source="model"))
     memory = add("object_memory", ObjectMemory(stereo, knowledge, period=ex.period))
-    seg = add("scene_segmenter", SceneSegmenter(cfg.proposal.roi_lo, cfg.proposal.roi_hi))
+    # the whole table: the workspace and the destinations, where put-down objects are checked
+    from oac_drake.station.models import ARM_BASE_XY
+
+    seg = add("scene_segmenter", SceneSegmenter((-0.58, -0.38, -0.005), (0.58, 0.38, 0.30),
+                                                exclude_discs=((*ARM_BASE_XY, 0.13),)))
     attention = add("attention", AttentionWindow(stereo))
     gaze = add("gaze_controller", GazeController(None, default_nim_feature_params(),
                                                  top_down=True,

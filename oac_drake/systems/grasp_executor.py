@@ -359,10 +359,11 @@ class GraspExecutor(ModeMachine):
     # ------------------------------------------------------------------ place, release
     def _start_place(self, m, w, t):
         cfg, req = self._cfg, w.request
+        cands = list(enumerate(req.place_poses)) if len(req.place_poses) else \
+            plan.place_poses(req.X_WG_grasp, req.spots, cfg.place_clearance)
         try:
-            traj, X, k = plan.place_motion(self._ik, self._q(m), req.X_WG_grasp, req.spots, t,
-                                           q_home=self._q_home, jaw_opening=m.gripper_width,
-                                           clearance=cfg.place_clearance,
+            traj, X, k = plan.place_motion(self._ik, self._q(m), cands, t, q_home=self._q_home,
+                                           jaw_opening=m.gripper_width,
                                            approach=cfg.place_approach)
         except IkError as e:
             return self._finish(Mode.HOLDING, m, w, Status.PLACE_FAILED, str(e))
