@@ -24,8 +24,9 @@ def test_tried_grasps_go_last_and_given_up_regions_are_left_out():
     assert order.tolist() == [1, 2, 0] and last == 1
     turned = _poses([0.0], (0, 1, 0))                   # same place, closing across: fresh
     assert not near_tried(turned, tried)[0]
-    assert in_regions(np.array([[0.0, 0.05], [0.0, 0.07]]), [(0.0, 0.0)]).tolist() == [True,
-                                                                                        False]
+    assert in_regions(np.array([[0.0, 0.05, 0.0], [0.0, 0.07, 0.0]]), [(0.0, 0.0)]).tolist() \
+        == [True, False]
+    assert trial_order(np.zeros((0, 4, 4)), tried, [(0.0, 0.0)])[0].tolist() == []
 
 
 def test_nothing_to_try_names_the_stage_and_the_reduction():

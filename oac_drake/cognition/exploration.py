@@ -54,7 +54,7 @@ def near_tried(X_a: np.ndarray, X_tried, tol_m: float = 0.01, tol_deg: float = 2
 def in_regions(p_W: np.ndarray, regions, radius: float = 0.06) -> np.ndarray:
     """(M,) True where a position (M, ≥2) lies within ``radius`` (horizontally) of one of the
     ``regions`` ((x, y) centres the explorer gave up)."""
-    p = np.asarray(p_W, float).reshape(len(p_W), -1)[:, :2]
+    p = np.asarray(p_W, float).reshape(-1, 3)[:, :2] if len(p_W) else np.zeros((0, 2))
     out = np.zeros(len(p), bool)
     for c in regions:
         out |= np.linalg.norm(p - np.asarray(c, float), axis=1) <= radius
