@@ -163,7 +163,9 @@ def test_run_cycle_writes_every_output_and_the_report_opens(tmp_path):
     for f in ("memory/index.json", "domain.pddl", "problem.pddl", "plan.txt", "episode.html",
               "report.html", "birth.json", "model.ply"):
         assert (out / f).is_file(), f
-    assert (out / "plan.txt").read_text().startswith("(pick object_1")
+    plan = (out / "plan.txt").read_text()          # every planner call: why, the steps, valid
+    assert plan.startswith("plan 1 (") and "1. pick object_1" in plan and "validation: valid" \
+        in plan
     dom = dump_dom(out / "report.html")
     for sec in ("figures", "reduction", "models", "recognition", "plan"):
         assert f'id="{sec}"' in dom, sec

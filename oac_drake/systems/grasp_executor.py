@@ -30,10 +30,10 @@ from oac_drake import gripper as pg70
 from oac_drake.cognition.records import AttemptRecord, Stage, judged_stage
 from oac_drake.errors import IkError
 from oac_drake.grasping.ega import Egas, GraspOutcome
-from oac_drake.systems.messages import (Action, ExecutorResult, GraspRequest, MotionRequest,
-                                        MotionResult, Status)
 from oac_drake.station import planning as plan
 from oac_drake.station.ik import RobotIk
+from oac_drake.systems.messages import (Action, ExecutorResult, GraspRequest, MotionRequest,
+                                        MotionResult, Status)
 from oac_drake.systems.mode_machine import ModeMachine
 
 
@@ -400,6 +400,5 @@ class GraspExecutor(ModeMachine):
 
 def scene_changed(a: np.ndarray, b: np.ndarray, fraction: float) -> bool:
     """More than ``fraction`` of the pixels changed by > 25 grey levels between two RGB images."""
-    ga = a.astype(np.int16).mean(axis=2)
-    gb = b.astype(np.int16).mean(axis=2)
-    return float(np.mean(np.abs(ga - gb) > 25)) > fraction
+    return float(np.mean(np.abs(a.astype(np.int16).mean(axis=2) - b.astype(np.int16).mean(
+        axis=2)) > 25)) > fraction
