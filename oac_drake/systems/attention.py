@@ -59,8 +59,7 @@ class AttentionWindow(LeafSystem):
         from oac_drake.systems.frame_grabber import CapturedFrame
 
         w, h = self._cam.width, self._cam.height
-        blank = CapturedFrame(0, 0.0, np.zeros((h, w, 4), np.uint8),
-                              np.zeros((h, w, 4), np.uint8), np.eye(4), 0.0, 0.0)
+        blank = CapturedFrame.blank(w, h)
         self._frame = self.DeclareAbstractInputPort("frame", AbstractValue.Make(blank))
         self._p3 = self.DeclareAbstractInputPort("primitives_3d_W",
                                                  AbstractValue.Make(Primitives3D.empty("W")))

@@ -92,8 +92,7 @@ class BirthSequencer(ModeMachine):
 
         super().__init__(Mode.IDLE, (_Run(),), config.period, offset)
         self._cfg = config
-        blank = CapturedFrame(0, 0.0, np.zeros((2, 2, 4), np.uint8),
-                              np.zeros((2, 2, 4), np.uint8), np.eye(4), 0.0, 0.0)
+        blank = CapturedFrame.blank(2, 2)
         self._req = self.DeclareAbstractInputPort("birth_request",
                                                   AbstractValue.Make(BirthRequest()))
         self._mres = self.DeclareAbstractInputPort("motion_result",

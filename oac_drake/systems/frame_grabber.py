@@ -46,6 +46,12 @@ class CapturedFrame:
     def __deepcopy__(self, memo):
         return self
 
+    @staticmethod
+    def blank(width: int = 2, height: int = 2) -> "CapturedFrame":
+        """The frame before any was grabbed (id 0, black images): a port's model value."""
+        z = np.zeros((height, width, 4), np.uint8)
+        return CapturedFrame(0, 0.0, z, z.copy(), np.eye(4), 0.0, 0.0)
+
     @property
     def left_rgb(self) -> np.ndarray:
         return self.left_rgba[:, :, :3]
@@ -73,8 +79,7 @@ class FrameGrabber(LeafSystem):
     def __init__(self, width: int, height: int, period: float = 0.05, continuous: bool = False,
                  offset: float = 0.0, num_requesters: int = 1):
         super().__init__()
-        self._blank = CapturedFrame(0, 0.0, np.zeros((height, width, 4), np.uint8),
-                                    np.zeros((height, width, 4), np.uint8), np.eye(4), 0.0, 0.0)
+        self._blank = CapturedFrame.blank(width, height)
         self._continuous = bool(continuous)
         model = AbstractValue.Make(ImageRgba8U(width, height))
         self._left = self.DeclareAbstractInputPort("left.rgb_image", model)

@@ -118,9 +118,7 @@ class GraspExecutor(ModeMachine):
         self._cfg = config
         self._ik = RobotIk(seed=ik_seed)
         self._arm = plan.ArmMotions(self._ik, self._q_home, config.motion_settle_seconds)
-        w, h = frame_size
-        blank = CapturedFrame(0, 0.0, np.zeros((h, w, 4), np.uint8),
-                              np.zeros((h, w, 4), np.uint8), np.eye(4), 0.0, 0.0)
+        blank = CapturedFrame.blank(*frame_size)
         self._req = self.DeclareAbstractInputPort("grasp_request",
                                                   AbstractValue.Make(GraspRequest()))
         self._mreq = self.DeclareAbstractInputPort("motion_request",

@@ -103,8 +103,7 @@ class ObjectMemory(LeafSystem):
             raise InputError(f"ObjectMemory: knowledge must be a KnowledgeBase, got "
                              f"{type(kb).__name__}")
         w, h = self._cam.width, self._cam.height
-        blank = CapturedFrame(0, 0.0, np.zeros((h, w, 4), np.uint8),
-                              np.zeros((h, w, 4), np.uint8), np.eye(4), 0.0, 0.0)
+        blank = CapturedFrame.blank(w, h)
         self._frame = self.DeclareAbstractInputPort("frame", AbstractValue.Make(blank))
         self._tree = self.DeclareAbstractInputPort("box_tree_O", AbstractValue.Make(None))
         self._hyps = self.DeclareAbstractInputPort("box_grasps_O", AbstractValue.Make(None))

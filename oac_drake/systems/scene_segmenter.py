@@ -30,8 +30,7 @@ class SceneSegmenter(LeafSystem):
         from oac_drake.systems.frame_grabber import CapturedFrame
 
         self._roi = (roi_lo, roi_hi)
-        blank = CapturedFrame(0, 0.0, np.zeros((2, 2, 4), np.uint8),
-                              np.zeros((2, 2, 4), np.uint8), np.eye(4), 0.0, 0.0)
+        blank = CapturedFrame.blank(2, 2)
         self._frame = self.DeclareAbstractInputPort("frame", AbstractValue.Make(blank))
         self._p3 = self.DeclareAbstractInputPort("primitives_3d_W",
                                                  AbstractValue.Make(Primitives3D.empty("W")))

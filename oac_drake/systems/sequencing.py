@@ -77,9 +77,7 @@ class SequencerBase(ModeMachine):
 
         super().__init__(next(iter(self.Mode)), (Episode(), work0), period, offset)
         self._progress = progress
-        w, h = frame_size
-        blank = CapturedFrame(0, 0.0, np.zeros((h, w, 4), np.uint8),
-                              np.zeros((h, w, 4), np.uint8), np.eye(4), 0.0, 0.0)
+        blank = CapturedFrame.blank(*frame_size)
         self._frame = self.DeclareAbstractInputPort("frame", AbstractValue.Make(blank))
         self._gres = self.DeclareAbstractInputPort("grasp_result",
                                                    AbstractValue.Make(ExecutorResult()))
