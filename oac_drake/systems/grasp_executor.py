@@ -146,10 +146,6 @@ class GraspExecutor(ModeMachine):
                                   lambda c: w_(c).request.candidates or Egas.empty())
 
     # ------------------------------------------------------------------ helpers
-    @property
-    def config(self) -> ExecutorConfig:
-        return self._cfg
-
     @staticmethod
     def _q(m: _Motion) -> np.ndarray:
         return plan.end_position(m.traj)
