@@ -162,9 +162,10 @@ def _densities(seed):
 
 
 def test_pose_kernels_equal_numpy_formulas(monkeypatch):
-    """Pair log weights, log densities, the pair mean (with and without the mean-shift window)
-    and the density mode agree with the numpy code to float precision, for kappa from 0 (no
-    orientation information) through the Bessel-series range (< 40) to the asymptotic range."""
+    """Pair log weights (their orientation term interpolated in a table: within 1e-5),
+    log densities, the pair mean (with and without the mean-shift window) and the density mode
+    agree with the numpy code, for kappa from 0 (no orientation information) through the
+    Bessel-series range (< 40) to the asymptotic range."""
     from oac_drake.pose import density as D
 
     ds = _densities(0)
@@ -174,7 +175,7 @@ def test_pose_kernels_equal_numpy_formulas(monkeypatch):
             ref = D._pair_weights(a, b)[0]
             got = D._pair_log_weights(a, b)
             keep = ref > ref.max() - 60  # pairs that carry weight
-            np.testing.assert_allclose(got[keep], ref[keep], rtol=0, atol=1e-10)
+            np.testing.assert_allclose(got[keep], ref[keep], rtol=0, atol=1e-5)
             np.testing.assert_allclose(a.log_pdf(b.positions, b.quaternions),
                                        a.log_pdf_reference(b.positions, b.quaternions),
                                        rtol=0, atol=1e-10)
@@ -185,10 +186,30 @@ def test_pose_kernels_equal_numpy_formulas(monkeypatch):
         for b in ds:
             (p1, q1), (p2, q2), m = fast[id(a), id(b)]
             (r1, s1), (r2, s2) = D.product_pair_mean(a, b), D.product_pair_mean(a, b, 0.4)
-            np.testing.assert_allclose(p1, r1, atol=1e-10)
-            np.testing.assert_allclose(p2, r2, atol=1e-10)
+            np.testing.assert_allclose(p1, r1, atol=1e-6)
+            np.testing.assert_allclose(p2, r2, atol=1e-6)
             assert min(abs(q1 @ s1), abs(q2 @ s2)) > 1 - 1e-10
             np.testing.assert_allclose(m, D.density_mode(b.positions, 0.3), atol=1e-12)
+
+
+def test_pose_pair_weight_table_within_1e5_of_the_formula_up_to_kappa_1e4():
+    """The tabulated orientation term of the pair weights (``density._vmf_pair_table``) gives
+    pair log weights within 1e-5 of the closed form for concentrations 0 … 10⁴ (equal and
+    unequal, both sides of the Bessel-series / asymptotic switch at 40), for aligned and
+    for random quaternion pairs."""
+    from oac_drake.geometry import quaternion as qt
+    from oac_drake.pose import density as D
+
+    rng = np.random.default_rng(3)
+    for ka, kb in ((300.0, 200.0), (3000.0, 3000.0), (20.0, 30.0), (0.5, 100.0),
+                   (5000.0, 40.0), (1e4, 1e4), (3.0, 3.0), (40.0, 40.0), (0.0, 50.0)):
+        q1 = qt.random_uniform(300, rng)
+        q2 = np.concatenate([qt.sample_vmf(q1[:150], 2000.0, rng=rng),
+                             qt.random_uniform(150, rng)])
+        a = D.SE3Density.from_particles(rng.normal(size=(300, 3)) * 0.1, q1, 0.05, ka)
+        b = D.SE3Density.from_particles(rng.normal(size=(300, 3)) * 0.1, q2, 0.07, kb)
+        ref = D._pair_weights(a, b)[0]
+        assert np.abs(D._pair_log_weights_uncached(a, b) - ref).max() < 1e-5, (ka, kb)
 
 
 #: (experiment, translation error / size, rotation error deg, inlier fraction), 2 levels,

@@ -210,6 +210,28 @@ def _pair_log_weights(a: SE3Density, b: SE3Density) -> np.ndarray:
     return lw
 
 
+#: points of the tabulated orientation term of a kernel pair (:func:`_vmf_pair_table`)
+VMF_TABLE_POINTS = 8192
+_VMF_TABLES: dict = {}
+
+
+def _vmf_pair_table(ka: float, kb: float) -> np.ndarray:
+    """−log C₄(|κ_a q_i ± κ_b q_j|) of the pair weights of :func:`_pair_weights` as a function
+    of x = ±q_i · q_j (``_kernels.vmf_pair_table``: 2 :data:`VMF_TABLE_POINTS` + 1 points on
+    [−1, 1]), remembered per (κ_a, κ_b) — a model's bandwidths are fixed, so a handful of tables
+    serve every product of every scene. Interpolated, the pair weights are within 1e-5 of the
+    formula (tested) for κ up to 10⁴."""
+    key = (float(ka), float(kb))
+    t = _VMF_TABLES.get(key)
+    if t is None:
+        if len(_VMF_TABLES) > 512:
+            _VMF_TABLES.clear()
+        t = _kernels().vmf_pair_table(key[0], key[1], VMF_TABLE_POINTS)
+        t.flags.writeable = False
+        _VMF_TABLES[key] = t
+    return t
+
+
 def _pair_log_weights_uncached(a: SE3Density, b: SE3Density) -> np.ndarray:
     k = _kernels()
     if k is None:
@@ -217,11 +239,11 @@ def _pair_log_weights_uncached(a: SE3Density, b: SE3Density) -> np.ndarray:
     s2 = a.sigma ** 2 + b.sigma ** 2
     const = (-1.5 * np.log(2 * np.pi * s2)
              + float(qt.vmf_log_normalizer(a.kappa) + qt.vmf_log_normalizer(b.kappa)) - _LOG2)
-    return k.pair_log_weights(
+    return k.pair_log_weights_table(
         np.ascontiguousarray(a.positions), np.ascontiguousarray(a.quaternions),
         np.log(np.maximum(a.weights, 1e-300)), np.ascontiguousarray(b.positions),
         np.ascontiguousarray(b.quaternions), np.log(np.maximum(b.weights, 1e-300)),
-        float(s2), float(a.kappa), float(b.kappa), float(const))
+        float(s2), float(const), _vmf_pair_table(a.kappa, b.kappa))
 
 
 def _pair_sign_logs(a: SE3Density, b: SE3Density, i: np.ndarray, j: np.ndarray):
@@ -249,10 +271,15 @@ def sample_product_pair(a: SE3Density, b: SE3Density, n: int,
     factors (cost Na·Nb).
     """
     logw = _pair_log_weights(a, b)
-    flat = logw.ravel()
-    w = np.exp(flat - flat.max())
-    w /= w.sum()
-    idx = systematic_resample(w, n, rng)
+    k = _kernels()
+    if k is not None:
+        idx, ess = k.systematic_pairs(logw, int(n), float(rng.random()))
+    else:
+        flat = logw.ravel()
+        w = np.exp(flat - flat.max())
+        w /= w.sum()
+        idx = systematic_resample(w, n, rng)
+        ess = float(1.0 / np.sum(w * w))
     idx = idx[rng.permutation(idx.size)]
     i, j = np.unravel_index(idx, logw.shape)
     sa2, sb2 = a.sigma ** 2, b.sigma ** 2
@@ -267,7 +294,7 @@ def sample_product_pair(a: SE3Density, b: SE3Density, n: int,
     r = np.linalg.norm(v, axis=1)
     mu = v / np.maximum(r, 1e-300)[:, None]
     q = qt.sample_vmf(mu, r, rng=rng, antipodal=False)
-    return ProductSample(p, q, float(1.0 / np.sum(w * w)))
+    return ProductSample(p, q, float(ess))
 
 
 def product_pair_mean(a: SE3Density, b: SE3Density, mode_radius: float | None = None,

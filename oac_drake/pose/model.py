@@ -184,9 +184,21 @@ def _consistent_midpoint(qa, qb) -> np.ndarray:
     return np.where(n > 1e-9, m / np.maximum(n, 1e-12), a)
 
 
+def _kernels():
+    """The compiled kernels (:mod:`oac_drake.pose._kernels`), or None without numba."""
+    from oac_drake.kernels import optional_module
+
+    return optional_module("oac_drake.pose._kernels")
+
+
 def _close(A, B, c, dt: float, dr_deg: float) -> bool:
-    te, re = se3.pose_error(A, B, center=c)
-    return te < dt and re < dr_deg
+    """Whether two 4×4 motions agree within ``dt`` at the point ``c`` and ``dr_deg`` degrees
+    (:func:`se3.pose_error` without its quaternion conversions)."""
+    d = A[:3, :3] @ c + A[:3, 3] - B[:3, :3] @ c - B[:3, 3]
+    if float(d @ d) >= dt * dt:
+        return False
+    cos = (float(np.sum(A[:3, :3] * B[:3, :3])) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(min(1.0, max(-1.0, cos))))) < dr_deg
 
 
 def _spread(p, q) -> tuple[float, float]:
@@ -222,6 +234,11 @@ class HierarchicalModel:
             unchanged; lower beliefs then include the top's knowledge).
         n_restarts: independent BP runs (random streams) whose top-feature aggregate poses are
             averaged, in the reference and in the scene (Monte-Carlo variance ÷ n_restarts).
+        coarse_particles: the coarse-to-fine schedule: particles of the messages of the
+            ``n_iterations`` up/down sweeps before the final upward one, and of the beliefs below
+            the top level (which only seed the verification's hypotheses); the final upward
+            sweep and the top beliefs (the §IV estimate) use ``n_particles``. None: all
+            ``n_particles`` (no schedule).
         seed: seed of every random draw (construction and instantiation): reproducible.
 
     Observations are positions (N, 3) in metres, unit quaternions (N, 4) in (w, x, y, z) order and
@@ -234,7 +251,7 @@ class HierarchicalModel:
                  min_rotation_deg: float = 2.0, n_iterations: int = 1,
                  min_observations: int = 3, mode_radius: float | None = 0.5,
                  refine_iterations: int = 4, final_down: bool = False, n_restarts: int = 1,
-                 seed: int = 0):
+                 coarse_particles: int | None = None, seed: int = 0):
         if int(levels) < 0:
             raise InputError(f"HierarchicalModel: levels must be >= 0, got {levels}")
         if k is not None and int(k) < 1:
@@ -258,6 +275,11 @@ class HierarchicalModel:
         if int(n_restarts) < 1:
             raise InputError(f"HierarchicalModel: n_restarts must be >= 1, got {n_restarts}")
         self.n_restarts = int(n_restarts)
+        if coarse_particles is not None and int(coarse_particles) < 8:
+            raise InputError(f"HierarchicalModel: coarse_particles must be >= 8 (or None), got "
+                             f"{coarse_particles}")
+        self.coarse_particles = self.n_particles if coarse_particles is None else \
+            int(coarse_particles)
         self.seed = int(seed)
         self.features: list[Feature] = []
         self.potentials: dict[tuple[int, int], Potential] = {}
@@ -354,9 +376,10 @@ class HierarchicalModel:
         stats = {"min_ess": np.inf}
         by_level = [[f.index for f in self.features if f.level == lv]
                     for lv in range(self.built_levels + 1)]
-        for _ in range(self.n_iterations):
-            self._sweep_up(by_level, evidence, msgs, rng, stats)
-            self._sweep_down(by_level, evidence, msgs, rng, stats)
+        coarse = self.coarse_particles
+        for _ in range(self.n_iterations):  # coarse-to-fine: these sweeps with fewer particles
+            self._sweep_up(by_level, evidence, msgs, rng, stats, coarse)
+            self._sweep_down(by_level, evidence, msgs, rng, stats, coarse)
         self._sweep_up(by_level, evidence, msgs, rng, stats)
         if self.final_down:  # back down: lower beliefs get the top's global knowledge
             self._sweep_down(by_level, evidence, msgs, rng, stats)
@@ -367,7 +390,10 @@ class HierarchicalModel:
                 beliefs.append(None)
                 means.append(None)
                 continue
-            ps = sample_product(fac, self.n_particles, rng)
+            # the top features' beliefs give the §IV estimate (n_particles); the others only
+            # hypotheses for the verification (coarse_particles)
+            nb_ = self.n_particles if f.level == self.built_levels else coarse
+            ps = sample_product(fac, nb_, rng)
             stats["min_ess"] = min(stats["min_ess"], ps.ess)
             b = SE3Density.from_particles(ps.positions, ps.quaternions, f.sigma, f.kappa)
             beliefs.append(b)
@@ -418,8 +444,9 @@ class HierarchicalModel:
                 if not any(_close(H, G, self.center, 0.1 * self.size, 5.0) for G in hyps):
                     hyps.append(H)
         best = None
+        scene = self._scene_prep(*check_observations(positions, quaternions, classes, "scene"))
         for H in hyps:
-            T, frac = self.refine(H, positions, quaternions, classes)
+            T, frac = self._refine_scene(H, scene)
             if best is None or frac > best[1] + 1e-9:
                 best = (T, frac)
         return PoseEstimate(best[0], est.translation_spread, est.rotation_spread_deg,
@@ -437,52 +464,105 @@ class HierarchicalModel:
         class): per class the transform between the reference and the kept scene observations'
         mean poses, averaged over classes (weighted by the number kept). r shrinks from 0.6 to
         0.2 object sizes over the iterations. Returns (T, fraction of scene observations kept).
+
+        The gate is evaluated in the reference frame (the scene observations moved by T⁻¹
+        against the reference observations: the same distances and angles), so the per-class
+        search trees and reference statistics are built once per model (:meth:`_refine_prep`).
         """
         p, q, c = check_observations(positions, quaternions, classes, "scene")
+        return self._refine_scene(T, self._scene_prep(p, q, c))
+
+    def _refine_prep(self) -> dict:
+        """Per class of the reference: search tree, mean pose, centroid covariance (cached)."""
+        prep = getattr(self, "_refine_cache", None)
+        if prep is not None and prep[0] is self._ref_obs:
+            return prep[1]
+        from scipy.spatial import cKDTree
+
         rp, rq, rc = self._ref_obs
+        eps = (0.01 * self.size) ** 2 * np.eye(3)
+        out = {}
+        for lab in self.labels:
+            mr = rc == lab
+            if not np.any(mr):
+                continue
+            P, Q = rp[mr], rq[mr]
+            out[lab] = (cKDTree(P), Q, P.mean(0), qt.average(Q),
+                        (np.cov(P.T) + eps) / int(mr.sum()))
+        self._refine_cache = (self._ref_obs, out)
+        return out
+
+    def _scene_prep(self, p, q, c) -> dict:
+        out = {"n": len(p), "classes": [(lab, p[c == lab], q[c == lab]) for lab in self.labels
+                                        if np.any(c == lab)]}
+        k = _kernels()
+        if k is not None:  # the arrays of the compiled refinement, classes in model order
+            ref = self._refine_prep()
+            labs = [lab for lab in self.labels if lab in ref]
+            rp, rq, rc = self._ref_obs
+            order_s = [np.flatnonzero(c == lab) for lab in labs]
+            order_r = [np.flatnonzero(rc == lab) for lab in labs]
+            cs = np.concatenate([[0], np.cumsum([len(o) for o in order_s])]).astype(np.int64)
+            cr = np.concatenate([[0], np.cumsum([len(o) for o in order_r])]).astype(np.int64)
+            js = np.concatenate(order_s) if labs else np.zeros(0, int)
+            jr = np.concatenate(order_r) if labs else np.zeros(0, int)
+            out["compiled"] = (
+                np.ascontiguousarray(p[js]), np.ascontiguousarray(q[js]), cs,
+                np.ascontiguousarray(rp[jr]), np.ascontiguousarray(rq[jr]), cr,
+                np.array([ref[lab][2] for lab in labs]).reshape(-1, 3),
+                np.array([ref[lab][3] for lab in labs]).reshape(-1, 4),
+                np.array([ref[lab][4] for lab in labs]).reshape(-1, 3, 3))
+        return out
+
+    def _refine_scene(self, T, scene: dict) -> tuple[np.ndarray, float]:
+        if "compiled" in scene:
+            radii = np.geomspace(0.6, 0.2, max(self.refine_iterations, 1)) * self.size
+            Tn, frac = _kernels().refine_pose(
+                np.asarray(T, float), radii, float(np.cos(np.radians(30.0) / 2)),
+                float((0.01 * self.size) ** 2), 8, *scene["compiled"], int(scene["n"]))
+            return Tn, float(frac)
+        return self._refine_scene_numpy(T, scene)
+
+    def _refine_scene_numpy(self, T, scene: dict) -> tuple[np.ndarray, float]:
+        """:meth:`_refine_scene` in numpy (k-d trees; the reference of the compiled kernel)."""
+        ref = self._refine_prep()
         T = np.asarray(T, float).copy()
         radii = np.geomspace(0.6, 0.2, max(self.refine_iterations, 1)) * self.size
         cos_gate = np.cos(np.radians(30.0) / 2)
+        eps = (0.01 * self.size) ** 2 * np.eye(3)
         kept_total = 0
-        from scipy.spatial import cKDTree
         for r in radii:
             Rt, pt = T[:3, :3], T[:3, 3]
-            qt_ = qt.from_matrix(Rt)
+            qinv = qt.conjugate(qt.from_matrix(Rt))
             per_q, per_c, wts = [], [], []
             kept_total = 0
-            for lab in self.labels:
-                ms, mr = c == lab, rc == lab
-                if not np.any(ms):
+            for lab, ys, yq in scene["classes"]:
+                if lab not in ref:
                     continue
-                pred_p = rp[mr] @ Rt.T + pt
-                pred_q = qt.multiply(qt_, rq[mr])
-                tree = cKDTree(pred_p)
-                ys, yq = p[ms], q[ms]
-                kk = min(8, pred_p.shape[0])
-                dist, idx = tree.query(ys, k=kk, distance_upper_bound=r)
+                tree, RQ, pr_, qr_, cov_r = ref[lab]
+                kk = min(8, RQ.shape[0])
+                # scene observations taken back into the reference frame (distances and angles
+                # are those between the scene and the moved reference)
+                dist, idx = tree.query((ys - pt) @ Rt, k=kk, distance_upper_bound=r)
                 dist, idx = dist.reshape(len(ys), kk), idx.reshape(len(ys), kk)
                 ok = np.isfinite(dist)
                 idx = np.where(ok, idx, 0)
-                align = np.abs(np.einsum("nkj,nj->nk", pred_q[idx], yq))
+                yq_ref = qt.multiply(qinv, yq)
+                align = np.abs(np.einsum("nkj,nj->nk", RQ[idx], yq_ref))
                 keep = np.any(ok & (align >= cos_gate), axis=1)
                 if keep.sum() < 3:
                     continue
                 kept_total += int(keep.sum())
                 ys_k = ys[keep]
                 ps_, qs_ = ys_k.mean(0), qt.average(yq[keep])
-                pr_, qr_ = rp[mr].mean(0), qt.average(rq[mr])
-                Rc = qt.multiply(qs_, qt.conjugate(qr_))
-                per_q.append(Rc)
+                per_q.append(qt.multiply(qs_, qt.conjugate(qr_)))
                 # covariance of the centroid difference (a line's centroid is uncertain along it)
-                eps = (0.01 * self.size) ** 2 * np.eye(3)
                 cov_s = (np.cov(ys_k.T) + eps) / ys_k.shape[0]
-                cov_r = (np.cov(rp[mr].T) + eps) / int(mr.sum())
                 per_c.append((ps_, pr_, cov_s, cov_r))
                 wts.append(float(keep.sum()))
             if not per_q:
                 break
-            w = np.asarray(wts)
-            qm = qt.average(np.asarray(per_q), w)
+            qm = qt.average(np.asarray(per_q), np.asarray(wts))
             Rm = qt.to_matrix(qm)
             # translation: generalised least squares over the class centroids,
             # t = (Σ W_c)⁻¹ Σ W_c (m_scene,c - R m_ref,c) with W_c = Cov_c⁻¹ (rotated into scene)
@@ -494,7 +574,7 @@ class HierarchicalModel:
                 bvec += Wc @ (ps_ - Rm @ pr_)
             tr = np.linalg.solve(A, bvec)
             T = se3.make_transform(Rm, tr)
-        return T, float(kept_total / max(len(p), 1))
+        return T, float(kept_total / max(scene["n"], 1))
 
     def pose_from_instantiation(self, inst: Instantiation) -> PoseEstimate:
         """§IV estimate from one instantiation (the aggregate poses of its top features)."""
@@ -630,13 +710,14 @@ class HierarchicalModel:
                 fac.append(msgs[(k, i)])
         return fac
 
-    def _send(self, i, j, evidence, msgs, rng, stats) -> None:
-        """m_ij (Eq. 2): sample x_i from φ_i Π_{k≠j} m_ki, move by ψ to x_j."""
+    def _send(self, i, j, evidence, msgs, rng, stats, n=None) -> None:
+        """m_ij (Eq. 2): sample x_i from φ_i Π_{k≠j} m_ki, move by ψ to x_j (``n`` particles,
+        default ``n_particles``)."""
         fac = self._factors(i, j, evidence, msgs)
         if not fac:
             msgs.pop((i, j), None)
             return
-        n = self.n_particles
+        n = self.n_particles if n is None else int(n)
         ps = sample_product(fac, n, rng)
         stats["min_ess"] = min(stats["min_ess"], ps.ess)
         if self.features[j].level > self.features[i].level:  # upward: x_j = x_i ∘ r⁻¹
@@ -651,17 +732,17 @@ class HierarchicalModel:
         sig, kap = self.edge_bandwidth[(i, j)]
         msgs[(i, j)] = SE3Density.from_particles(pj, qj, sig, kap)
 
-    def _sweep_up(self, by_level, evidence, msgs, rng, stats) -> None:
+    def _sweep_up(self, by_level, evidence, msgs, rng, stats, n=None) -> None:
         for lv in range(self.built_levels):
             for i in by_level[lv]:
                 for j in self.features[i].parents:
-                    self._send(i, j, evidence, msgs, rng, stats)
+                    self._send(i, j, evidence, msgs, rng, stats, n)
 
-    def _sweep_down(self, by_level, evidence, msgs, rng, stats) -> None:
+    def _sweep_down(self, by_level, evidence, msgs, rng, stats, n=None) -> None:
         for lv in range(self.built_levels, 0, -1):
             for j in by_level[lv]:
                 for i in self.features[j].children:
-                    self._send(j, i, evidence, msgs, rng, stats)
+                    self._send(j, i, evidence, msgs, rng, stats, n)
 
     # -- classes / codebook -------------------------------------------------------------------
     def _classes_for_fit(self, positions, classes, appearance, n_classes):
