@@ -48,9 +48,36 @@ def primitive_poses(primitives) -> tuple[np.ndarray, np.ndarray]:
     return X.copy(), qt.from_matrix(R)
 
 
-def fit_primitive_model(primitives, n_classes: int = 4, levels: int = 2, seed: int = 0,
+def auto_classes(appearance, seed: int = 0, max_classes: int = 4, min_share: float = 0.25,
+                 min_observations: int = 3) -> int:
+    """A codebook size for the appearance vectors ``appearance`` (N, D) of an object's
+    primitives: the largest n ≤ ``max_classes`` (and ≤ N / 12) whose k-means classes each hold
+    at least ``min_observations`` and ``min_share`` of the N / n a class would hold on average —
+    so a born model of a few dozen primitives, whose k-means with 4 classes leaves a class of
+    one or two stray colours, gets fewer, well-populated classes. At least 1."""
+    from oac_drake.pose.codebook import AppearanceCodebook
+
+    A = np.asarray(appearance, float)
+    n_obs = int(A.shape[0])
+    top = max(1, min(int(max_classes), n_obs // 12))
+    for n in range(top, 1, -1):
+        counts = np.bincount(AppearanceCodebook.fit(A, n, seed).predict(A), minlength=n)
+        if counts.min() >= max(int(min_observations), min_share * n_obs / n):
+            return n
+    return 1
+
+
+def fit_primitive_model(primitives, n_classes: int | None = 4, levels: int = 2, seed: int = 0,
                         **kwargs) -> HierarchicalModel:
-    """Learn a :class:`HierarchicalModel` from reference-scene primitives (codebook classes)."""
+    """Learn a :class:`HierarchicalModel` from reference-scene primitives (codebook classes;
+    ``n_classes`` None: :func:`auto_classes`; with one class the model has no meta-features)."""
+    if n_classes is None:
+        if len(primitives) < 6:
+            raise InputError(f"fit_primitive_model: {len(primitives)} primitives are too few "
+                             "for a pose model (need >= 6)")
+        n_classes = auto_classes(primitive_appearance(primitives), seed=seed)
+        if n_classes < 2:
+            levels = 0
     if len(primitives) < 3 * n_classes:
         raise InputError(f"fit_primitive_model: {len(primitives)} primitives are too few for "
                          f"{n_classes} classes (need >= {3 * n_classes})")
