@@ -205,3 +205,35 @@ def test_pose_estimator_6dof_mode_localises_a_turned_object_and_reports_its_symm
     assert planar.GetOutputPort("symmetry_O").Eval(c2) is None
     with pytest.raises(Exception, match="refine must be one of"):
         PoseEstimator(None, refine="7dof")
+
+
+def test_auto_classes_never_leaves_a_class_of_stray_primitives():
+    """The block's born model (58 primitives, tests/data): k-means with the former fixed 4
+    classes leaves a class of fewer than 3 primitives (what made `pose` fail on it);
+    auto_classes picks fewer, and every class then holds >= 3 and >= a quarter of its share;
+    a model of 10 primitives gets 1 class."""
+    from pathlib import Path
+
+    from oac_drake.modelio import load_primitives
+    from oac_drake.pose.codebook import AppearanceCodebook, primitive_appearance
+    from oac_drake.pose.primitives import auto_classes
+
+    A = primitive_appearance(load_primitives(Path(__file__).parent / "data"
+                                             / "born_block_model_O.npz"))
+    counts4 = np.bincount(AppearanceCodebook.fit(A, 4, 0).predict(A), minlength=4)
+    assert counts4.min() < 3
+    n = auto_classes(A)
+    counts = np.bincount(AppearanceCodebook.fit(A, n, 0).predict(A), minlength=n)
+    assert 2 <= n < 4 and counts.min() >= max(3, 0.25 * len(A) / n)
+    assert auto_classes(A[:10]) == 1
+
+
+def test_clusters_split_objects_and_drop_specks():
+    """Two groups 10 cm apart and a lone speck: two clusters, the larger first."""
+    from oac_drake.pose.localise import clusters
+
+    rng = np.random.default_rng(0)
+    X = np.concatenate([rng.normal(0, 0.005, (30, 3)), rng.normal([0.1, 0, 0], 0.005, (20, 3)),
+                        [[0.3, 0.3, 0.3]]])
+    out = clusters(X, link=0.02, min_size=6)
+    assert [len(c) for c in out] == [30, 20] and set(out[0]) == set(range(30))
