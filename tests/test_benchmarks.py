@@ -21,7 +21,7 @@ from oac_drake.errors import InputError
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 #: the benchmarks this repository publishes results for (speed and lifecycle: other owners)
-PUBLISHED = ("reflex", "birth", "station", "primitives", "mvbb", "gng", "nim", "pose",
+PUBLISHED = ("reflex", "birth", "station", "primitives", "mvbb", "gng", "nim", "pose", "pose6d",
              "sweep_speedup")
 
 
