@@ -5,10 +5,11 @@ For each built-in everyday object (``oac_drake.objects.EVERYDAY_OBJECTS``):
 1. **The model, learned the way the robot learns it.** The object is shown to the station's stereo
    head in turns, like the birth's accumulation turns it in the hand (paper E §4.1): floating
    above the table centre, turned about the vertical in 30° steps, then tilted about its x and
-   y axes in 45° steps (26 views). Each view's 3D primitives near the object (where the hand
+   y axes in 45° steps (28 views). Each view's 3D primitives near the object (where the hand
    would hold it: within its bounding sphere + 2 cm) are taken into the object frame O by the
    known pose, and a primitive is kept when another view saw it (within 4 mm, 20°), one per
-   5 mm voxel: the accumulated model, in O, z up. :class:`~oac_drake.pose.localise.PoseLocaliser` learns from it
+   5 mm voxel: the accumulated model, in O, z up.
+   :class:`~oac_drake.pose.localise.PoseLocaliser` learns from it
    (one paper-A model per stable face of the model's own hull — what the robot can compute).
 2. **The scenes.** The stable faces of the object's true mesh (``trimesh.poses.compute_stable_
    poses``; poses within 25° merged; faces that the object's symmetry maps onto each other
@@ -61,23 +62,22 @@ def _rot(axis, deg) -> np.ndarray:
     return r(np.asarray(axis, float), np.radians(deg))
 
 
-def object_points(name: str, n: int = 6000, seed: int = 0):
-    """Surface samples of the object's visual parts in O and one label per part colour
-    (evaluation: its symmetries)."""
+def object_points(name: str, n: int = 6000, seed: int = 0) -> np.ndarray:
+    """The surface samples of the object's visual parts in O that
+    :func:`~oac_drake.pose.symmetry.object_symmetry` uses (the same ``n`` and ``seed``): the
+    object's extent for the accumulated model's neighbourhood."""
     import trimesh
 
     from oac_drake.objects import get_object, part_mesh
 
-    pts, lab, cols = [], [], {}
+    pts = []
     for part in get_object(name).parts:
         if not part.visual:
             continue
         m = part_mesh(part)
-        k = max(50, int(n * m.area / 0.02))
-        p, _ = trimesh.sample.sample_surface(m, k, seed=seed)
+        p, _ = trimesh.sample.sample_surface(m, max(50, int(n * m.area / 0.02)), seed=seed)
         pts.append(np.asarray(p))
-        lab.append(np.full(len(p), cols.setdefault(tuple(part.color or (0, 0, 0)), len(cols))))
-    return np.concatenate(pts), np.concatenate(lab)
+    return np.concatenate(pts)
 
 
 def object_faces(name: str, symmetry, max_faces: int = 4):
@@ -176,14 +176,13 @@ def pose6d_task(task: dict) -> dict:
     """Task of the sweep: one object (``task``: object, index, seed, placements, quick,
     particles) → per-placement rows."""
     from oac_drake.pose.localise import PoseLocaliser
-    from oac_drake.pose.symmetry import symmetric_pose_error, symmetry_rotations
+    from oac_drake.pose.symmetry import object_symmetry, symmetric_pose_error
     from oac_drake.sweep import task_rng
 
     name = task["object"]
     rng = task_rng(task["seed"], task["index"])
-    P_gt, L_gt = object_points(name)
-    sym = symmetry_rotations(P_gt, L_gt, quantile=0.99)                    # evaluation
-    radius = float(np.linalg.norm(P_gt - sym.center, axis=1).max())
+    sym = object_symmetry(name)                                           # evaluation
+    radius = float(np.linalg.norm(object_points(name) - sym.center, axis=1).max())
     r = _Renderer(name)
     t0 = time.perf_counter()
     model = accumulated_model(r, radius)

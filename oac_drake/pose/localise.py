@@ -423,7 +423,8 @@ class PoseLocaliser:
         turned back by its face; the best by :func:`score_pose`. With ``refine``: those
         estimates and, per face, ``yaw_starts`` turns about the vertical (the face-turned model
         centred on the scene, its lowest point on the scene's) start a short 6-DoF refinement
-        (``start_iterations`` steps, at most 150 extent points); the ``keep_starts`` best are refined to convergence and scored; the best wins.
+        (``start_iterations`` steps, at most 150 extent points); the ``keep_starts`` best
+        are refined to convergence and scored; the best wins.
         """
         from oac_drake.pose.codebook import primitive_appearance
         from oac_drake.pose.primitives import primitive_poses

@@ -169,3 +169,24 @@ def canonical_pose(X, symmetry: Symmetry, X_prefer) -> np.ndarray:
     cand = X @ G
     D = np.einsum("gji,jk->gik", cand[:, :3, :3], np.asarray(X_prefer, float)[:3, :3])
     return cand[int(np.argmax(np.trace(D, axis1=1, axis2=2)))].copy()
+
+
+def object_symmetry(name: str, n: int = 6000, seed: int = 0, quantile: float = 0.99) -> Symmetry:
+    """Evaluation: the symmetry of built-in object ``name`` (``oac_drake.objects``) in its frame
+    O, from ``n`` surface samples per 0.02 m² of its visual parts labelled by part colour (the
+    ground truth the robot's learned-model symmetry is compared with). A dense sample and the
+    0.99 quantile keep a small coloured cap (the ball's) from being lost."""
+    import trimesh
+
+    from oac_drake.objects import get_object, part_mesh
+
+    pts, lab, cols = [], [], {}
+    for part in get_object(name).parts:
+        if not part.visual:
+            continue
+        m = part_mesh(part)
+        k = max(50, int(n * m.area / 0.02))
+        p, _ = trimesh.sample.sample_surface(m, k, seed=seed)
+        pts.append(np.asarray(p))
+        lab.append(np.full(len(p), cols.setdefault(tuple(part.color or (0, 0, 0)), len(cols))))
+    return symmetry_rotations(np.concatenate(pts), np.concatenate(lab), quantile=quantile)
