@@ -237,3 +237,16 @@ def test_clusters_split_objects_and_drop_specks():
                         [[0.3, 0.3, 0.3]]])
     out = clusters(X, link=0.02, min_size=6)
     assert [len(c) for c in out] == [30, 20] and set(out[0]) == set(range(30))
+
+
+def test_object_symmetry_of_built_ins_keeps_colour_caps_and_bands():
+    """The evaluation's symmetries of built-ins: the block is a cube (24), the box's white band
+    leaves only the half turn about its vertical (2), the ball's white cap leaves only the turns
+    about its vertical (continuous, no flip)."""
+    from oac_drake.pose.symmetry import object_symmetry
+
+    assert object_symmetry("block").order == 24
+    assert object_symmetry("box").order == 2
+    ball = object_symmetry("ball")
+    assert len(ball.continuous_axes) == 1 and abs(ball.continuous_axes[0][2]) > 0.99
+    assert ball.order == 180      # 2° turns about z only
