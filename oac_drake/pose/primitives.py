@@ -60,8 +60,12 @@ def auto_classes(appearance, seed: int = 0, max_classes: int = 4, min_share: flo
     A = np.asarray(appearance, float)
     n_obs = int(A.shape[0])
     top = max(1, min(int(max_classes), n_obs // 12))
+    import warnings
+
     for n in range(top, 1, -1):
-        counts = np.bincount(AppearanceCodebook.fit(A, n, seed).predict(A), minlength=n)
+        with warnings.catch_warnings():   # a trial with more classes than distinct colours
+            warnings.filterwarnings("ignore", message="Number of distinct clusters")
+            counts = np.bincount(AppearanceCodebook.fit(A, n, seed).predict(A), minlength=n)
         if counts.min() >= max(int(min_observations), min_share * n_obs / n):
             return n
     return 1
