@@ -55,7 +55,9 @@ def register(subparsers) -> None:
                         "file or built-in name, rendered by the station)")
     p.add_argument("--method", choices=("6dof", "model"), default="6dof",
                    help="--model primitives: 6-DoF localisation over the stable faces with "
-                        "refinement (default), or the paper-A model alone")
+                        "refinement (default; its face models have 1 level and 100 particles, "
+                        "--levels/--particles set the saved paper-A model), or the paper-A "
+                        "model alone")
     p.add_argument("--levels", type=int, default=2, help="meta-feature levels (0-20)")
     p.add_argument("--classes", type=int, default=None,
                    help="--model primitives: appearance classes of the codebook (default: "
