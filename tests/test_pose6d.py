@@ -90,6 +90,15 @@ def test_symmetric_pose_error_is_zero_on_equivalent_poses_and_the_angle_otherwis
     Z = canonical_pose(X @ sym.transforms()[1], sym, X)
     assert np.allclose(Z, X, atol=1e-9)
     assert Symmetry.none().order == 1
+    # the same symmetry expressed in another frame B of the object gives the same errors
+    X_AB = np.eye(4)
+    X_AB[:3, :3] = _rot([0.5, -0.2, 0.4], 0.8)
+    X_AB[:3, 3] = [0.01, 0.02, -0.03]
+    sym_B = sym.expressed_in(X_AB)
+    for Y_ in (Y, X @ sym.transforms()[1]):
+        a = symmetric_pose_error(Y_, X, sym)
+        b = symmetric_pose_error(Y_ @ X_AB, X @ X_AB, sym_B)
+        assert np.allclose(a, b, atol=1e-6)
 
 
 # ------------------------------------------------------------------------------ localiser

@@ -59,6 +59,16 @@ class Symmetry:
         G[:, :3, 3] = self.center - self.rotations @ self.center
         return G
 
+    def expressed_in(self, X_AB) -> "Symmetry":
+        """This symmetry (given in frame A) expressed in frame B, with ``X_AB`` the 4×4 pose of
+        B in A: S_B = R_ABᵀ S_A R_AB about the centre taken into B. E.g. a true mesh's symmetry
+        (frame T) in a learned object frame O: ``object_symmetry(name).expressed_in(X_TO)``."""
+        X = np.asarray(X_AB, float)
+        R, t = X[:3, :3], X[:3, 3]
+        rots = np.einsum("ji,gjk,kl->gil", R, self.rotations, R)
+        return Symmetry(rots, R.T @ (self.center - t),
+                        tuple(R.T @ a for a in self.continuous_axes))
+
     @staticmethod
     def none(center=(0.0, 0.0, 0.0)) -> "Symmetry":
         return Symmetry(np.eye(3)[None], np.asarray(center, float))

@@ -108,5 +108,6 @@ class AttentionWindow(LeafSystem):
         ref = None
         if kb is not None and cmd.object_id and cmd.object_id in kb.ids:
             rec = kb.get(cmd.object_id)
-            ref = PoseModelRef(rec.pose_model, rec.X_WO_ref, rec.id, rec.model_W_ref.X)
+            ref = PoseModelRef(rec.pose_model, rec.X_WO_ref, rec.id, rec.model_W_ref.X,
+                               rec.model_W_ref)
         output.set_value(ref)

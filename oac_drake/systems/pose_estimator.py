@@ -123,13 +123,16 @@ class PoseEstimator(LeafSystem):
                                        self._calc_symmetry, {self._cache.ticket()})
 
     def _localiser(self, key, prims_ref: Primitives3D, seed: int):
-        """The 6-DoF localiser of a reference model (learned once per model and remembered:
-        a pure function of it) and the model's symmetry in O."""
+        """The 6-DoF localiser of a reference model (learned once per object and remembered
+        while its reference primitives stay the same: a pure function of them) and the model's
+        symmetry (in W at the reference)."""
         from oac_drake.pose.localise import PoseLocaliser
         from oac_drake.pose.symmetry import symmetry_rotations
 
         hit = self._localisers.get(key)
-        if hit is not None and hit[0] is prims_ref:
+        if hit is not None and (hit[0] is prims_ref or (
+                len(hit[0]) == len(prims_ref) and np.array_equal(hit[0].X, prims_ref.X)
+                and np.array_equal(hit[0].color, prims_ref.color))):
             return hit[1], hit[2]
         loc = PoseLocaliser(prims_ref, seed=seed)
         sym = None
@@ -158,7 +161,7 @@ class PoseEstimator(LeafSystem):
             model, X_ref, pts, prims_ref = (None, self._X_ref, None, None) if ref is None else (
                 ref.model, np.asarray(ref.X_WO_reference, float), ref.points_reference,
                 ref.primitives_reference)
-            key = None if ref is None else (ref.object_id, id(ref.primitives_reference))
+            key = None if ref is None else ref.object_id
         ext = self._extent_in.Eval(context) if self._extent_in.HasValue(context) else None
         if self._mode == "6dof" and prims_ref is not None and len(prims_ref) >= 6 \
                 and len(prims) >= 3:
@@ -207,12 +210,5 @@ class PoseEstimator(LeafSystem):
 
 
 def sym_in_O(sym_W_ref, X_WO_ref):
-    """A symmetry found on the reference model in W (rotations about a centre in W) expressed in
-    O: S_O = R_WOᵀ S_W R_WO about the centre taken into O."""
-    from oac_drake.pose.symmetry import Symmetry
-
-    R = np.asarray(X_WO_ref, float)[:3, :3]
-    t = np.asarray(X_WO_ref, float)[:3, 3]
-    rots = np.einsum("ji,gjk,kl->gil", R, sym_W_ref.rotations, R)
-    return Symmetry(rots, R.T @ (sym_W_ref.center - t),
-                    tuple(R.T @ a for a in sym_W_ref.continuous_axes))
+    """A symmetry found on the reference model in W expressed in O (X_WO_ref: O in W)."""
+    return sym_W_ref.expressed_in(X_WO_ref)
