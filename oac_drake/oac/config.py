@@ -40,7 +40,10 @@ class OacConfig:
     """Every system's config (module docstring). ``frame_period``: the frame grabber's (s);
     ``max_ik_checks``: the proposer's IK budget; ``model_min_observations``: a model feature
     must also be re-reconstructed by stereo this often (not in the paper); ``slip_tolerance``:
-    the monitor's (m); ``ik_seed``: seed of every system's own IK restarts."""
+    the monitor's (m); ``ik_seed``: seed of every system's own IK restarts; ``pose_refine``:
+    the pose estimator's refinement after paper A's estimate (``"planar"``: objects standing
+    as they stood when learned, a turn about the vertical; ``"6dof"``: objects on any stable
+    face, docs/pose.md)."""
 
     task: str = "birth"
     explore: ExploreConfig = ExploreConfig()
@@ -56,6 +59,7 @@ class OacConfig:
     model_min_observations: int = 2
     slip_tolerance: float = 0.004
     ik_seed: int = 1
+    pose_refine: str = "planar"
 
     def __post_init__(self):
         if self.task not in TASKS:

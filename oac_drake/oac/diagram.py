@@ -144,7 +144,7 @@ def add_oac_systems(builder: DiagramBuilder, scenario: Scenario, *,
                                                  period=cfg.recogniser.saccade_period,
                                                  seed=scenario.seed, max_classes=16))
     gng = add("gng_memory", GngMemory())
-    pose = add("pose_estimator", PoseEstimator(None, refine_planar=True))
+    pose = add("pose_estimator", PoseEstimator(None, refine=cfg.pose_refine))
     recog = add("recogniser", Recogniser(cfg.recogniser))
     planner = add("task_planner", TaskPlanner())
     executor = add("grasp_executor", GraspExecutor(info.q_home, ex, ik_seed=cfg.ik_seed,
