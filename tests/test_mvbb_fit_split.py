@@ -55,11 +55,63 @@ def test_two_separated_boxes_give_two_leaves_split_in_the_gap():
     assert sorted(vol) == pytest.approx(sorted([0.06 * 0.05 * 0.04, 0.04 * 0.05 * 0.07]), rel=1e-3)
 
 
-def test_gain_zero_returns_the_root_alone():
+def test_gain_zero_returns_the_root_alone(monkeypatch):
+    """t = 0 accepts no split (Theta* >= 0), so none is tried and the point spacing (only used
+    by Eq. 2) is not measured: `oac-drake mvbb FILE --gain 0` times the root box alone."""
+    import oac_drake.grasping.fit_split as FS
+
     pts = two_boxes_points(400)
+    calls = []
+    monkeypatch.setattr(FS, "best_split", lambda *a, **k: calls.append("split"))
+    monkeypatch.setattr(FS, "point_spacing", lambda *a, **k: calls.append("spacing") or 1.0)
     tree = fit_and_split(pts, gain=0.0)
-    assert tree.num_nodes == 1 and tree.num_leaves == 1
+    assert tree.num_nodes == 1 and tree.num_leaves == 1 and np.isnan(tree.gain[0])
+    assert calls == []
     assert tree.root.volume == pytest.approx(mvbb(pts).volume)
+    fit_and_split(pts, gain=0.9)
+    assert calls == ["spacing", "split"]  # with t > 0 both run (the patches are in effect)
+
+
+@pytest.mark.parametrize("name,t", [("two_boxes", 0.9), ("bunny", 0.98), ("mug", 0.94),
+                                    ("duck", 0.98), ("bunny", 0.9)])
+def test_hull_bound_rejection_gives_the_tree_of_the_full_computation(monkeypatch, name, t):
+    """A split rejected by the convex-hull lower bound of Theta* (no box search) is one the full
+    computation rejects too: the same boxes, point assignment and accepted gains as with the
+    bound switched off; a rejected node's recorded gain is >= t and <= its full Theta*."""
+    import oac_drake.grasping.fit_split as FS
+
+    pts = _shape(name)
+    fast = fit_and_split(pts, gain=t)
+
+    def both_boxes(p1, p2, v_parent, v_rest, gain, vol, grid, samples, seed):
+        c1, c2 = (mvbb(p, grid=grid, samples=samples, seed=seed, exact_polish=False)
+                  for p in (p1, p2))
+        return gain_eq2(vol(c1), vol(c2), v_parent, v_rest), c1, c2
+
+    monkeypatch.setattr(FS, "_try_split", both_boxes)
+    full = fit_and_split(pts, gain=t)
+    assert np.array_equal(fast.point_leaf, full.point_leaf)
+    assert np.array_equal(fast.children, full.children)
+    np.testing.assert_array_equal(fast.extents, full.extents)
+    np.testing.assert_array_equal(fast.rotations, full.rotations)
+    split = fast.children[:, 0] >= 0
+    np.testing.assert_array_equal(fast.gain[split], full.gain[split])
+    tried = ~split & np.isfinite(full.gain)
+    assert np.array_equal(tried, ~split & np.isfinite(fast.gain))
+    assert (fast.gain[tried] >= t).all() and (fast.gain[tried] <= full.gain[tried]).all()
+    if name != "two_boxes":
+        assert (fast.gain[tried] < full.gain[tried]).any()  # the bound did reject something
+
+
+def _shape(name):
+    from oac_drake.geometry.pointcloud_io import load_points
+    from oac_drake.grasping.shapes import shape_points
+    from oac_drake.resources import model_path
+
+    if name == "two_boxes":
+        return two_boxes_points(400)
+    return (shape_points(name) if name == "bunny"
+            else load_points(model_path("shapes", f"{name}.ply")))
 
 
 @pytest.mark.parametrize("name", ["two_boxes", "mug", "duck", "bunny"])

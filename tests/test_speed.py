@@ -84,8 +84,9 @@ def test_cch_features_equal_with_and_without_kernel(monkeypatch):
 
 @pytest.mark.parametrize("cells", [3, 16, 64])
 def test_grid_coreset_kernel_equals_numpy(cells):
-    """The compiled core set keeps exactly the points the numpy selection keeps (ties on a
-    rounded grid included)."""
+    """The compiled core set and the ufunc.at selection keep exactly the points the sorting
+    numpy selection keeps (ties on a rounded grid included)."""
+    from oac_drake.grasping import _kernels as K
     from oac_drake.grasping import mvbb as M
 
     rng = np.random.default_rng(cells)
@@ -96,8 +97,29 @@ def test_grid_coreset_kernel_equals_numpy(cells):
         loc = R.T @ q.T
         lo = loc.min(axis=1, keepdims=True)
         span = np.maximum(loc.max(axis=1, keepdims=True) - lo, 1e-300)
-        assert np.array_equal(M.grid_coreset(q, R, cells),
-                              M._grid_coreset_numpy(loc, lo, span, cells))
+        ref = M._grid_coreset_numpy(loc, lo, span, cells)
+        assert np.array_equal(M.grid_coreset(q, R, cells), ref)
+        assert np.array_equal(M._grid_coreset_at(loc, lo, span, cells), ref)
+        mask = K.coreset_mask(np.ascontiguousarray(loc), lo[:, 0].copy(), span[:, 0].copy(),
+                              cells)
+        assert np.array_equal(np.flatnonzero(mask), ref)
+
+
+def test_mvbb_root_of_an_ordinary_mesh_does_not_load_numba():
+    """`oac-drake mvbb FILE --gain 0` on a mesh of a few thousand vertices runs no compiled
+    kernel: loading numba and its cached code (0.3-1.5 s on the first call in a process) would
+    cost more than the whole box (the slow first call trimesh does not have)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\n"
+            "from oac_drake.grasping.fit_split import fit_and_split\n"
+            "p = np.random.default_rng(0).normal(size=(8000, 3)) * [1, .5, .2]\n"
+            "fit_and_split(p, gain=0.0); fit_and_split(p[:3000], gain=0.9)\n"
+            "print('numba' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True).stdout.split()
+    assert out[-1] == "False"
 
 
 #: (shape, t, leaves, sha256 of point_leaf, summed leaf volume) with the code of 8b8468d

@@ -18,11 +18,16 @@ Paper C §IV-B ("Best Split Computation") and §IV-C ("Fit-and-Split Hierarchy B
       Theta* = (V(C1) + V(C2) + V(A \\ P)) / (V(P) + V(A \\ P))
 
   with A the current set of leaf boxes, P the parent and C1, C2 the children. The split is made
-  only if ``Theta* < t`` (the gain threshold, paper: 0.90-0.98); so t = 0 returns the root box.
+  only if ``Theta* < t`` (the gain threshold, paper: 0.90-0.98); so t = 0 returns the root box
+  (and tries no split: ``gain`` of the root is NaN then).
   (Volumes count every side as at least the point spacing, so flat slices of sparse vertex
   grids are not free.)
 * Accepted children are split again (breadth first) until no leaf can be split; all levels form
   a binary tree whose leaves are the decomposition.
+* Speed, same tree: a box contains the convex hull of its points, so the children's hull
+  volumes (known after the first step of :func:`~oac_drake.grasping.mvbb.mvbb`) bound Theta*
+  from below; a split whose bound is already >= t -- with both hulls, or with the larger-hull
+  child's box searched -- is rejected without searching the (other) box (:func:`_try_split`).
 
 Every point belongs to exactly one leaf, and each box contains all its points.
 """
@@ -31,11 +36,13 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from oac_drake.errors import InputError
-from oac_drake.grasping.mvbb import DEFAULT_GRID, DEFAULT_SAMPLES, OrientedBox, _as_points, mvbb
+from oac_drake.grasping.mvbb import (DEFAULT_GRID, DEFAULT_SAMPLES, OrientedBox, _as_points, mvbb,
+                                     mvbb_prepare)
 
 #: The six split families of Eq. (1): (projection plane, its two axes, cut axis).
 #: Box axes are a = 0, b = 1, c = 2; plane A spans (b, c), B spans (a, c), C spans (a, b).
@@ -68,7 +75,9 @@ class BoxTree:
     ``centers`` (M, 3), ``rotations`` (M, 3, 3) (columns = box axes), ``extents`` (M, 3) full side
     lengths, ``num_points`` (M,), ``parent`` (M,) (-1 for the root), ``children`` (M, 2) (-1 for
     leaves), ``depth`` (M,), ``gain`` (M,) the Theta* of the split tried at that node (NaN if
-    none was tried), ``point_leaf`` (N,) the leaf node of every input point.
+    none was tried; for a split rejected by the convex-hull bound before its boxes were
+    searched, that lower bound of Theta*, already >= t), ``point_leaf`` (N,) the leaf node of
+    every input point.
     """
 
     centers: np.ndarray
@@ -126,30 +135,39 @@ def _grid_measure(ip: np.ndarray, ir: np.ndarray, G: int, counts_min: int
                   ) -> tuple[np.ndarray, np.ndarray]:
     """theta(P, p, i) for i = 1..G-1 on one projection (cells ``ip`` along the cut axis, ``ir``
     along the other), and which cuts leave >= counts_min points on both sides."""
-    occ = np.zeros((G, G), dtype=bool)
-    occ[ip, ir] = True
-    rows = np.arange(G)
-    rmin = np.where(occ, rows[None, :], G).min(axis=1)
-    rmax = np.where(occ, rows[None, :], -1).max(axis=1)
+    occ = np.zeros(G * G, dtype=bool)
+    occ[ip * G + ir] = True
+    occ = occ.reshape(G, G)
+    rows = _arange(G)
+    rmin = np.where(occ, rows, G).min(axis=1)
+    rmax = np.where(occ, rows, -1).max(axis=1)
     colocc = rmax >= 0
-    cols = np.arange(G)
+    c_hi = np.where(colocc, rows, -1)
+    c_lo = np.where(colocc, rows, G)
     # prefix (left of cut i: columns < i) and suffix (columns >= i)
     l_rmin = np.minimum.accumulate(rmin)[:-1]
     l_rmax = np.maximum.accumulate(rmax)[:-1]
-    l_cmax = np.maximum.accumulate(np.where(colocc, cols, -1))[:-1]
-    l_cmin = np.minimum.accumulate(np.where(colocc, cols, G))[:-1]
+    l_cmax = np.maximum.accumulate(c_hi)[:-1]
+    l_cmin = np.minimum.accumulate(c_lo)[:-1]
     r_rmin = np.minimum.accumulate(rmin[::-1])[::-1][1:]
     r_rmax = np.maximum.accumulate(rmax[::-1])[::-1][1:]
-    r_cmin = np.minimum.accumulate(np.where(colocc, cols, G)[::-1])[::-1][1:]
-    r_cmax = np.maximum.accumulate(np.where(colocc, cols, -1)[::-1])[::-1][1:]
-    area_l = np.clip(l_cmax - l_cmin + 1, 0, None) * np.clip(l_rmax - l_rmin + 1, 0, None)
-    area_r = np.clip(r_cmax - r_cmin + 1, 0, None) * np.clip(r_rmax - r_rmin + 1, 0, None)
-    whole = (cols[colocc].max() - cols[colocc].min() + 1) * (rmax.max() - rmin.min() + 1)
+    r_cmin = np.minimum.accumulate(c_lo[::-1])[::-1][1:]
+    r_cmax = np.maximum.accumulate(c_hi[::-1])[::-1][1:]
+    area_l = np.maximum(l_cmax - l_cmin + 1, 0) * np.maximum(l_rmax - l_rmin + 1, 0)
+    area_r = np.maximum(r_cmax - r_cmin + 1, 0) * np.maximum(r_rmax - r_rmin + 1, 0)
+    whole = (int(c_hi.max()) - int(c_lo.min()) + 1) * (int(rmax.max()) - int(rmin.min()) + 1)
     theta = (area_l + area_r) / float(whole)
     cnt = np.cumsum(np.bincount(ip, minlength=G))
     n = cnt[-1]
     ok = (cnt[:-1] >= counts_min) & (n - cnt[:-1] >= counts_min)
     return theta, ok
+
+
+@lru_cache(maxsize=8)
+def _arange(G: int) -> np.ndarray:
+    a = np.arange(G)
+    a.flags.writeable = False
+    return a
 
 
 def best_split(points: np.ndarray, box: OrientedBox, min_points: int = 5, split_grid: int = 32
@@ -210,8 +228,42 @@ def point_spacing(points: np.ndarray, max_points: int = 4000, seed: int = 0) -> 
         sub = p[np.random.default_rng(seed).choice(len(p), max_points, replace=False)]
     else:
         sub = p
-    d, _ = cKDTree(p).query(sub, k=2)
+    # the distances do not depend on the tree's shape: an unbalanced tree builds faster
+    d, _ = cKDTree(p, balanced_tree=False, compact_nodes=False).query(sub, k=2)
     return float(np.median(d[:, 1]))
+
+
+def _try_split(p1: np.ndarray, p2: np.ndarray, v_parent: float, v_rest: float, gain: float,
+               vol, grid: int, samples: int, seed: int):
+    """Theta* (Eq. 2) of splitting a box into the point sets ``p1`` and ``p2`` and their boxes
+    ``(theta, c1, c2)``; ``c2`` (or both) is None when the split was rejected before its boxes
+    were searched, and ``theta`` is then a lower bound of Theta* that is already >= ``gain``.
+
+    A box contains the convex hull of its points, so with hull volumes H_i <= V(C_i)
+    (:attr:`~oac_drake.grasping.mvbb.MvbbPrepared.volume_lower_bound`) the ratio
+    (H_1 + H_2 + V(A\\P)) / (V(P) + V(A\\P)) bounds Theta* from below; when it is >= t, or
+    with the larger-hull child's box searched still >= t, the split is rejected as the full
+    computation would reject it (floating-point sums and the division are monotone), without
+    the search. The tree is the same; only the rejected node's recorded gain is the bound."""
+    den = v_parent + v_rest
+    prep = [mvbb_prepare(p, grid=grid, samples=samples) for p in (p1, p2)]
+    if den <= 0:                  # gain_eq2's degenerate case: no bound, search both
+        c = [pr.finish(seed=seed, exact_polish=False) for pr in prep]
+        return gain_eq2(vol(c[0]), vol(c[1]), v_parent, v_rest), c[0], c[1]
+    lower = [pr.volume_lower_bound if pr.box is None else vol(pr.box) for pr in prep]
+    bound = (lower[0] + lower[1] + v_rest) / den
+    if not bound < gain:
+        return bound, None, None
+    first = 0 if lower[0] >= lower[1] else 1          # the larger hull first
+    cf = prep[first].finish(seed=seed, exact_polish=False)
+    v = [0.0, 0.0]
+    v[first], v[1 - first] = vol(cf), lower[1 - first]
+    bound = (v[0] + v[1] + v_rest) / den
+    if not bound < gain:
+        return bound, (cf if first == 0 else None), None
+    co = prep[1 - first].finish(seed=seed, exact_polish=False)
+    c = (cf, co) if first == 0 else (co, cf)
+    return gain_eq2(vol(c[0]), vol(c[1]), v_parent, v_rest), c[0], c[1]
 
 
 def fit_and_split(points, gain: float = 0.90, min_points: int = 5, grid: int = DEFAULT_GRID,
@@ -249,7 +301,15 @@ def fit_and_split(points, gain: float = 0.90, min_points: int = 5, grid: int = D
         gains.append(np.nan)
         return len(boxes) - 1
 
-    if min_thickness is None:
+    # the root as in paper C (no fine polish on curved inputs: the tree stays as tuned)
+    root = mvbb(pts, grid=grid, samples=samples, seed=seed, fine_cells=0)
+    add(root, np.arange(len(pts)), -1, 0)
+    # Theta* >= 0 (a ratio of volumes), so with t <= 0 no split can be accepted: the root alone,
+    # without trying one (its gain stays NaN) or measuring the point spacing
+    queue = deque([0] if gain > 0 else [])
+    if not queue:
+        thick = 0.0
+    elif min_thickness is None:
         thick = 2.0 * point_spacing(pts, seed=seed)
     else:
         thick = float(min_thickness)
@@ -257,11 +317,7 @@ def fit_and_split(points, gain: float = 0.90, min_points: int = 5, grid: int = D
     def vol(b: OrientedBox) -> float:
         return float(np.prod(np.maximum(b.extent, thick)))
 
-    # the root as in paper C (no fine polish on curved inputs: the tree stays as tuned)
-    root = mvbb(pts, grid=grid, samples=samples, seed=seed, fine_cells=0)
-    add(root, np.arange(len(pts)), -1, 0)
     leaf_volume = {0: vol(root)}
-    queue = deque([0])
     bar = None
     if progress:
         from tqdm import tqdm
@@ -276,14 +332,13 @@ def fit_and_split(points, gain: float = 0.90, min_points: int = 5, grid: int = D
         if cand is None:
             continue
         lo_idx, hi_idx = idx[cand.lower], idx[~cand.lower]
-        c1 = mvbb(pts[lo_idx], grid=grid, samples=samples, seed=seed, exact_polish=False)
-        c2 = mvbb(pts[hi_idx], grid=grid, samples=samples, seed=seed, exact_polish=False)
-        v_rest = sum(leaf_volume.values()) - leaf_volume[node]
-        g = gain_eq2(vol(c1), vol(c2), leaf_volume[node], max(v_rest, 0.0))
+        v_rest = max(sum(leaf_volume.values()) - leaf_volume[node], 0.0)
+        g, c1, c2 = _try_split(pts[lo_idx], pts[hi_idx], leaf_volume[node], v_rest, gain, vol,
+                               grid, samples, seed)
         gains[node] = g
         if bar is not None:
             bar.update(1)
-        if not g < gain:
+        if c2 is None or not g < gain:
             continue
         k1 = add(c1, lo_idx, node, depth[node] + 1)
         k2 = add(c2, hi_idx, node, depth[node] + 1)

@@ -8,6 +8,7 @@ dimensions", J. Algorithms 2001). :func:`mvbb` follows that algorithm:
 1. Reduce the input: large inputs to the grid core set of [15] (per grid cell of the three
    coordinate planes of the diameter box, the two extreme points), then to its
    convex-hull vertices (qhull); points the core set missed are added back at the end (step 6).
+   (:func:`mvbb_prepare` stops here: its hull volume is a lower bound of every box's volume.)
 2. *Approximate diameter direction*: a few farthest-point sweeps give a direction d1 close to the
    diameter; the same in the plane orthogonal to d1 gives d2; d3 = d1 x d2. The box aligned with
    (d1, d2, d3) is a constant-factor approximation of the MVBB.
@@ -43,6 +44,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+import math
 from math import gcd
 
 import cv2
@@ -142,7 +144,26 @@ def _as_points(points, name: str = "points") -> np.ndarray:
 
 
 def _proper(R: np.ndarray) -> np.ndarray:
-    """Orthonormalise (QR) and make right-handed."""
+    """Orthonormalise (Gram-Schmidt on the columns, in order: what QR with a positive diagonal
+    gives) and make right-handed (the third column is the cross product of the first two)."""
+    (a0, b0, c0), (a1, b1, c1), (a2, b2, c2) = np.asarray(R, dtype=np.float64).tolist()
+    n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    if n == 0.0:
+        return _proper_qr(R)
+    a0, a1, a2 = a0 / n, a1 / n, a2 / n
+    d = a0 * b0 + a1 * b1 + a2 * b2
+    b0, b1, b2 = b0 - d * a0, b1 - d * a1, b2 - d * a2
+    n = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    if n < 1e-9:                                 # (nearly) dependent columns
+        return _proper_qr(R)
+    b0, b1, b2 = b0 / n, b1 / n, b2 / n
+    return np.array([[a0, b0, a1 * b2 - a2 * b1],
+                     [a1, b1, a2 * b0 - a0 * b2],
+                     [a2, b2, a0 * b1 - a1 * b0]])
+
+
+def _proper_qr(R: np.ndarray) -> np.ndarray:
+    """:func:`_proper` for rank-deficient frames: QR, signs, right-handed."""
     Q, r = np.linalg.qr(R)
     Q = Q * np.sign(np.where(np.diag(r) == 0, 1.0, np.diag(r)))
     if np.linalg.det(Q) < 0:
@@ -234,12 +255,11 @@ def _frames_with_axes(pts: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     c = pts.mean(axis=0)
     q = pts - c
     p1, p2 = e1 @ q.T, e2 @ q.T  # (D, S)
-    s = np.maximum(np.maximum(np.abs(p1).max(1), np.abs(p2).max(1)), 1e-300)
-    p2d = (np.stack([p1, p2], axis=-1) / s[:, None, None]).astype(np.float32)  # (D, S, 2)
-    ang = np.empty(len(dirs))
-    for d in range(len(dirs)):
-        ang[d] = cv2.minAreaRect(p2d[d])[2]
-    ang = np.deg2rad(ang)[:, None]
+    s = np.maximum(np.maximum(np.abs(p1).max(1), np.abs(p2).max(1)), 1e-300)[:, None]
+    p2d = np.empty(p1.shape + (2,), np.float32)  # (D, S, 2): the float64 quotients, rounded
+    np.divide(p1, s, out=p2d[..., 0], casting="unsafe")
+    np.divide(p2, s, out=p2d[..., 1], casting="unsafe")
+    ang = np.deg2rad([cv2.minAreaRect(x)[2] for x in p2d])[:, None]
     u1 = np.cos(ang) * e1 + np.sin(ang) * e2
     return np.stack([u1, _cross(dirs, u1), dirs], axis=-1)
 
@@ -374,21 +394,56 @@ def _degeneracy(q: np.ndarray) -> tuple[int, np.ndarray]:
     return int((ext > tol).sum()), R
 
 
+def _axis_frame(PT: np.ndarray, v, exact: bool) -> tuple[np.ndarray, float]:
+    """:func:`_frame_with_axis` and its box volume for points given as ``PT`` (3, H) (rows
+    contiguous: projections and extremes are row reductions), with the small vector algebra in
+    Python floats (the same IEEE operations, without numpy's per-call overhead)."""
+    v0, v1, v2 = float(v[0]), float(v[1]), float(v[2])
+    if abs(v0) < 0.9:                       # e1 = v x (1, 0, 0)
+        e10, e11, e12 = 0.0, v2, -v1
+    else:                                   # e1 = v x (0, 1, 0)
+        e10, e11, e12 = -v2, 0.0, v0
+    n = math.sqrt(e10 * e10 + e11 * e11 + e12 * e12)
+    e10, e11, e12 = e10 / n, e11 / n, e12 / n
+    e20, e21, e22 = v1 * e12 - v2 * e11, v2 * e10 - v0 * e12, v0 * e11 - v1 * e10
+    p2 = np.array([[e10, e11, e12], [e20, e21, e22]]) @ PT          # (2, H)
+    if exact:
+        a = min_area_rectangle(p2.T)[0]
+    else:
+        p2 -= p2.sum(axis=1, keepdims=True) / p2.shape[1]     # the mean (numpy's formula)
+        s = float(np.abs(p2).max()) or 1.0
+        p2 *= 1.0 / s
+        a = math.radians(cv2.minAreaRect(p2.T.astype(np.float32))[2])
+    ca, sa = math.cos(a), math.sin(a)
+    u0, u1, u2 = ca * e10 + sa * e20, ca * e11 + sa * e21, ca * e12 + sa * e22
+    w0, w1, w2 = v1 * u2 - v2 * u1, v2 * u0 - v0 * u2, v0 * u1 - v1 * u0
+    R = np.array([[u0, w0, v0], [u1, w1, v1], [u2, w2, v2]])
+    lt = R.T @ PT
+    e = (lt.max(axis=1) - lt.min(axis=1)).tolist()
+    return R, e[0] * e[1] * e[2]
+
+
 def _local_optimise(hull_pts: np.ndarray, R: np.ndarray, vol: float, max_sweeps: int = 20,
                     exact: bool = False, rtol: float = 1e-7) -> tuple[np.ndarray, float, int]:
     """Coordinate descent: per axis, the min-area rectangle in the orthogonal plane (OpenCV's
-    rotating calipers in float32 on normalised coordinates, or our float64 one if ``exact``)."""
+    rotating calipers in float32 on normalised coordinates, or our float64 one if ``exact``).
+
+    A frame accepted from axis v has v as its third column; re-solving that axis on the same
+    points gives the same frame again, so it is skipped until another axis changes the frame."""
+    PT = np.ascontiguousarray(hull_pts.T)
     sweeps = 0
+    solved = -1                     # the column of R whose rectangle R already is
     for sweeps in range(1, max_sweeps + 1):
         improved = False
         for k in range(3):
-            Rk = _frame_with_axis(hull_pts, R[:, k], exact=exact)
-            vk = _frame_volume(hull_pts, Rk)
+            if k == solved:
+                continue
+            Rk, vk = _axis_frame(PT, R[:, k], exact)
             if vk < vol * (1.0 - rtol):
-                R, vol, improved = _proper(Rk), vk, True
+                R, vol, improved, solved = Rk, vk, True, 2
         if not improved:
             break
-    return R, vol, sweeps
+    return _proper(R), vol, sweeps
 
 
 def _degenerate_box(pts: np.ndarray, q: np.ndarray, rank: int, R_pca: np.ndarray,
@@ -410,30 +465,63 @@ def _degenerate_box(pts: np.ndarray, q: np.ndarray, rank: int, R_pca: np.ndarray
 
 
 def _hull_vertices(q: np.ndarray) -> tuple[np.ndarray, ConvexHull | None]:
+    return _hull_vertices_joggled(q)[:2]
+
+
+def _hull_vertices_joggled(q: np.ndarray) -> tuple[np.ndarray, ConvexHull, bool]:
+    """Hull vertices, the hull, and whether qhull needed joggling (``QJ``: nearly flat input)."""
     try:
         hull = ConvexHull(q)
+        joggled = False
     except QhullError:
         hull = ConvexHull(q, qhull_options="QJ")
-    return q[hull.vertices], hull
+        joggled = True
+    return q[hull.vertices], hull, joggled
 
 
 def grid_coreset(q: np.ndarray, R: np.ndarray, cells: int) -> np.ndarray:
     """Barequet & Har-Peled's grid reduction: in the frame ``R``, bucket the points into a
     ``cells x cells`` grid on each of the three coordinate planes and keep, per occupied cell, the
     two extreme points along the third axis. The hull of this core set approximates the hull of
-    all points (an eps-kernel with eps ~ 1/cells); indices into ``q`` are returned."""
+    all points (an eps-kernel with eps ~ 1/cells); indices into ``q`` are returned.
+
+    Computed in numpy (per plane one unbuffered ``maximum.at`` / ``minimum.at`` over the cells);
+    the compiled kernel (:mod:`oac_drake.grasping._kernels`, the same kept points) is used only
+    when it is already running in this process or the input is huge: loading numba and its
+    cached code costs 0.3-1.5 s on the first call in a process, more than the numpy selection
+    costs below a few million points (``oac-drake mvbb FILE`` pays that first call)."""
     loc = R.T @ q.T  # (3, N)
     lo = loc.min(axis=1, keepdims=True)
     span = np.maximum(loc.max(axis=1, keepdims=True) - lo, 1e-300)
-    kern = _kernels()
+    kern = _warm_kernels(loc.shape[1])
     if kern is not None:  # the same cells and extremes in one compiled pass per plane
         return np.flatnonzero(kern.coreset_mask(np.ascontiguousarray(loc), lo[:, 0].copy(),
                                                 span[:, 0].copy(), int(cells)))
-    return _grid_coreset_numpy(loc, lo, span, cells)
+    return _grid_coreset_at(loc, lo, span, int(cells))
+
+
+def _grid_coreset_at(loc, lo, span, cells) -> np.ndarray:
+    """:func:`grid_coreset`'s selection with ``ufunc.at``: per plane the maximum and minimum of
+    the third coordinate per cell, then every point attaining one of them (all of them on
+    ties) -- exactly :func:`_grid_coreset_numpy`'s points, ~2-3x faster (no sort)."""
+    cell = np.minimum((cells * (loc - lo) / span).astype(np.int64), cells - 1)
+    mask = np.zeros(loc.shape[1], bool)
+    vmax = np.empty(cells * cells)
+    vmin = np.empty(cells * cells)
+    for a, b, c in ((0, 1, 2), (1, 2, 0), (0, 2, 1)):
+        key = cell[a] * cells + cell[b]
+        v = loc[c]
+        vmax.fill(-np.inf)
+        vmin.fill(np.inf)
+        np.maximum.at(vmax, key, v)
+        np.minimum.at(vmin, key, v)
+        mask |= (v == vmax[key]) | (v == vmin[key])
+    return np.flatnonzero(mask)
 
 
 def _grid_coreset_numpy(loc, lo, span, cells) -> np.ndarray:
-    """:func:`grid_coreset`'s selection in numpy (the reference of the compiled kernel)."""
+    """:func:`grid_coreset`'s selection by sorting the cell keys (the reference of the compiled
+    kernel and of :func:`_grid_coreset_at`)."""
     cell = np.minimum((cells * (loc - lo) / span).astype(np.int64), cells - 1)
     keep = []
     for a, b, c in ((0, 1, 2), (1, 2, 0), (0, 2, 1)):
@@ -450,9 +538,26 @@ def _grid_coreset_numpy(loc, lo, span, cells) -> np.ndarray:
     return np.unique(np.concatenate(keep))
 
 
+#: above this many points the compiled core set is worth loading numba for (its first call in a
+#: process costs about what the numpy selection costs on this many points)
+KERNEL_MIN_POINTS = 5_000_000
+
+
 def _kernels():
     """The compiled kernels (:mod:`oac_drake.grasping._kernels`), or None without numba."""
     return optional_module("oac_drake.grasping._kernels")
+
+
+def _warm_kernels(n: int):
+    """The compiled kernels if they already run in this process (a signature compiled or loaded)
+    or ``n`` >= :data:`KERNEL_MIN_POINTS`; else None (the numpy selection). Never imports numba
+    for a small input."""
+    import sys
+
+    mod = sys.modules.get("oac_drake.grasping._kernels")
+    if mod is not None and mod.coreset_mask.signatures:
+        return mod
+    return _kernels() if n >= KERNEL_MIN_POINTS else None
 
 
 def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
@@ -463,8 +568,7 @@ def _largest_face_normals(hull: ConvexHull, k: int) -> np.ndarray:
         return np.zeros((0, 3))
     eq = hull.equations[:, :3]
     tri = hull.points[hull.simplices]
-    c = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = np.sqrt(np.einsum("ij,ij->i", c, c))
+    area = np.sqrt(np.square(_cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])).sum(axis=1))
     q = np.round(eq * 500.0).astype(np.int64) + 1024
     key = (q[:, 0] * 4096 + q[:, 1]) * 4096 + q[:, 2]
     uniq, first, inv = np.unique(key, return_index=True, return_inverse=True)
@@ -498,6 +602,52 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
     16-cell core set's hull misses a round surface's extreme points in most directions; the
     finer kernel's error is ~1/64²). Box-like inputs (few hull vertices) skip it.
     """
+    prep = mvbb_prepare(points, grid=grid, samples=samples, coreset_cells=coreset_cells,
+                        coreset_min_points=coreset_min_points, stats=stats)
+    return prep.finish(optimise=optimise, face_candidates=face_candidates, starts=starts,
+                       exact_polish=exact_polish, seed=seed, fine_cells=fine_cells,
+                       fine_min_hull_vertices=fine_min_hull_vertices,
+                       fine_all_points=fine_all_points)
+
+
+@dataclass
+class MvbbPrepared:
+    """:func:`mvbb` after its first steps (validated input, core set, its convex hull): what
+    :func:`mvbb_prepare` returns. :attr:`volume_lower_bound` bounds the volume of every box
+    containing the points from below (the core set's hull volume), before any search;
+    :meth:`finish` runs the rest of :func:`mvbb`."""
+
+    pts: np.ndarray
+    grid: int
+    samples: int
+    st: MvbbStats
+    q: np.ndarray | None = None
+    R_pca: np.ndarray | None = None
+    core: np.ndarray | None = None
+    R_d: np.ndarray | None = None
+    h: np.ndarray | None = None
+    hull: ConvexHull | None = None
+    box: OrientedBox | None = None      # the box of a degenerate input (no search needed)
+    volume_lower_bound: float = 0.0
+
+    def finish(self, optimise: bool = True, face_candidates: int = 32, starts: int = 3,
+               exact_polish: bool = True, seed: int = 0, fine_cells: int = 64,
+               fine_min_hull_vertices: int = 300, fine_all_points: int = 20000) -> OrientedBox:
+        """The box (:func:`mvbb`'s remaining steps with these parameters)."""
+        if self.box is not None:
+            return self.box
+        return _mvbb_search(self.pts, self.st, self.q, self.R_pca, self.core, self.R_d, self.h,
+                            self.hull, self.grid, self.samples, optimise, face_candidates,
+                            starts, exact_polish, seed, fine_cells, fine_min_hull_vertices,
+                            fine_all_points)
+
+
+def mvbb_prepare(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES,
+                 coreset_cells: int = 16, coreset_min_points: int = 1500,
+                 stats: MvbbStats | None = None) -> MvbbPrepared:
+    """Steps 1 of :func:`mvbb` (validation, the core set, the diameter frame and the convex
+    hull); ``.finish(...)`` completes it. fit-and-split uses the hull volume in between to reject
+    a split without searching the children's boxes (:func:`oac_drake.grasping.fit_split`)."""
     pts = _as_points(points)
     if not isinstance(grid, (int, np.integer)) or grid < 1:
         raise InputError(f"grid: expected an integer >= 1, got {grid!r}")
@@ -505,7 +655,7 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
         raise InputError(f"samples: expected an integer >= 4, got {samples!r}")
     st, c0, q, R_pca, box = _start(pts, stats)
     if box is not None:
-        return box
+        return MvbbPrepared(pts, grid, samples, st, box=box)
     if coreset_cells and len(q) > coreset_min_points:
         # the diameter frame from a core set in the PCA frame (its farthest points are the
         # input's), then the core set of [15] in the diameter box
@@ -514,7 +664,18 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
     else:
         core = q
         R_d = diameter_frame(core)
-    h, hull = _hull_vertices(core)
+    h, hull, joggled = _hull_vertices_joggled(core)
+    # the hull of a subset lies inside every box containing all points (less 1e-9 for qhull's
+    # rounding); a joggled (QJ) hull is not exactly the points' hull, so it bounds nothing
+    lower = 0.0 if joggled else float(hull.volume) * (1.0 - 1e-9)
+    return MvbbPrepared(pts, int(grid), int(samples), st, q, R_pca, core, R_d, h, hull,
+                        volume_lower_bound=lower)
+
+
+def _mvbb_search(pts, st, q, R_pca, core, R_d, h, hull, grid, samples, optimise,
+                 face_candidates, starts, exact_polish, seed, fine_cells,
+                 fine_min_hull_vertices, fine_all_points) -> OrientedBox:
+    """Steps 2-6 of :func:`mvbb` on a prepared input (:func:`mvbb_prepare`)."""
     st.num_hull_vertices = len(h)
     st.extra["coreset_size"] = len(core)
     st.volume_diameter_box = _frame_volume(h, R_d)
@@ -537,7 +698,7 @@ def mvbb(points, grid: int = DEFAULT_GRID, samples: int = DEFAULT_SAMPLES, optim
     normals = _largest_face_normals(hull, face_candidates)
     if len(normals):
         cands.extend(list(_frames_with_axes(h, normals)))
-    vols = np.array([_frame_volume(h, R) for R in cands])
+    vols = _frame_volumes(h, np.stack(cands))
     order = np.argsort(vols)
     R, vol = _proper(cands[order[0]]), float(vols[order[0]])
     st.volume_after_grid = vol
