@@ -465,6 +465,10 @@ def main(argv: list[str]) -> int:
                 print(f"  {c['input']:<26}{c['points']:>8} pts  ours {c['seconds'] * 1e3:8.1f} ms"
                       f"  trimesh {c['trimesh_seconds'] * 1e3:8.1f} ms  time "
                       f"{c['time_ratio']:.2f}x  volume {c['volume_ratio']:.5f}x")
+        elif r["name"] == "mvbb_meshes":
+            from oac_drake.benchmarks._speed_meshes import print_cases
+
+            print_cases(r)
     run.finish(finite({"seed": args.seed, "repeats": args.repeats, "quick": args.quick,
                        "load_before": list(load0), "load_after": list(load1),
                        "cpu_count": os.cpu_count(), "rows": rows}), seeds=[args.seed])

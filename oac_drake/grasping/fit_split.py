@@ -19,7 +19,8 @@ Paper C §IV-B ("Best Split Computation") and §IV-C ("Fit-and-Split Hierarchy B
 
   with A the current set of leaf boxes, P the parent and C1, C2 the children. The split is made
   only if ``Theta* < t`` (the gain threshold, paper: 0.90-0.98); so t = 0 returns the root box
-  (and tries no split: ``gain`` of the root is NaN then).
+  (and tries no split: ``gain`` of the root is NaN then; the root is then :func:`mvbb`'s full
+  result, with the fine polish that fit-and-split otherwise leaves out of its root).
   (Volumes count every side as at least the point spacing, so flat slices of sparse vertex
   grids are not free.)
 * Accepted children are split again (breadth first) until no leaf can be split; all levels form
@@ -301,11 +302,12 @@ def fit_and_split(points, gain: float = 0.90, min_points: int = 5, grid: int = D
         gains.append(np.nan)
         return len(boxes) - 1
 
-    # the root as in paper C (no fine polish on curved inputs: the tree stays as tuned)
-    root = mvbb(pts, grid=grid, samples=samples, seed=seed, fine_cells=0)
-    add(root, np.arange(len(pts)), -1, 0)
     # Theta* >= 0 (a ratio of volumes), so with t <= 0 no split can be accepted: the root alone,
-    # without trying one (its gain stays NaN) or measuring the point spacing
+    # without trying one (its gain stays NaN) or measuring the point spacing, and as the best
+    # box mvbb() finds (with its fine polish on curved inputs). With t > 0 the root is paper C's
+    # (no fine polish: the splits, and so the trees, stay as tuned).
+    root = mvbb(pts, grid=grid, samples=samples, seed=seed, fine_cells=0 if gain > 0 else 64)
+    add(root, np.arange(len(pts)), -1, 0)
     queue = deque([0] if gain > 0 else [])
     if not queue:
         thick = 0.0

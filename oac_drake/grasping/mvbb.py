@@ -207,20 +207,49 @@ def min_area_rectangle(p2: np.ndarray) -> tuple[float, float]:
     c = p2.mean(axis=0)
     q = p2 - c
     try:
-        hull = ConvexHull(q)
-        h = q[hull.vertices]
+        h = q[ConvexHull(q).vertices]
     except QhullError:  # collinear in 2D
         _, _, vt = np.linalg.svd(q, full_matrices=False)
         return float(np.arctan2(vt[0, 1], vt[0, 0])), 0.0
     e = np.roll(h, -1, axis=0) - h
-    ang = np.arctan2(e[:, 1], e[:, 0]) % (np.pi / 2)
-    ang = np.unique(np.round(ang, 12))
+    theta = np.arctan2(e[:, 1], e[:, 0])
+    ang = np.unique(np.round(theta % (np.pi / 2), 12))
     ca, sa = np.cos(ang), np.sin(ang)
-    u = h[:, 0][None, :] * ca[:, None] + h[:, 1][None, :] * sa[:, None]
-    v = -h[:, 0][None, :] * sa[:, None] + h[:, 1][None, :] * ca[:, None]
+    if len(h) <= _CALIPER_WINDOW_MIN:
+        u = h[:, 0][None, :] * ca[:, None] + h[:, 1][None, :] * sa[:, None]
+        v = -h[:, 0][None, :] * sa[:, None] + h[:, 1][None, :] * ca[:, None]
+    else:
+        u, v = _caliper_coordinates(h, theta, ang, ca, sa)
     area = (u.max(1) - u.min(1)) * (v.max(1) - v.min(1))
     k = int(np.argmin(area))
     return float(ang[k]), float(area[k])
+
+
+#: hulls up to this many vertices are evaluated at every vertex for every angle
+_CALIPER_WINDOW_MIN = 24
+#: vertices on each side of the extreme one that the calipers evaluate
+_CALIPER_HALF_WINDOW = 3
+
+
+def _caliper_coordinates(h: np.ndarray, theta: np.ndarray, ang: np.ndarray, ca: np.ndarray,
+                         sa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rotated coordinates u = x cos a + y sin a and v = -x sin a + y cos a of a convex
+    polygon ``h`` (counter-clockwise, edge directions ``theta``) at every angle ``ang``, but only
+    at the few vertices around each of the four extreme ones (rotating calipers: the extreme
+    vertex of a direction is found from the sorted outward edge normals), so that max/min over
+    them are the max/min over all vertices -- (A, 4 x (2w + 1)) values instead of (A, H)."""
+    H = len(h)
+    normal = np.unwrap(theta - np.pi / 2)          # outward normal of edge j, increasing
+    base = normal[0]
+    w = _CALIPER_HALF_WINDOW
+    offs = np.arange(-w, w + 1)
+    idx = []
+    for phi in (ang, ang + np.pi, ang + np.pi / 2, ang - np.pi / 2):   # +u, -u, +v, -v
+        j = np.searchsorted(normal, base + np.mod(phi - base, 2 * np.pi), side="right") - 1
+        idx.append((j[:, None] + 1 + offs[None, :]) % H)   # edge j ends at the extreme vertex
+    idx = np.concatenate(idx, axis=1)                           # (A, 4 (2w + 1))
+    x, y = h[idx, 0], h[idx, 1]
+    return x * ca[:, None] + y * sa[:, None], -x * sa[:, None] + y * ca[:, None]
 
 
 def _min_area_rectangle_fast(p2: np.ndarray) -> float:
@@ -743,7 +772,9 @@ def _mvbb_search(pts, st, q, R_pca, core, R_d, h, hull, grid, samples, optimise,
                 n_faces = face_candidates
             else:  # the hull is already exact: try more of its faces instead (4x)
                 n_faces = 4 * face_candidates
-            R, vol, sw = _local_optimise(h, R, _frame_volume(h, R), exact=True)
+            # (OpenCV's float32 calipers, as in step 5: the float64 ones are ~10x slower per
+            # rectangle and find at most ~1e-7 more; the last polish below is float64)
+            R, vol, sw = _local_optimise(h, R, _frame_volume(h, R))
             st.optimisation_sweeps += sw
             # and from the best of the fine hull's largest faces (as in step 6)
             normals = _largest_face_normals(hull, n_faces)
@@ -753,7 +784,7 @@ def _mvbb_search(pts, st, q, R_pca, core, R_d, h, hull, grid, samples, optimise,
                 for j in np.argsort(fv)[:starts]:
                     if fv[j] > 1.03 * vol:
                         break
-                    Rj, vj, sw = _local_optimise(h, _proper(fr[j]), float(fv[j]), exact=True)
+                    Rj, vj, sw = _local_optimise(h, _proper(fr[j]), float(fv[j]))
                     st.optimisation_sweeps += sw
                     if vj < vol:
                         R, vol = Rj, vj
