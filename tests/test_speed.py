@@ -79,6 +79,82 @@ def test_cch_features_equal_with_and_without_kernel(monkeypatch):
     assert np.array_equal(m0.nodes, mf.nodes) and np.array_equal(m0.counts, mf.counts)
 
 
+def _gng_reference(X, e_max, r, window, delta_t, seed, a_max=20, sp_a=0.16, sp_b=0.01,
+                   alpha=0.001, gamma=0.995, max_iter=50000, max_nodes=1000):
+    """Paper D's GNG steps 1-11 written out plainly (the code before issue 23's speed work:
+    argpartition for the two nearest nodes, the termination band as max/min of a list slice)."""
+    rng = np.random.default_rng(seed)
+    i1, i2 = rng.choice(X.shape[0], 2, replace=False)
+    W, err, age = [X[i1].copy(), X[i2].copy()], [0.0, 0.0], {}
+    E, M, esum, t = [], [], 0.0, 0
+
+    def edges(i):
+        return [j for j in range(len(W)) if (min(i, j), max(i, j)) in age]
+
+    while t < max_iter:
+        for k in rng.integers(0, X.shape[0], size=min(4096, max_iter - t)):
+            f = X[k]
+            Wn = np.array(W)
+            d2 = ((Wn - f) ** 2).sum(1)
+            two = np.argpartition(d2, 1)[:2] if len(W) > 2 else np.array([0, 1])
+            a, b = (int(two[0]), int(two[1])) if d2[two[0]] <= d2[two[1]] else \
+                (int(two[1]), int(two[0]))
+            for j in edges(a):
+                age[(min(a, j), max(a, j))] += 1
+            err[a] += d2[a]
+            W[a] = W[a] + sp_a * (f - W[a])
+            W[b] = W[b] + sp_b * (f - W[b])
+            age[(min(a, b), max(a, b))] = 0
+            for j in edges(a):
+                if age[(min(a, j), max(a, j))] > a_max:
+                    del age[(min(a, j), max(a, j))]
+            ev = np.array(err)
+            e = int(np.argmax(ev))
+            if err[e] > e_max and len(W) < max_nodes:
+                nb = edges(e)
+                if nb:
+                    m = nb[int(np.argmax([err[j] for j in nb]))]
+                    c = len(W)
+                    W.append(0.5 * (W[e] + W[m]))
+                    del age[(min(e, m), max(e, m))]
+                    age[(e, c)] = age[(m, c)] = 0
+                    err.append(0.5 * (err[e] + err[m]))
+                    err[e] *= alpha
+                    err[m] *= alpha
+            ev = np.array(err) * gamma
+            err = list(ev)
+            E.append(float(ev.sum()))
+            esum += E[-1]
+            if len(E) > window:
+                esum -= E[-window - 1]
+            M.append(esum / window if len(E) >= window else float("nan"))
+            t += 1
+            if len(M) >= window - 1 + delta_t:
+                last = M[-delta_t:]
+                if max(last) - min(last) < r:
+                    return np.array(W), np.array(E), t
+    return np.array(W), np.array(E), t
+
+
+@pytest.mark.parametrize("seed,e_max,r,window,delta_t", [(0, 100.0, 20.0, 200, 500),
+                                                         (3, 30.0, 5.0, 20, 50),
+                                                         (5, 400.0, 40.0, 50, 100)])
+def test_gng_fit_equals_plain_reference(seed, e_max, r, window, delta_t):
+    """The optimised GNG (buffers, argmin twice, monotone queues for step 11's band) gives the
+    plain implementation's nodes, E(t) and stopping iteration bit for bit."""
+    from oac_drake.memory.gng import GrowingNeuralGas
+
+    rng = np.random.default_rng(seed)
+    X = np.concatenate([c + 0.5 * rng.normal(size=(150, 6))
+                        for c in rng.uniform(-10, 10, (5, 6))])
+    g = GrowingNeuralGas(e_max=e_max, r=r, window=window, delta_t=delta_t,
+                         random_state=seed).fit(X)
+    W, E, t = _gng_reference(X, e_max, r, window, delta_t, seed)
+    assert g.n_iter_ == t and g.converged_
+    np.testing.assert_array_equal(g.nodes_, W)
+    np.testing.assert_array_equal(g.history_["E"], E)
+
+
 # ---------------------------------------------------------------------------------------------
 # MVBB and fit-and-split (paper C)
 

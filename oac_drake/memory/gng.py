@@ -34,6 +34,7 @@ scale.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,6 +126,11 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
         self._nn: list[int] = []
         self._ins: list[int] = []
         self._Esum = 0.0
+        # step 11's band over the last Δt values of M: monotone queues of (t, M) whose fronts
+        # are the window's maximum and minimum (the same values as max()/min() of the window)
+        self._Mmax: deque = deque()
+        self._Mmin: deque = deque()
+        self._buf = np.empty((cap, w1.size))
         return self
 
     def _grow(self) -> None:
@@ -136,17 +142,26 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
         age = np.full((cap, cap), -1, np.int64)
         age[:self._n, :self._n] = self._age[:self._n, :self._n]
         self._W, self._err, self._age = W, err, age
+        self._buf = np.empty_like(W)
 
     def step(self, f) -> StepInfo:
         """Steps 2–10 for one input ``f`` (the caller picks it: step 2). Records E(t)."""
-        f = np.asarray(f, float)
+        return StepInfo(*self._step(np.asarray(f, float)))
+
+    def _step(self, f: np.ndarray) -> tuple[int, int, float, int, int]:
+        """:meth:`step` on a float64 vector ``f``; returns StepInfo's fields."""
         n = self._n
         W, err, age = self._W, self._err, self._age
-        d2 = ((W[:n] - f) ** 2).sum(1)                                 # step 3
-        if n > 2:
-            two = np.argpartition(d2, 1)[:2]
-            a, b = (int(two[0]), int(two[1])) if d2[two[0]] <= d2[two[1]] else \
-                (int(two[1]), int(two[0]))
+        buf = self._buf[:n]
+        np.subtract(W[:n], f, out=buf)
+        np.multiply(buf, buf, out=buf)
+        d2 = buf.sum(1)                                                # step 3
+        if n > 2:                       # the nearest and the second-nearest node
+            a = int(d2.argmin())
+            da = d2[a]
+            d2[a] = np.inf
+            b = int(d2.argmin())
+            d2[a] = da
         else:
             a, b = (0, 1) if d2[0] <= d2[1] else (1, 0)
         row = age[a, :n]
@@ -161,7 +176,7 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
         age[a, old] = -1                                               # edges aged)
         age[old, a] = -1
         inserted = -1
-        e = int(np.argmax(err[:n]))                                    # step 9
+        e = int(err[:n].argmax())                                      # step 9
         if err[e] > self.e_max and n < self.max_nodes:
             nbrs = np.flatnonzero(age[e, :n] >= 0)
             if nbrs.size:
@@ -188,16 +203,30 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
         w = int(self.window)
         if len(self._E) > w:
             self._Esum -= self._E[-w - 1]
-        self._M.append(self._Esum / w if len(self._E) >= w else float("nan"))
+        if len(self._E) >= w:
+            M = self._Esum / w
+            t = len(self._M)
+            for q, worse in ((self._Mmax, float.__le__), (self._Mmin, float.__ge__)):
+                while q and worse(q[-1][1], M):
+                    q.pop()
+                q.append((t, M))
+                while q[0][0] <= t - int(self.delta_t):
+                    q.popleft()
+        else:
+            M = float("nan")
+        self._M.append(M)
+        self._Mq_len = len(self._M)
         self._nn.append(n)
         self._t += 1
-        return StepInfo(a, b, float(d2[a]), inserted, int(old.size))
+        return a, b, float(d2[a]), inserted, int(old.size)
 
     def terminated(self) -> bool:
         """Step 11: c(t) = 0, i.e. M stayed within a band narrower than r for Δt iterations."""
         dt = int(self.delta_t)
         if len(self._M) < int(self.window) - 1 + dt:
             return False
+        if getattr(self, "_Mq_len", -1) == len(self._M):  # the queues follow M (step() made it)
+            return (self._Mmax[0][1] - self._Mmin[0][1]) < self.r
         last = self._M[-dt:]
         return (max(last) - min(last)) < self.r
 
@@ -226,7 +255,7 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
         batch = 4096
         while self._t < self.max_iter and not converged:
             for k in rng.integers(0, X.shape[0], size=min(batch, self.max_iter - self._t)):
-                self.step(X[k])                                        # step 2 + 3–10
+                self._step(X[k])                                       # step 2 + 3–10
                 if self.terminated():                                  # step 11
                     converged = True
                     break
