@@ -8,7 +8,8 @@ without editing this file.
 ``oac-drake bench NAME [ARGS...]`` runs the benchmark module ``oac_drake.benchmarks.NAME`` (its
 ``main(argv)``); the benchmarks ship inside the package. ``oac-drake bench --tables [--check]``
 regenerates (checks) the tables of docs/ from ``benchmarks/results/*.json``
-(:mod:`oac_drake.benchmarks._tables`).
+(:mod:`oac_drake.benchmarks._tables`); ``oac-drake bench --check [--results DIR]`` lists the
+results whose sources changed since they were run (:mod:`oac_drake.benchmarks._sources`).
 
 The convention every command follows (``--out``, ``--json``, ``--seed``, ``--quiet``, defaults
 in ``--help``, exit codes) is :mod:`oac_drake.commands._common`; docs/cli.md describes it.
@@ -44,6 +45,8 @@ def _bench(args: argparse.Namespace) -> int:
         from oac_drake.benchmarks._tables import main as tables_main
 
         return tables_main(["--check"] if args.check else [])
+    if args.check:
+        return _bench_check(args.results)
     if args.list:
         print("\n".join(names))
         return 0
@@ -61,6 +64,20 @@ def _bench(args: argparse.Namespace) -> int:
         return EXIT_INTERNAL
     rc = module.main(list(args.bench_args))
     return int(rc or 0)
+
+
+def _bench_check(results: str | None) -> int:
+    """``oac-drake bench --check``: every result's sources unchanged since it was run
+    (:mod:`oac_drake.benchmarks._sources`) and the docs tables equal to what the results make
+    (:mod:`oac_drake.benchmarks._tables`); 1 if either is not so."""
+    from pathlib import Path
+
+    from oac_drake.benchmarks import _sources, _tables
+
+    rc = _sources.main(results=Path(results) if results else None)
+    if results is None:                       # the checkout's docs against its results
+        rc = max(rc, _tables.main(["--check"]))
+    return rc
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -89,8 +106,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="rewrite the generated tables of docs/*.md (blocks <!-- bench:NAME "
                             "-->) from benchmarks/results/NAME.json")
     bench.add_argument("--check", action="store_true",
-                       help="with --tables: only check that the docs tables are up to date "
-                            "(exit 1 if not)")
+                       help="list the stale results of benchmarks/results (a source -- module, "
+                            "model or scenario -- changed since the result was run) and check "
+                            "the docs tables; exit 1 if any; with --tables: only the docs "
+                            "tables")
+    bench.add_argument("--results", metavar="DIR", default=None,
+                       help="with --check: the results folder to check (default the "
+                            "checkout's benchmarks/results)")
     bench.add_argument("bench_args", nargs=argparse.REMAINDER,
                        help="arguments passed to the benchmark (e.g. --json OUT)")
     bench.set_defaults(func=_bench)

@@ -119,16 +119,21 @@ def test_tables_generator_rewrites_stale_blocks(tmp_path, monkeypatch):
 
 
 def test_committed_results_are_full_evaluation_runs_with_provenance():
-    """benchmarks/results/NAME.json exists for every published benchmark, from a committed
-    tree (no uncommitted changes), on the evaluation seed, not a --quick run."""
+    """benchmarks/results/NAME.json exists for every published benchmark, and every result
+    there (lifecycle, household and speed too) is from a committed tree (no uncommitted
+    changes), on an evaluation seed (the published benchmarks: the evaluation seed 1000), not a
+    --quick run. (Whether its sources changed since: tests/test_results_fresh.py.)"""
     for name in PUBLISHED:
-        path = RESULTS / f"{name}.json"
-        assert path.is_file(), f"no published result {path}"
+        assert (RESULTS / f"{name}.json").is_file(), f"no published result for {name}"
+    for path in sorted(RESULTS.glob("*.json")):
+        name = path.stem
         p = json.loads(path.read_text())["provenance"]
         assert p["benchmark"] == name
         assert re.fullmatch(r"[0-9a-f]{40}", p["git"]["commit"]), name
         assert p["git"]["dirty"] is False, name
-        assert p["base_seed"] == EVALUATION_SEED and p["quick"] is False, name
+        assert p["base_seed"] != DEVELOPMENT_SEED and p["quick"] is False, name
+        if name in PUBLISHED:
+            assert p["base_seed"] == EVALUATION_SEED, name
         assert p["machine"]["cores"] >= 1 and p["machine"]["cpu_model"], name
         assert p["command"].startswith(f"oac-drake bench {name}"), name
 

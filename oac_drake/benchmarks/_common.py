@@ -7,8 +7,11 @@
 * **Sweep options.** ``--workers N`` / ``--address ADDR`` (:mod:`oac_drake.sweep`).
 * **Provenance.** :class:`Run` records the git commit (and whether the work tree had uncommitted
   changes), the date, the machine (cores, CPU model from /proc/cpuinfo, load average at the
-  start and the end), the versions, the command line, the seeds and how the sweep ran (engine,
-  worker count). :meth:`Run.finish` puts it under ``"provenance"`` in the report.
+  start and the end), the versions, the command line, the seeds, how the sweep ran (engine,
+  worker count) and the SHA-256 of every source the benchmark depends on when the run starts
+  (``sources``: its modules by the import graph, the models and scenarios they locate;
+  :mod:`oac_drake.benchmarks._sources`), which ``oac-drake bench --check`` compares with the
+  sources now. :meth:`Run.finish` puts it under ``"provenance"`` in the report.
 * **Results files.** ``--json FILE`` writes the report anywhere; ``--publish`` writes it to
   ``benchmarks/results/NAME.json`` in the repository (the committed figures that the tables in
   docs/ are generated from, :mod:`oac_drake.benchmarks._tables`).
@@ -194,6 +197,7 @@ class Run:
         self.t0 = time.perf_counter()
         self.machine = machine_info()
         self.git = git_info()                   # the code as it was when the run started
+        self.sources = _sources_of(name)        # and the hash of every source it depends on
         self.sweeps: list[dict] = []
 
     def record_sweep(self, label: str | None = None) -> None:
@@ -225,6 +229,8 @@ class Run:
             "address": getattr(self.args, "address", None),
             "sweeps": self.sweeps,
             "quick": bool(getattr(self.args, "quick", False)),
+            "sources_digest": None if self.sources is None else sources_digest(self.sources),
+            "sources": self.sources,
         }
 
     def finish(self, report: dict, seeds=None) -> dict:
@@ -241,6 +247,22 @@ class Run:
             p = write_json(results_dir() / f"{self.name}.json", report)
             print(f"published -> {p}")
         return report
+
+
+def _sources_of(name: str) -> dict | None:
+    """:func:`oac_drake.benchmarks._sources.benchmark_sources` of benchmark ``name`` (None for
+    a name that is no benchmark module, e.g. a test's)."""
+    from oac_drake.benchmarks._sources import benchmark_sources, module_index
+
+    if f"oac_drake.benchmarks.{name}" not in module_index():
+        return None
+    return benchmark_sources(name)
+
+
+def sources_digest(sources: dict) -> str:
+    from oac_drake.benchmarks._sources import sources_digest as digest
+
+    return digest(sources)
 
 
 def jittered_scenario(scenario: str, rng, jitter: float, random_yaw: bool = True,

@@ -411,11 +411,19 @@ def load_row_modules() -> list[str]:
 
     import oac_drake.benchmarks as pkg
 
-    names = sorted(m.name for m in pkgutil.iter_modules(pkg.__path__)
-                   if m.name.startswith("_speed_"))
+    names = _plugin_names("oac_drake.benchmarks._speed_*", pkgutil.iter_modules(pkg.__path__))
     for n in names:
         importlib.import_module(f"oac_drake.benchmarks.{n}")
     return names
+
+
+def _plugin_names(pattern: str, modules) -> list[str]:
+    """Names of the modules matching ``pattern`` (the pattern also tells
+    :mod:`oac_drake.benchmarks._sources` that this benchmark runs them)."""
+    import fnmatch
+
+    prefix = pattern.rsplit(".", 1)[1]
+    return sorted(m.name for m in modules if fnmatch.fnmatchcase(m.name, prefix))
 
 
 def main(argv: list[str]) -> int:
