@@ -77,6 +77,14 @@ def _bench_check(results: str | None) -> int:
     rc = _sources.main(results=Path(results) if results else None)
     if results is None:                       # the checkout's docs against its results
         rc = max(rc, _tables.main(["--check"]))
+        from oac_drake.benchmarks._common import repo_root
+
+        root = repo_root()
+        for page, name in _tables.missing_results(root / "docs", root / "benchmarks" /
+                                                  "results"):
+            print(f"stale: docs/{page}: block bench:{name} has no benchmarks/results/{name}"
+                  f".json (run `oac-drake bench {name} --publish`)")
+            rc = 1
     return rc
 
 

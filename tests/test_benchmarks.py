@@ -116,6 +116,12 @@ def test_tables_generator_rewrites_stale_blocks(tmp_path, monkeypatch):
     assert text.startswith("intro\n") and "\nmiddle\n" in text and text.endswith("end\n")
     assert "commit abcdef1234, 2026-12-15, 2 × X, load 1.5" in text
     assert _tables.update_docs(docs, res, check=True) == []
+    # a block whose result is not published says so, and `bench --check` lists it
+    assert _tables.missing_results(docs, res) == []
+    (res / "fakebench.json").unlink()
+    _tables.update_docs(docs, res)
+    assert _tables.MISSING in page.read_text() and "| 42 |" not in page.read_text()
+    assert _tables.missing_results(docs, res) == [("p.md", "fakebench")] * 2
 
 
 def test_committed_results_are_full_evaluation_runs_with_provenance():

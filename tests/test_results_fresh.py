@@ -106,8 +106,13 @@ def test_stale_reasons_compare_recorded_and_current_sources():
 
 def test_committed_results_are_fresh():
     """CI gate: no committed result's sources changed since it was run (`oac-drake bench
-    --check`). Fails after a change to a module, model or scenario a result depends on until
-    that benchmark is re-run with --publish (see the module docstring)."""
+    --check`), and every generated docs block has its result. Fails after a change to a module,
+    model or scenario a result depends on until that benchmark is re-run with --publish (see
+    the module docstring)."""
+    from oac_drake.benchmarks._tables import missing_results
+
     stale = _sources.stale_results(RESULTS)
+    for page, name in missing_results(ROOT / "docs", RESULTS):
+        stale[f"{name}.json"] = [f"not published (a block in docs/{page} needs it)"]
     assert stale == {}, "stale results (re-run them: `oac-drake bench --check` lists why): " + \
         ", ".join(f"{k} ({v[0]}{' ...' if len(v) > 1 else ''})" for k, v in stale.items())

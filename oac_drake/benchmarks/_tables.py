@@ -59,14 +59,33 @@ def load_result(name: str, results: Path) -> dict:
 
 
 def render(name: str, part: str | None, results: Path) -> str:
-    """The generated text of block ``bench:name[/part]``."""
+    """The generated text of block ``bench:name[/part]`` (a line saying how to publish the
+    result when there is none yet: ``oac-drake bench --check`` reports such blocks)."""
     module = importlib.import_module(f"oac_drake.benchmarks.{name}")
     fn = getattr(module, "markdown", None)
     if fn is None:
         raise DataError(f"benchmark '{name}' has no markdown(result, part) table function")
+    if not (results / f"{name}.json").is_file():
+        return (f"\n*{MISSING} `benchmarks/results/{name}.json`: run `oac-drake bench {name} "
+                f"--publish`, then `oac-drake bench --tables`.*\n")
     result = load_result(name, results)
     body = fn(result, part) if part else fn(result)
     return f"\n{body.rstrip()}\n\n{provenance_line(result)}\n"
+
+
+#: the text of a block whose result is not published
+MISSING = "No published result yet:"
+
+
+def missing_results(docs: Path, results: Path) -> list[tuple[str, str]]:
+    """(page, benchmark) for every generated block of ``docs/*.md`` whose
+    ``benchmarks/results/NAME.json`` does not exist."""
+    out = []
+    for page in sorted(Path(docs).glob("*.md")):
+        for m in BLOCK.finditer(page.read_text()):
+            if not (Path(results) / f"{m.group('name')}.json").is_file():
+                out.append((page.name, m.group("name")))
+    return out
 
 
 def update_text(text: str, results: Path) -> str:

@@ -152,11 +152,14 @@ def main(argv: list[str]) -> int:
 
 def markdown(result: dict, part: str | None = None) -> str:
     """Docs tables of a published birth result: ``None`` per-object rows, ``"rates"`` the
-    pooled α, β, γ beside the paper's."""
+    pooled α, β, γ beside the paper's, ``"outcomes"`` what happened to each object (its
+    outcome and attempts, as recorded) and which goals the born objects meet."""
     def f(v, p=2):
         return "–" if v is None else f"{v:.{p}f}"
 
     s = result["summary"]
+    if part == "outcomes":
+        return _outcomes_markdown(result)
     if part == "rates":
         pr = s["pooled_rates"]
         lines = ["| rate | ours (pooled over born objects) | paper (other data) |",
@@ -180,6 +183,39 @@ def markdown(result: dict, part: str | None = None) -> str:
     lines.append(f"| **mean over born** | {s['born']}/{s['objects']} | | | | | "
                  f"{f(s['mean_within_5mm'])} | {f(s['mean_coverage'])} | "
                  f"{f(s['mean_foreign'], 3)} | | | | max {f(s['max_wall_seconds'], 0)} |")
+    return "\n".join(lines)
+
+
+def _outcomes_markdown(result: dict) -> str:
+    """One line per object (born or not, why, each attempt's recorded reason, repeats
+    counted) and the goals against the means over the born objects: prose generated from the
+    result, so it cannot contradict the table."""
+    from collections import Counter
+
+    lines = []
+    for r in result["rows"]:
+        reasons = Counter(r.get("attempt_reasons") or [])
+        tried = "; ".join(f"{k}{f' (×{n})' if n > 1 else ''}" for k, n in reasons.items())
+        what = "born" if r["born"] else "not born"
+        lines.append(f"* **{r['object']}**: {what} — {r['outcome']}. "
+                     f"{r['attempts']} attempt{'s' if r['attempts'] != 1 else ''}"
+                     f"{': ' + tried if tried else ''}.")
+    s, g = result["summary"], result["summary"].get("goals", GOALS)
+
+    def goal(label, v, target, higher, fmt=".2f", unit=""):
+        if v is None:
+            return f"{label} – (nothing born)"
+        ok = v >= target if higher else v <= target
+        return (f"{label} {v:{fmt}}{unit} ({'≥' if higher else '≤'} {target:{fmt}}{unit}: "
+                f"{'met' if ok else 'not met'})")
+
+    lines.append("")
+    lines.append(f"Goals, over the {s['born']} of {s['objects']} objects born: "
+                 + "; ".join([goal("within 5 mm", s["mean_within_5mm"], g["within_5mm"], True),
+                              goal("coverage", s["mean_coverage"], g["coverage"], True),
+                              goal("foreign", s["mean_foreign"], g["foreign"], False, ".3f"),
+                              goal("longest episode", s["max_wall_seconds"],
+                                   g["wall_seconds"], False, ".0f", " s")]) + ".")
     return "\n".join(lines)
 
 

@@ -1,8 +1,8 @@
 """Benchmark: which EGA types grasp each built-in object at its default pose (docs/station.md,
 "Built-in objects").
 
-Each object alone on the table at the pose of ``oac-drake bench birth`` (position (0, 0, 0), the
-yaw that benchmark draws for it with seed 0). The EGAs of one observation are proposed and
+Each object alone on the table at position (0, 0, 0) with the yaw ``oac-drake bench birth``'s
+rng sequence draws for it from ``--seed``. The EGAs of one observation are proposed and
 reduced as the supervisor does (stereo → primitives → EGAs → reductions with the robot-only IK,
 on the scene at rest). Then, per EGA type, reduced EGAs of that type are executed by the OAC
 diagram's supervisor with that EGA as its only candidate (``grasp_source="given"``,
@@ -13,7 +13,11 @@ stopping at the first success. A type "grasps" the object when an attempt is jud
 and the object truly rose >= 5 cm (ground truth, evaluation only), in these tries or in the
 plain reflex run (six attempts in the reflex's own ranking, as ``oac-drake bench reflex``).
 
-    oac-drake bench graspability [--objects mug,bowl] [--tries 4] [--json OUT]
+    oac-drake bench graspability [--objects mug,bowl] [--tries 4] [--json OUT] [--publish]
+
+``--publish`` writes ``benchmarks/results/graspability.json`` (with provenance, like every
+benchmark); docs/station.md's "grasped by" table is generated from it (:func:`markdown`). The
+yaws come from ``--seed`` (default the evaluation seed; ``default_yaws``).
 """
 
 from __future__ import annotations
@@ -23,13 +27,11 @@ import time
 
 import numpy as np
 
-from oac_drake.jsonio import write_json
-
 ALL = ("block", "box", "bottle", "duck", "cone", "can", "mug", "ball", "bowl", "book", "plate")
 
 
 def default_yaws(seed: int = 0) -> dict:
-    """The yaw (deg) ``oac-drake bench birth`` gives each object (same rng sequence)."""
+    """The yaw (deg) of each object: ``oac-drake bench birth``'s rng sequence from ``seed``."""
     rng = np.random.default_rng(seed)
     return {name: float(rng.uniform(0, 90)) for name in ALL}
 
@@ -124,13 +126,18 @@ def measure(name: str, yaw: float, tries: int = 4) -> dict:
 
 
 def main(argv: list[str]) -> int:
+    from oac_drake.benchmarks._common import Run
+
     ap = argparse.ArgumentParser(prog="oac-drake bench graspability", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--objects", default=",".join(ALL))
     ap.add_argument("--tries", type=int, default=4, help="EGAs tried per type at most")
-    ap.add_argument("--json", default=None)
+    from oac_drake.benchmarks._common import add_bench_arguments
+
+    add_bench_arguments(ap, quick=False, sweep=False)   # --seed --json --publish --quiet
     args = ap.parse_args(argv)
-    yaws = default_yaws()
+    run = Run("graspability", argv, args)
+    yaws = default_yaws(args.seed)
     out = []
     for name in [o for o in args.objects.split(",") if o]:
         r = measure(name, yaws[name], args.tries)
@@ -141,9 +148,21 @@ def main(argv: list[str]) -> int:
                                                 for t, v in pt.items())
               + f")  reflex: {'EGA' + str(r['reflex']['ega_type']) if r['reflex']['lifted'] else 'failed'}"
               f"  {r['wall_seconds']} s", flush=True)
-        if args.json:
-            write_json(args.json, out)
+    run.finish({"objects": out, "tries": args.tries}, seeds=[args.seed])
     return 0
+
+
+def markdown(result: dict, part: str | None = None) -> str:
+    """docs/station.md's table: per object the EGA types that lifted it and the plain reflex's
+    outcome (its first lifting EGA type, or failed)."""
+    lines = ["| object | yaw (deg) | grasped by (EGA types) | reflex (6 attempts) |",
+             "|---|---|---|---|"]
+    for r in result["objects"]:
+        types = ", ".join(str(t) for t in r["grasping_types"]) or "none"
+        rf = r["reflex"]
+        lines.append(f"| {r['object']} | {r['yaw_deg']:.1f} | {types} | "
+                     f"{'EGA' + str(rf['ega_type']) if rf['lifted'] else 'failed'} |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
