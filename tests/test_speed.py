@@ -136,14 +136,31 @@ def _gng_reference(X, e_max, r, window, delta_t, seed, a_max=20, sp_a=0.16, sp_b
     return np.array(W), np.array(E), t
 
 
+def test_gng_kernel_pairwise_sum_is_numpys():
+    """The compiled GNG's sum is numpy's pairwise summation bit for bit (lengths 1 .. 5000,
+    magnitudes over ten decades, the 128-element leaves and their splits)."""
+    from oac_drake.memory._gng_kernel import _pairwise_sum
+
+    rng = np.random.default_rng(0)
+    for n in list(range(1, 300)) + [320, 513, 1000, 4999, 5000]:
+        x = rng.normal(size=n) * 10.0 ** rng.uniform(-5, 5, n)
+        assert _pairwise_sum(x, 0, n) == x.sum(), n
+        assert _pairwise_sum(x, 1, n - 1) == x[1:].sum(), n
+
+
+@pytest.mark.parametrize("compiled", ["never", "always"])
 @pytest.mark.parametrize("seed,e_max,r,window,delta_t", [(0, 100.0, 20.0, 200, 500),
                                                          (3, 30.0, 5.0, 20, 50),
                                                          (5, 400.0, 40.0, 50, 100)])
-def test_gng_fit_equals_plain_reference(seed, e_max, r, window, delta_t):
-    """The optimised GNG (buffers, argmin twice, monotone queues for step 11's band) gives the
-    plain implementation's nodes, E(t) and stopping iteration bit for bit."""
+def test_gng_fit_equals_plain_reference(monkeypatch, compiled, seed, e_max, r, window,
+                                        delta_t):
+    """The optimised GNG -- numpy steps (buffers, argmin twice, monotone queues for step 11's
+    band) and the compiled loop (numpy's pairwise sums transcribed) -- gives the plain
+    implementation's nodes, E(t) and stopping iteration bit for bit."""
+    from oac_drake.memory import gng
     from oac_drake.memory.gng import GrowingNeuralGas
 
+    monkeypatch.setattr(gng, "COMPILED", compiled)
     rng = np.random.default_rng(seed)
     X = np.concatenate([c + 0.5 * rng.normal(size=(150, 6))
                         for c in rng.uniform(-10, 10, (5, 6))])
@@ -153,6 +170,17 @@ def test_gng_fit_equals_plain_reference(seed, e_max, r, window, delta_t):
     assert g.n_iter_ == t and g.converged_
     np.testing.assert_array_equal(g.nodes_, W)
     np.testing.assert_array_equal(g.history_["E"], E)
+    # capped before convergence: the same state after max_iter steps
+    h = GrowingNeuralGas(e_max=e_max, r=r, window=window, delta_t=delta_t, max_iter=t // 2,
+                         random_state=seed).fit(X)
+    monkeypatch.setattr(gng, "COMPILED", "never" if compiled == "always" else "always")
+    h2 = GrowingNeuralGas(e_max=e_max, r=r, window=window, delta_t=delta_t, max_iter=t // 2,
+                          random_state=seed).fit(X)
+    assert h.n_iter_ == h2.n_iter_ == t // 2 and not h.converged_ and not h2.converged_
+    np.testing.assert_array_equal(h.nodes_, h2.nodes_)
+    np.testing.assert_array_equal(h.edges_, h2.edges_)
+    np.testing.assert_array_equal(h.errors_, h2.errors_)
+    np.testing.assert_array_equal(h.history_["M"], h2.history_["M"])
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """Benchmark: speed of the algorithm cores against their peers, measured side by side in one run.
 
-    oac-drake bench speed [--rows mvbb,fit_split,...] [--repeats 5] [--seed 0] [--quick]
-                          [--json OUT]
+    oac-drake bench speed [--rows mvbb,mvbb_meshes,fit_split,...] [--repeats 5] [--seed 0]
+                          [--quick] [--json OUT]
 
 One table: row, peer, peer time, our time, ratio (ours / peer), goal, pass/fail, and the accuracy
 figure that must not get worse (ours and, where there is one, the peer's). Timings are medians of
@@ -485,9 +485,26 @@ def main(argv: list[str]) -> int:
 
 def markdown(result: dict, part: str | None = None) -> str:
     """The docs table of a published speed result: each row with the peer, the ratio, the goal
-    and the accuracy that must not get worse."""
+    and the accuracy that must not get worse; ``part="mvbb_meshes"``: the per-mesh times and
+    volumes of that row."""
     def f(v, p=3):
         return "–" if v is None else (f"{v:.{p}f}" if isinstance(v, float) else str(v))
+
+    if part == "mvbb_meshes":
+        rows = [r for r in result["rows"] if r.get("name") == "mvbb_meshes"]
+        if not rows:
+            return "*The published speed result has no `mvbb_meshes` row.*"
+        d = rows[0]["details"]
+        lines = ["| mesh | vertices | first call ours / trimesh ms | ratio | warm ours / trimesh ms "
+                 "| ratio | volume / trimesh |", "|---|---|---|---|---|---|---|"]
+        for c in d["cases"]:
+            lines.append(f"| {c['input']} | {c['points']} | {c['cold_seconds'] * 1e3:.1f} / "
+                         f"{c['trimesh_cold_seconds'] * 1e3:.1f} | {c['cold_ratio']:.2f} | "
+                         f"{c['seconds'] * 1e3:.1f} / {c['trimesh_seconds'] * 1e3:.1f} | "
+                         f"{c['time_ratio']:.2f} | {c['volume_ratio']:.5f} |")
+        lines.append(f"| **median** | | | **{d['median_cold_ratio']:.2f}** | | "
+                     f"**{d['median_warm_ratio']:.2f}** | max {rows[0]['accuracy_value']:.5f} |")
+        return "\n".join(lines)
 
     lines = ["| row | peer | peer s | ours s | ratio | goal | met | accuracy |",
              "|---|---|---|---|---|---|---|---|"]

@@ -43,6 +43,24 @@ from sklearn.base import BaseEstimator, ClusterMixin
 from oac_drake.errors import InputError
 
 
+#: use the compiled fit loop when numba is already loaded in this process (the CCH kernel
+#: loads it): "auto"; "never" / "always" for tests. Both give the same network.
+COMPILED = "auto"
+
+
+def _kernel():
+    """The compiled GNG loop (:mod:`oac_drake.memory._gng_kernel`) or None (numpy steps): by
+    :data:`COMPILED`; "auto" does not import numba for a GNG alone (its first call in a process
+    costs more than the numpy loop)."""
+    import sys
+
+    from oac_drake.kernels import optional_module
+
+    if COMPILED == "never" or (COMPILED == "auto" and "numba" not in sys.modules):
+        return None
+    return optional_module("oac_drake.memory._gng_kernel")
+
+
 @dataclass(frozen=True)
 class StepInfo:
     """What one iteration did (for tests and plots)."""
@@ -253,6 +271,10 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
         self.initialize(X[i1], X[i2])
         converged = False
         batch = 4096
+        kern = _kernel()
+        if kern is not None:
+            self._finish(self._fit_compiled(kern, X, rng, batch))
+            return self
         while self._t < self.max_iter and not converged:
             for k in rng.integers(0, X.shape[0], size=min(batch, self.max_iter - self._t)):
                 self._step(X[k])                                       # step 2 + 3–10
@@ -261,6 +283,39 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
                     break
         self._finish(converged)
         return self
+
+    def _fit_compiled(self, kern, X: np.ndarray, rng, batch: int) -> bool:
+        """fit's loop in the compiled kernel (:mod:`oac_drake.memory._gng_kernel`, the same
+        arithmetic): the same inputs drawn in the same batches; the state ends as the numpy
+        loop leaves it."""
+        cap, D = int(self.max_nodes), X.shape[1]
+        W = np.zeros((cap, D))
+        W[:2] = self._W[:2]
+        err = np.zeros(cap)
+        age = np.full((cap, cap), -1, np.int64)
+        T = int(self.max_iter)
+        E, M, NN = np.empty(T), np.empty(T), np.empty(T, np.int64)
+        ins = np.empty(T, np.int64)
+        qmax, qmin = np.empty(T), np.empty(T)
+        tmax, tmin = np.empty(T, np.int64), np.empty(T, np.int64)
+        si = np.array([2, 0, 0, 0, 0, 0, 0], np.int64)
+        sf = np.zeros(1)
+        par = np.array([self.sp_a, self.sp_b, self.alpha, self.gamma, self.e_max, self.r,
+                        self.a_max, self.window, self.delta_t, self.max_nodes], float)
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        converged = False
+        while si[1] < T and not converged:
+            ks = rng.integers(0, X.shape[0], size=min(batch, T - int(si[1])))
+            converged = bool(kern.run(X, ks, W, err, age, E, M, NN, ins, qmax, tmax, qmin, tmin,
+                                      si, sf, par))
+        n, t = int(si[0]), int(si[1])
+        self._W, self._err, self._age, self._n, self._t = W, err, age, n, t
+        self._buf = np.empty_like(W)
+        self._E, self._M, self._nn = E[:t].tolist(), M[:t].tolist(), NN[:t].tolist()
+        self._ins = ins[:int(si[2])].tolist()
+        self._Esum = float(sf[0])
+        self._Mq_len = -1          # terminated() recomputes the band from _M from here on
+        return converged
 
     def _finish(self, converged: bool) -> None:
         n = self._n
