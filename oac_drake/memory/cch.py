@@ -256,7 +256,11 @@ class CCHExtractor:
         thr = self.background_threshold
         return _map(lambda im: pair_code_counts(im, thr), imgs)
 
-    def _fit_codes(self, codes: list) -> "CCHExtractor":
+    def _fit_codes(self, codes: list, transform: bool = False):
+        """Fit the four channels' clusters from the views' pair counts; with ``transform`` also
+        return the views' (N, 320) CCHs, each channel's 80 columns computed by the worker that
+        fitted it (the same numbers as :meth:`_transform_codes`, in parallel with the other
+        channels' fits)."""
         # All neighbouring pairs of all training views, as counts over the 256×256 (lo, hi)
         # grid: weighted k-means on the occupied cells equals k-means on every pair.
         counts = np.zeros((len(CHANNELS), 256 * 256), np.int64)
@@ -267,11 +271,22 @@ class CCHExtractor:
             if not counts[c].any():
                 raise InputError("images: no foreground pixels in any training view (all "
                                  f"pixels ≤ background_threshold={self.background_threshold})")
+        k = int(self.n_clusters)
+        out = np.zeros((len(codes), len(CHANNELS) * k)) if transform else None
+
+        def channel(c):
+            cc, lut = self._fit_channel(counts[c])
+            if out is not None:
+                flat = lut.ravel()
+                for i, per_image in enumerate(codes):
+                    out[i, c * k:(c + 1) * k] = self._channel_histogram(flat, *per_image[c])
+            return cc, lut
+
         # the four channels' k-means are independent: one (single-threaded) fit per worker
-        fits = _map(lambda c: self._fit_channel(counts[c]), range(len(CHANNELS)), min_items=2)
+        fits = _map(channel, range(len(CHANNELS)), min_items=2)
         self.centers_ = np.stack([f[0] for f in fits])
         self._lut = np.stack([f[1] for f in fits])
-        return self
+        return out if transform else self
 
     def _fit_channel(self, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """k-means centres (k, 2) of one channel's occupied (lo, hi) cells and its lookup table
@@ -310,12 +325,18 @@ class CCHExtractor:
         k = int(self.n_clusters)
         out = np.zeros(len(CHANNELS) * k)
         for c, (nz, h) in enumerate(per_image):
-            tot = h.sum()
-            if tot == 0:
-                continue
-            hist = np.bincount(self._lut[c].ravel()[nz], weights=h, minlength=k)
-            out[c * k:(c + 1) * k] = hist * (self.feature_scale / tot)
+            out[c * k:(c + 1) * k] = self._channel_histogram(self._lut[c].ravel(), nz, h)
         return out
+
+    def _channel_histogram(self, lut_flat: np.ndarray, nz: np.ndarray, h: np.ndarray
+                           ) -> np.ndarray:
+        """One channel block of a CCH: the pair counts ``h`` of cells ``nz`` summed per cluster
+        and scaled to ``feature_scale`` (zeros without foreground pairs)."""
+        k = int(self.n_clusters)
+        tot = h.sum()
+        if tot == 0:
+            return np.zeros(k)
+        return np.bincount(lut_flat[nz], weights=h, minlength=k) * (self.feature_scale / tot)
 
     def transform(self, images) -> np.ndarray:
         """(N, 320) CCHs of (N, H, W, 3) images (or a list of same-size images)."""
@@ -326,9 +347,7 @@ class CCHExtractor:
     def fit_transform(self, images) -> np.ndarray:
         """fit + transform, extracting every image's neighbour pairs once."""
         imgs = _check_images(images)
-        codes = self._codes(imgs)
-        self._fit_codes(codes)
-        return np.stack([self._transform_codes(c) for c in codes])
+        return self._fit_codes(self._codes(imgs), transform=True)
 
     # -- persistence (plain arrays, no pickle) ---------------------------------------------------
     def to_arrays(self, prefix: str = "cch_") -> dict:
