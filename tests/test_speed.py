@@ -440,3 +440,33 @@ def test_speed_registry_and_strict_json(tmp_path, monkeypatch):
     assert row["accuracy_value"] is None and row["details"] == {"inf": None, "arr": [0, 1]}
     assert row["ratio"] is not None and len(d["load_before"]) == 3
     assert speed.main(["--rows", "nope"]) == 2
+
+
+def test_mvbb_meshes_row_times_first_calls_in_fresh_processes(tmp_path, monkeypatch):
+    """The mvbb_meshes row's mesh set is fixed and in range (shipped, object, procedural and
+    trimesh meshes of 300-10 000 vertices); each mesh is timed in fresh processes (the CLI's
+    call), both volumes are reported, the volume ratio is ours / trimesh's, and the per-mesh
+    table renders from a result."""
+    from oac_drake.benchmarks import _speed_meshes as S
+    from oac_drake.benchmarks import speed
+
+    assert "_speed_meshes" in speed.load_row_modules() and callable(S.row_mvbb_meshes)
+    meshes = S.mesh_set()
+    kinds = {name.split("/")[0] for name in meshes}
+    assert {"objects", "household", "object", "procedural", "trimesh"} <= kinds
+    assert all(S.MIN_VERTICES <= len(m.vertices) <= S.MAX_VERTICES for m in meshes.values())
+    assert max(len(m.vertices) for m in meshes.values()) > 5000
+    files = S.write_meshes(tmp_path / "meshes")
+    assert set(files) == set(meshes) and all(p.is_file() for p in files.values())
+    one = {"trimesh/annulus": files["trimesh/annulus"]}
+    (c,) = S.measure(one, repeats=1, seed=0)
+    assert c["points"] == len(meshes["trimesh/annulus"].vertices)
+    assert c["cold_seconds"] > 0 and c["trimesh_cold_seconds"] > 0
+    assert c["volume_ratio"] == pytest.approx(c["volume"] / c["trimesh_volume"])
+    assert c["volume_ratio"] <= 1 + 1e-6
+    row = {"name": "mvbb_meshes", "accuracy_value": c["volume_ratio"],
+           "details": {"cases": [c], "median_cold_ratio": c["cold_ratio"],
+                       "median_warm_ratio": c["time_ratio"]}}
+    table = speed.markdown({"rows": [row]}, "mvbb_meshes")
+    assert "trimesh/annulus" in table and "**median**" in table
+    assert "no `mvbb_meshes` row" in speed.markdown({"rows": []}, "mvbb_meshes")

@@ -11,7 +11,7 @@ trimesh's time). This row therefore measures, per mesh, in fresh processes
   ``seconds`` (:func:`~oac_drake.grasping.fit_split.fit_and_split` with t = 0, after the file is
   read) -- and trimesh's first ``oriented_bounds`` in another, each process having read the file
   the same way (its imports done, as in the CLI);
-* **warm**: then, in both processes, ``repeats`` interleaved calls of both (medians);
+* **warm**: then, in the first process, ``repeats`` interleaved calls of both (medians);
 * the two volumes (ours / trimesh's; every input point lies in both boxes).
 
 Meshes (no downloads; 300-10 000 vertices): the built-in object meshes under
@@ -22,6 +22,8 @@ a UV sphere, a torus, a capsule, a cylinder, an annulus, a subdivided box). They
 once as OBJ files into ``build/speed/meshes`` and read back like any user file.
 
 Goal: median time ratio <= 1 (first call and warm) and volume <= 1.00x trimesh's on every mesh.
+The first-call times are one sample per mesh (one fresh process each): single meshes of a few
+milliseconds scatter with the machine's load, the median over the 28 does not.
 """
 
 from __future__ import annotations
@@ -122,15 +124,15 @@ def probe(path: str, first: str, repeats: int, seed: int) -> dict:
         return time.perf_counter() - t0, float(np.prod(ext))
 
     fns = {"ours": ours, "trimesh": peer}
-    cold, _ = fns[first]()
+    cold, v = fns[first]()
     warm = {"ours": [], "trimesh": []}
-    vols = {}
-    for _ in range(max(1, repeats)):
+    vols = {first: v}
+    for _ in range(max(0, repeats)):
         for k in ("trimesh", "ours"):
             t, vols[k] = fns[k]()
             warm[k].append(t)
     return {"points": int(len(pts)), "first": first, "cold_seconds": cold, "warm": warm,
-            "volume": vols["ours"], "trimesh_volume": vols["trimesh"]}
+            "volume": vols.get("ours"), "trimesh_volume": vols.get("trimesh")}
 
 
 def _run_probe(path: Path, first: str, repeats: int, seed: int) -> dict:
@@ -143,13 +145,14 @@ def _run_probe(path: Path, first: str, repeats: int, seed: int) -> dict:
 
 
 def measure(files: dict[str, Path], repeats: int, seed: int) -> list[dict]:
-    """Per mesh: the two fresh-process probes (ours first, trimesh first) combined."""
+    """Per mesh: the two fresh-process probes combined: ours first (then ``repeats`` warm
+    pairs), trimesh first (its first call only)."""
     cases = []
     for name, path in files.items():
         a = _run_probe(path, "ours", repeats, seed)
-        b = _run_probe(path, "trimesh", repeats, seed)
-        wo = statistics.median(a["warm"]["ours"] + b["warm"]["ours"])
-        wp = statistics.median(a["warm"]["trimesh"] + b["warm"]["trimesh"])
+        b = _run_probe(path, "trimesh", 0, seed)
+        wo = statistics.median(a["warm"]["ours"])
+        wp = statistics.median(a["warm"]["trimesh"])
         vr = a["volume"] / a["trimesh_volume"] if a["trimesh_volume"] > 0 else None
         cases.append({"input": name, "points": a["points"],
                       "cold_seconds": a["cold_seconds"],
