@@ -73,15 +73,17 @@ def _bench_check(results: str | None) -> int:
     from pathlib import Path
 
     from oac_drake.benchmarks import _sources, _tables
+    from oac_drake.benchmarks._common import repo_root
 
-    rc = _sources.main(results=Path(results) if results else None)
-    if results is None:                       # the checkout's docs against its results
+    root = repo_root()
+    if results is None and root is not None:
+        results_dir = root / "benchmarks" / "results"
+    else:
+        results_dir = Path(results) if results else None
+    rc = _sources.main(results_dir)
+    if results is None and root is not None:  # the checkout's docs against its results
         rc = max(rc, _tables.main(["--check"]))
-        from oac_drake.benchmarks._common import repo_root
-
-        root = repo_root()
-        for page, name in _tables.missing_results(root / "docs", root / "benchmarks" /
-                                                  "results"):
+        for page, name in _tables.missing_results(root / "docs", results_dir):
             print(f"stale: docs/{page}: block bench:{name} has no benchmarks/results/{name}"
                   f".json (run `oac-drake bench {name} --publish`)")
             rc = 1

@@ -316,20 +316,16 @@ def stale_results(results: Path) -> dict[str, list[str]]:
     return out
 
 
-def main(argv: list[str] | None = None, results: Path | None = None) -> int:
-    """``oac-drake bench --check``: list the stale results of ``results`` (default the
-    checkout's ``benchmarks/results``) with their changed sources; exit 1 if there are any."""
+def main(results: Path | None) -> int:
+    """``oac-drake bench --check``: list the stale results of the folder ``results`` (the cli
+    passes the checkout's ``benchmarks/results``) with their changed sources; exit 1 if there
+    are any."""
     import sys
 
     if results is None:
-        from oac_drake.benchmarks._common import repo_root
-
-        root = repo_root()
-        if root is None:
-            print("oac-drake bench --check: not running from a git checkout (no "
-                  "benchmarks/results/ here); give --results DIR", file=sys.stderr)
-            return 1
-        results = root / "benchmarks" / "results"
+        print("oac-drake bench --check: not running from a git checkout (no "
+              "benchmarks/results/ here); give --results DIR", file=sys.stderr)
+        return 1
     results = Path(results)
     if not results.is_dir():
         print(f"oac-drake bench --check: {results}: no such folder", file=sys.stderr)

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from oac_drake.benchmarks.speed import SpeedContext, make_row, register_row
+from oac_drake.benchmarks.speed import PRINTERS, SpeedContext, make_row, register_row
 
 #: meshes of the row: name -> (vertices, faces) builder; see :func:`mesh_set`
 MIN_VERTICES, MAX_VERTICES = 300, 10_000
@@ -204,6 +204,9 @@ def print_cases(row: dict, file=None) -> None:
               f"{c['trimesh_cold_seconds'] * 1e3:7.1f} ms = {c['cold_ratio']:5.2f}x   warm "
               f"{c['seconds'] * 1e3:7.1f} / {c['trimesh_seconds'] * 1e3:7.1f} ms = "
               f"{c['time_ratio']:5.2f}x   volume {c['volume_ratio']:.5f}x", file=file)
+
+
+PRINTERS["mvbb_meshes"] = print_cases
 
 
 if __name__ == "__main__":  # the fresh-process probe (see :func:`probe`)

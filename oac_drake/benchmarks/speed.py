@@ -61,6 +61,10 @@ RowFunction = Callable[[SpeedContext], dict]
 ROWS: dict[str, RowFunction] = {}
 
 
+#: name -> function printing a row's details after the table (registered by plug-ins)
+PRINTERS: dict[str, Callable[[dict], None]] = {}
+
+
 def register_row(name: str) -> Callable[[RowFunction], RowFunction]:
     """Decorator adding a row function ``(SpeedContext) -> dict`` (see :func:`make_row`)."""
     def deco(fn: RowFunction) -> RowFunction:
@@ -473,10 +477,8 @@ def main(argv: list[str]) -> int:
                 print(f"  {c['input']:<26}{c['points']:>8} pts  ours {c['seconds'] * 1e3:8.1f} ms"
                       f"  trimesh {c['trimesh_seconds'] * 1e3:8.1f} ms  time "
                       f"{c['time_ratio']:.2f}x  volume {c['volume_ratio']:.5f}x")
-        elif r["name"] == "mvbb_meshes":
-            from oac_drake.benchmarks._speed_meshes import print_cases
-
-            print_cases(r)
+        elif r["name"] in PRINTERS:
+            PRINTERS[r["name"]](r)
     run.finish(finite({"seed": args.seed, "repeats": args.repeats, "quick": args.quick,
                        "load_before": list(load0), "load_after": list(load1),
                        "cpu_count": os.cpu_count(), "rows": rows}), seeds=[args.seed])
