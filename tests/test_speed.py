@@ -79,13 +79,118 @@ def test_cch_features_equal_with_and_without_kernel(monkeypatch):
     assert np.array_equal(m0.nodes, mf.nodes) and np.array_equal(m0.counts, mf.counts)
 
 
+def _gng_reference(X, e_max, r, window, delta_t, seed, a_max=20, sp_a=0.16, sp_b=0.01,
+                   alpha=0.001, gamma=0.995, max_iter=50000, max_nodes=1000):
+    """Paper D's GNG steps 1-11 written out plainly (the code before issue 23's speed work:
+    argpartition for the two nearest nodes, the termination band as max/min of a list slice)."""
+    rng = np.random.default_rng(seed)
+    i1, i2 = rng.choice(X.shape[0], 2, replace=False)
+    W, err, age = [X[i1].copy(), X[i2].copy()], [0.0, 0.0], {}
+    E, M, esum, t = [], [], 0.0, 0
+
+    def edges(i):
+        return [j for j in range(len(W)) if (min(i, j), max(i, j)) in age]
+
+    while t < max_iter:
+        for k in rng.integers(0, X.shape[0], size=min(4096, max_iter - t)):
+            f = X[k]
+            Wn = np.array(W)
+            d2 = ((Wn - f) ** 2).sum(1)
+            two = np.argpartition(d2, 1)[:2] if len(W) > 2 else np.array([0, 1])
+            a, b = (int(two[0]), int(two[1])) if d2[two[0]] <= d2[two[1]] else \
+                (int(two[1]), int(two[0]))
+            for j in edges(a):
+                age[(min(a, j), max(a, j))] += 1
+            err[a] += d2[a]
+            W[a] = W[a] + sp_a * (f - W[a])
+            W[b] = W[b] + sp_b * (f - W[b])
+            age[(min(a, b), max(a, b))] = 0
+            for j in edges(a):
+                if age[(min(a, j), max(a, j))] > a_max:
+                    del age[(min(a, j), max(a, j))]
+            ev = np.array(err)
+            e = int(np.argmax(ev))
+            if err[e] > e_max and len(W) < max_nodes:
+                nb = edges(e)
+                if nb:
+                    m = nb[int(np.argmax([err[j] for j in nb]))]
+                    c = len(W)
+                    W.append(0.5 * (W[e] + W[m]))
+                    del age[(min(e, m), max(e, m))]
+                    age[(e, c)] = age[(m, c)] = 0
+                    err.append(0.5 * (err[e] + err[m]))
+                    err[e] *= alpha
+                    err[m] *= alpha
+            ev = np.array(err) * gamma
+            err = list(ev)
+            E.append(float(ev.sum()))
+            esum += E[-1]
+            if len(E) > window:
+                esum -= E[-window - 1]
+            M.append(esum / window if len(E) >= window else float("nan"))
+            t += 1
+            if len(M) >= window - 1 + delta_t:
+                last = M[-delta_t:]
+                if max(last) - min(last) < r:
+                    return np.array(W), np.array(E), t
+    return np.array(W), np.array(E), t
+
+
+def test_gng_kernel_pairwise_sum_is_numpys():
+    """The compiled GNG's sum is numpy's pairwise summation bit for bit (lengths 1 .. 5000,
+    magnitudes over ten decades, the 128-element leaves and their splits)."""
+    from oac_drake.memory._gng_kernel import _pairwise_sum
+
+    rng = np.random.default_rng(0)
+    for n in list(range(1, 300)) + [320, 513, 1000, 4999, 5000]:
+        x = rng.normal(size=n) * 10.0 ** rng.uniform(-5, 5, n)
+        assert _pairwise_sum(x, 0, n) == x.sum(), n
+        assert _pairwise_sum(x, 1, n - 1) == x[1:].sum(), n
+
+
+@pytest.mark.parametrize("compiled", ["never", "always"])
+@pytest.mark.parametrize("seed,e_max,r,window,delta_t", [(0, 100.0, 20.0, 200, 500),
+                                                         (3, 30.0, 5.0, 20, 50),
+                                                         (5, 400.0, 40.0, 50, 100)])
+def test_gng_fit_equals_plain_reference(monkeypatch, compiled, seed, e_max, r, window,
+                                        delta_t):
+    """The optimised GNG -- numpy steps (buffers, argmin twice, monotone queues for step 11's
+    band) and the compiled loop (numpy's pairwise sums transcribed) -- gives the plain
+    implementation's nodes, E(t) and stopping iteration bit for bit."""
+    from oac_drake.memory import gng
+    from oac_drake.memory.gng import GrowingNeuralGas
+
+    monkeypatch.setattr(gng, "COMPILED", compiled)
+    rng = np.random.default_rng(seed)
+    X = np.concatenate([c + 0.5 * rng.normal(size=(150, 6))
+                        for c in rng.uniform(-10, 10, (5, 6))])
+    g = GrowingNeuralGas(e_max=e_max, r=r, window=window, delta_t=delta_t,
+                         random_state=seed).fit(X)
+    W, E, t = _gng_reference(X, e_max, r, window, delta_t, seed)
+    assert g.n_iter_ == t and g.converged_
+    np.testing.assert_array_equal(g.nodes_, W)
+    np.testing.assert_array_equal(g.history_["E"], E)
+    # capped before convergence: the same state after max_iter steps
+    h = GrowingNeuralGas(e_max=e_max, r=r, window=window, delta_t=delta_t, max_iter=t // 2,
+                         random_state=seed).fit(X)
+    monkeypatch.setattr(gng, "COMPILED", "never" if compiled == "always" else "always")
+    h2 = GrowingNeuralGas(e_max=e_max, r=r, window=window, delta_t=delta_t, max_iter=t // 2,
+                          random_state=seed).fit(X)
+    assert h.n_iter_ == h2.n_iter_ == t // 2 and not h.converged_ and not h2.converged_
+    np.testing.assert_array_equal(h.nodes_, h2.nodes_)
+    np.testing.assert_array_equal(h.edges_, h2.edges_)
+    np.testing.assert_array_equal(h.errors_, h2.errors_)
+    np.testing.assert_array_equal(h.history_["M"], h2.history_["M"])
+
+
 # ---------------------------------------------------------------------------------------------
 # MVBB and fit-and-split (paper C)
 
 @pytest.mark.parametrize("cells", [3, 16, 64])
 def test_grid_coreset_kernel_equals_numpy(cells):
-    """The compiled core set keeps exactly the points the numpy selection keeps (ties on a
-    rounded grid included)."""
+    """The compiled core set and the ufunc.at selection keep exactly the points the sorting
+    numpy selection keeps (ties on a rounded grid included)."""
+    from oac_drake.grasping import _kernels as K
     from oac_drake.grasping import mvbb as M
 
     rng = np.random.default_rng(cells)
@@ -96,8 +201,29 @@ def test_grid_coreset_kernel_equals_numpy(cells):
         loc = R.T @ q.T
         lo = loc.min(axis=1, keepdims=True)
         span = np.maximum(loc.max(axis=1, keepdims=True) - lo, 1e-300)
-        assert np.array_equal(M.grid_coreset(q, R, cells),
-                              M._grid_coreset_numpy(loc, lo, span, cells))
+        ref = M._grid_coreset_numpy(loc, lo, span, cells)
+        assert np.array_equal(M.grid_coreset(q, R, cells), ref)
+        assert np.array_equal(M._grid_coreset_at(loc, lo, span, cells), ref)
+        mask = K.coreset_mask(np.ascontiguousarray(loc), lo[:, 0].copy(), span[:, 0].copy(),
+                              cells)
+        assert np.array_equal(np.flatnonzero(mask), ref)
+
+
+def test_mvbb_root_of_an_ordinary_mesh_does_not_load_numba():
+    """`oac-drake mvbb FILE --gain 0` on a mesh of a few thousand vertices runs no compiled
+    kernel: loading numba and its cached code (0.3-1.5 s on the first call in a process) would
+    cost more than the whole box (the slow first call trimesh does not have)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np\n"
+            "from oac_drake.grasping.fit_split import fit_and_split\n"
+            "p = np.random.default_rng(0).normal(size=(8000, 3)) * [1, .5, .2]\n"
+            "fit_and_split(p, gain=0.0); fit_and_split(p[:3000], gain=0.9)\n"
+            "print('numba' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, check=True).stdout.split()
+    assert out[-1] == "False"
 
 
 #: (shape, t, leaves, sha256 of point_leaf, summed leaf volume) with the code of 8b8468d
@@ -335,3 +461,33 @@ def test_speed_registry_and_strict_json(tmp_path, monkeypatch):
     assert row["accuracy_value"] is None and row["details"] == {"inf": None, "arr": [0, 1]}
     assert row["ratio"] is not None and len(d["load_before"]) == 3
     assert speed.main(["--rows", "nope"]) == 2
+
+
+def test_mvbb_meshes_row_times_first_calls_in_fresh_processes(tmp_path, monkeypatch):
+    """The mvbb_meshes row's mesh set is fixed and in range (shipped, object, procedural and
+    trimesh meshes of 300-10 000 vertices); each mesh is timed in fresh processes (the CLI's
+    call), both volumes are reported, the volume ratio is ours / trimesh's, and the per-mesh
+    table renders from a result."""
+    from oac_drake.benchmarks import _speed_meshes as S
+    from oac_drake.benchmarks import speed
+
+    assert "_speed_meshes" in speed.load_row_modules() and callable(S.row_mvbb_meshes)
+    meshes = S.mesh_set()
+    kinds = {name.split("/")[0] for name in meshes}
+    assert {"objects", "household", "object", "procedural", "trimesh"} <= kinds
+    assert all(S.MIN_VERTICES <= len(m.vertices) <= S.MAX_VERTICES for m in meshes.values())
+    assert max(len(m.vertices) for m in meshes.values()) > 5000
+    files = S.write_meshes(tmp_path / "meshes")
+    assert set(files) == set(meshes) and all(p.is_file() for p in files.values())
+    one = {"trimesh/annulus": files["trimesh/annulus"]}
+    (c,) = S.measure(one, repeats=1, seed=0)
+    assert c["points"] == len(meshes["trimesh/annulus"].vertices)
+    assert c["cold_seconds"] > 0 and c["trimesh_cold_seconds"] > 0
+    assert c["volume_ratio"] == pytest.approx(c["volume"] / c["trimesh_volume"])
+    assert c["volume_ratio"] <= 1 + 1e-6
+    row = {"name": "mvbb_meshes", "accuracy_value": c["volume_ratio"],
+           "details": {"cases": [c], "median_cold_ratio": c["cold_ratio"],
+                       "median_warm_ratio": c["time_ratio"]}}
+    table = speed.markdown({"rows": [row]}, "mvbb_meshes")
+    assert "trimesh/annulus" in table and "**median**" in table
+    assert "no `mvbb_meshes` row" in speed.markdown({"rows": []}, "mvbb_meshes")

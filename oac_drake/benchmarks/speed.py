@@ -1,7 +1,7 @@
 """Benchmark: speed of the algorithm cores against their peers, measured side by side in one run.
 
-    oac-drake bench speed [--rows mvbb,fit_split,...] [--repeats 5] [--seed 0] [--quick]
-                          [--json OUT]
+    oac-drake bench speed [--rows mvbb,mvbb_meshes,fit_split,...] [--repeats 5] [--seed 0]
+                          [--quick] [--json OUT]
 
 One table: row, peer, peer time, our time, ratio (ours / peer), goal, pass/fail, and the accuracy
 figure that must not get worse (ours and, where there is one, the peer's). Timings are medians of
@@ -59,6 +59,10 @@ class SpeedContext:
 RowFunction = Callable[[SpeedContext], dict]
 #: name → row function; ``--rows`` picks from these, in this order
 ROWS: dict[str, RowFunction] = {}
+
+
+#: name -> function printing a row's details after the table (registered by plug-ins)
+PRINTERS: dict[str, Callable[[dict], None]] = {}
 
 
 def register_row(name: str) -> Callable[[RowFunction], RowFunction]:
@@ -411,11 +415,19 @@ def load_row_modules() -> list[str]:
 
     import oac_drake.benchmarks as pkg
 
-    names = sorted(m.name for m in pkgutil.iter_modules(pkg.__path__)
-                   if m.name.startswith("_speed_"))
+    names = _plugin_names("oac_drake.benchmarks._speed_*", pkgutil.iter_modules(pkg.__path__))
     for n in names:
         importlib.import_module(f"oac_drake.benchmarks.{n}")
     return names
+
+
+def _plugin_names(pattern: str, modules) -> list[str]:
+    """Names of the modules matching ``pattern`` (the pattern also tells
+    :mod:`oac_drake.benchmarks._sources` that this benchmark runs them)."""
+    import fnmatch
+
+    prefix = pattern.rsplit(".", 1)[1]
+    return sorted(m.name for m in modules if fnmatch.fnmatchcase(m.name, prefix))
 
 
 def main(argv: list[str]) -> int:
@@ -465,6 +477,8 @@ def main(argv: list[str]) -> int:
                 print(f"  {c['input']:<26}{c['points']:>8} pts  ours {c['seconds'] * 1e3:8.1f} ms"
                       f"  trimesh {c['trimesh_seconds'] * 1e3:8.1f} ms  time "
                       f"{c['time_ratio']:.2f}x  volume {c['volume_ratio']:.5f}x")
+        elif r["name"] in PRINTERS:
+            PRINTERS[r["name"]](r)
     run.finish(finite({"seed": args.seed, "repeats": args.repeats, "quick": args.quick,
                        "load_before": list(load0), "load_after": list(load1),
                        "cpu_count": os.cpu_count(), "rows": rows}), seeds=[args.seed])
@@ -473,9 +487,26 @@ def main(argv: list[str]) -> int:
 
 def markdown(result: dict, part: str | None = None) -> str:
     """The docs table of a published speed result: each row with the peer, the ratio, the goal
-    and the accuracy that must not get worse."""
+    and the accuracy that must not get worse; ``part="mvbb_meshes"``: the per-mesh times and
+    volumes of that row."""
     def f(v, p=3):
         return "–" if v is None else (f"{v:.{p}f}" if isinstance(v, float) else str(v))
+
+    if part == "mvbb_meshes":
+        rows = [r for r in result["rows"] if r.get("name") == "mvbb_meshes"]
+        if not rows:
+            return "*The published speed result has no `mvbb_meshes` row.*"
+        d = rows[0]["details"]
+        lines = ["| mesh | vertices | first call ours / trimesh ms | ratio | warm ours / trimesh ms "
+                 "| ratio | volume / trimesh |", "|---|---|---|---|---|---|---|"]
+        for c in d["cases"]:
+            lines.append(f"| {c['input']} | {c['points']} | {c['cold_seconds'] * 1e3:.1f} / "
+                         f"{c['trimesh_cold_seconds'] * 1e3:.1f} | {c['cold_ratio']:.2f} | "
+                         f"{c['seconds'] * 1e3:.1f} / {c['trimesh_seconds'] * 1e3:.1f} | "
+                         f"{c['time_ratio']:.2f} | {c['volume_ratio']:.5f} |")
+        lines.append(f"| **median** | | | **{d['median_cold_ratio']:.2f}** | | "
+                     f"**{d['median_warm_ratio']:.2f}** | max {rows[0]['accuracy_value']:.5f} |")
+        return "\n".join(lines)
 
     lines = ["| row | peer | peer s | ours s | ratio | goal | met | accuracy |",
              "|---|---|---|---|---|---|---|---|"]

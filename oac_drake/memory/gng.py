@@ -34,12 +34,31 @@ scale.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 from sklearn.base import BaseEstimator, ClusterMixin
 
 from oac_drake.errors import InputError
+
+
+#: use the compiled fit loop when numba is already loaded in this process (the CCH kernel
+#: loads it): "auto"; "never" / "always" for tests. Both give the same network.
+COMPILED = "auto"
+
+
+def _kernel():
+    """The compiled GNG loop (:mod:`oac_drake.memory._gng_kernel`) or None (numpy steps): by
+    :data:`COMPILED`; "auto" does not import numba for a GNG alone (its first call in a process
+    costs more than the numpy loop)."""
+    import sys
+
+    from oac_drake.kernels import optional_module
+
+    if COMPILED == "never" or (COMPILED == "auto" and "numba" not in sys.modules):
+        return None
+    return optional_module("oac_drake.memory._gng_kernel")
 
 
 @dataclass(frozen=True)
@@ -125,6 +144,11 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
         self._nn: list[int] = []
         self._ins: list[int] = []
         self._Esum = 0.0
+        # step 11's band over the last Δt values of M: monotone queues of (t, M) whose fronts
+        # are the window's maximum and minimum (the same values as max()/min() of the window)
+        self._Mmax: deque = deque()
+        self._Mmin: deque = deque()
+        self._buf = np.empty((cap, w1.size))
         return self
 
     def _grow(self) -> None:
@@ -136,17 +160,26 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
         age = np.full((cap, cap), -1, np.int64)
         age[:self._n, :self._n] = self._age[:self._n, :self._n]
         self._W, self._err, self._age = W, err, age
+        self._buf = np.empty_like(W)
 
     def step(self, f) -> StepInfo:
         """Steps 2–10 for one input ``f`` (the caller picks it: step 2). Records E(t)."""
-        f = np.asarray(f, float)
+        return StepInfo(*self._step(np.asarray(f, float)))
+
+    def _step(self, f: np.ndarray) -> tuple[int, int, float, int, int]:
+        """:meth:`step` on a float64 vector ``f``; returns StepInfo's fields."""
         n = self._n
         W, err, age = self._W, self._err, self._age
-        d2 = ((W[:n] - f) ** 2).sum(1)                                 # step 3
-        if n > 2:
-            two = np.argpartition(d2, 1)[:2]
-            a, b = (int(two[0]), int(two[1])) if d2[two[0]] <= d2[two[1]] else \
-                (int(two[1]), int(two[0]))
+        buf = self._buf[:n]
+        np.subtract(W[:n], f, out=buf)
+        np.multiply(buf, buf, out=buf)
+        d2 = buf.sum(1)                                                # step 3
+        if n > 2:                       # the nearest and the second-nearest node
+            a = int(d2.argmin())
+            da = d2[a]
+            d2[a] = np.inf
+            b = int(d2.argmin())
+            d2[a] = da
         else:
             a, b = (0, 1) if d2[0] <= d2[1] else (1, 0)
         row = age[a, :n]
@@ -161,7 +194,7 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
         age[a, old] = -1                                               # edges aged)
         age[old, a] = -1
         inserted = -1
-        e = int(np.argmax(err[:n]))                                    # step 9
+        e = int(err[:n].argmax())                                      # step 9
         if err[e] > self.e_max and n < self.max_nodes:
             nbrs = np.flatnonzero(age[e, :n] >= 0)
             if nbrs.size:
@@ -188,16 +221,30 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
         w = int(self.window)
         if len(self._E) > w:
             self._Esum -= self._E[-w - 1]
-        self._M.append(self._Esum / w if len(self._E) >= w else float("nan"))
+        if len(self._E) >= w:
+            M = self._Esum / w
+            t = len(self._M)
+            for q, worse in ((self._Mmax, float.__le__), (self._Mmin, float.__ge__)):
+                while q and worse(q[-1][1], M):
+                    q.pop()
+                q.append((t, M))
+                while q[0][0] <= t - int(self.delta_t):
+                    q.popleft()
+        else:
+            M = float("nan")
+        self._M.append(M)
+        self._Mq_len = len(self._M)
         self._nn.append(n)
         self._t += 1
-        return StepInfo(a, b, float(d2[a]), inserted, int(old.size))
+        return a, b, float(d2[a]), inserted, int(old.size)
 
     def terminated(self) -> bool:
         """Step 11: c(t) = 0, i.e. M stayed within a band narrower than r for Δt iterations."""
         dt = int(self.delta_t)
         if len(self._M) < int(self.window) - 1 + dt:
             return False
+        if getattr(self, "_Mq_len", -1) == len(self._M):  # the queues follow M (step() made it)
+            return (self._Mmax[0][1] - self._Mmin[0][1]) < self.r
         last = self._M[-dt:]
         return (max(last) - min(last)) < self.r
 
@@ -224,14 +271,51 @@ class GrowingNeuralGas(ClusterMixin, BaseEstimator):
         self.initialize(X[i1], X[i2])
         converged = False
         batch = 4096
+        kern = _kernel()
+        if kern is not None:
+            self._finish(self._fit_compiled(kern, X, rng, batch))
+            return self
         while self._t < self.max_iter and not converged:
             for k in rng.integers(0, X.shape[0], size=min(batch, self.max_iter - self._t)):
-                self.step(X[k])                                        # step 2 + 3–10
+                self._step(X[k])                                       # step 2 + 3–10
                 if self.terminated():                                  # step 11
                     converged = True
                     break
         self._finish(converged)
         return self
+
+    def _fit_compiled(self, kern, X: np.ndarray, rng, batch: int) -> bool:
+        """fit's loop in the compiled kernel (:mod:`oac_drake.memory._gng_kernel`, the same
+        arithmetic): the same inputs drawn in the same batches; the state ends as the numpy
+        loop leaves it."""
+        cap, D = int(self.max_nodes), X.shape[1]
+        W = np.zeros((cap, D))
+        W[:2] = self._W[:2]
+        err = np.zeros(cap)
+        age = np.full((cap, cap), -1, np.int64)
+        T = int(self.max_iter)
+        E, M, NN = np.empty(T), np.empty(T), np.empty(T, np.int64)
+        ins = np.empty(T, np.int64)
+        qmax, qmin = np.empty(T), np.empty(T)
+        tmax, tmin = np.empty(T, np.int64), np.empty(T, np.int64)
+        si = np.array([2, 0, 0, 0, 0, 0, 0], np.int64)
+        sf = np.zeros(1)
+        par = np.array([self.sp_a, self.sp_b, self.alpha, self.gamma, self.e_max, self.r,
+                        self.a_max, self.window, self.delta_t, self.max_nodes], float)
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        converged = False
+        while si[1] < T and not converged:
+            ks = rng.integers(0, X.shape[0], size=min(batch, T - int(si[1])))
+            converged = bool(kern.run(X, ks, W, err, age, E, M, NN, ins, qmax, tmax, qmin, tmin,
+                                      si, sf, par))
+        n, t = int(si[0]), int(si[1])
+        self._W, self._err, self._age, self._n, self._t = W, err, age, n, t
+        self._buf = np.empty_like(W)
+        self._E, self._M, self._nn = E[:t].tolist(), M[:t].tolist(), NN[:t].tolist()
+        self._ins = ins[:int(si[2])].tolist()
+        self._Esum = float(sf[0])
+        self._Mq_len = -1          # terminated() recomputes the band from _M from here on
+        return converged
 
     def _finish(self, converged: bool) -> None:
         n = self._n
