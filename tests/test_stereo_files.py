@@ -207,3 +207,102 @@ def test_primitives_command_bad_inputs_exit_1_with_the_input_named(tmp_path, cap
     assert "nodir" in capsys.readouterr().err
     # a usage error (two sources) is argparse's exit code 2
     assert main(["primitives", "--scenario", "default", "--stereo", str(tmp_path)]) == 2
+
+
+def _opencv_stereo_calibrate_file(path, st, D1=None, D2=None):
+    """stereo.yaml as a user's script writes it after ``cv2.stereoCalibrate``: K1 D1 K2 D2 R T
+    E F and ``imageSize`` written as ``np.array([w, h])`` (an ``!!opencv-nd-matrix``), no
+    world pose."""
+    from oac_drake.perception.stereo_files import rig_from_calibration
+
+    rig = rig_from_calibration(st, D1, D2)
+    T = rig.T.reshape(3, 1)
+    tx = np.array([[0, -T[2, 0], T[1, 0]], [T[2, 0], 0, -T[0, 0]], [-T[1, 0], T[0, 0], 0]])
+    E = tx @ rig.R
+    F = np.linalg.inv(rig.K2).T @ E @ np.linalg.inv(rig.K1)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    for k, v in (("K1", rig.K1), ("D1", rig.D1.reshape(1, -1)), ("K2", rig.K2),
+                 ("D2", rig.D2.reshape(1, -1)), ("R", rig.R), ("T", T), ("E", E), ("F", F)):
+        fs.write(k, v)
+    fs.write("imageSize", np.array([st.left.width, st.left.height]))
+    fs.release()
+    assert "opencv-nd-matrix" in path.read_text()
+    return rig
+
+
+def test_image_size_written_as_a_numpy_array_is_read(verged_rig, tmp_path):
+    """`fs.write("imageSize", np.array([w, h]))` (an nd-matrix node) is read with OpenCV's
+    FileNode.mat(): the rig has the image size, no internal error."""
+    st, *_ = verged_rig
+    _opencv_stereo_calibrate_file(tmp_path / "stereo.yaml", st)
+    rig = load_stereo_calibration(tmp_path / "stereo.yaml")
+    assert (rig.width, rig.height) == (st.left.width, st.left.height)
+    assert rig.frame == "L"
+    assert isinstance(rig.extra["E"], np.ndarray) and rig.extra["E"].shape == (3, 3)
+
+
+def test_own_pair_without_world_pose_writes_ply_and_html_in_the_left_camera_frame(verged_rig,
+                                                                                   tmp_path):
+    """README "your stereo head": `primitives --left --right --calib stereo.yaml` with an OpenCV
+    stereoCalibrate file (no X_WL), with `--calib left.yaml --calib right.yaml` (ROS) and with
+    `--stereo DIR` holding only ROS files: exit 0 with the Meshcat page (no --no-html),
+    primitives_3d_L.ply/.npz in the left camera frame L, lying on the true edges."""
+    from oac_drake.perception.io import load_primitives_ply
+    from oac_drake.perception.stereo_files import write_camera_info_yaml, _rectified_pair
+
+    st, L, R, A, B = verged_rig
+    d = tmp_path / "pair"
+    d.mkdir()
+    cv2.imwrite(str(d / "L.png"), L[:, :, ::-1])
+    cv2.imwrite(str(d / "R.png"), R[:, :, ::-1])
+    rig = _opencv_stereo_calibrate_file(d / "stereo.yaml", st)
+    w, h = st.left.width, st.left.height
+    R1, R2, P1, P2 = _rectified_pair(rig, (w, h))
+    ros = tmp_path / "ros"
+    ros.mkdir()
+    write_camera_info_yaml(ros / "left.yaml", rig.K1, rig.D1, w, h, R1, P1, "left")
+    write_camera_info_yaml(ros / "right.yaml", rig.K2, rig.D2, w, h, R2, P2, "right")
+    for f in ("L.png", "R.png"):
+        (ros / ("left.png" if f == "L.png" else "right.png")).write_bytes((d / f).read_bytes())
+    X_WL = st.left.X_WC
+    A_L = (A - X_WL[:3, 3]) @ X_WL[:3, :3]
+    B_L = (B - X_WL[:3, 3]) @ X_WL[:3, :3]
+    runs = {"opencv": ["--left", str(d / "L.png"), "--right", str(d / "R.png"), "--calib",
+                       str(d / "stereo.yaml")],
+            "ros": ["--left", str(d / "L.png"), "--right", str(d / "R.png"), "--calib",
+                    str(ros / "left.yaml"), "--calib", str(ros / "right.yaml")],
+            "ros dir": ["--stereo", str(ros)]}
+    for name, src in runs.items():
+        out = tmp_path / name.replace(" ", "_")
+        js = tmp_path / f"{name}.json"
+        rc = main(["primitives", *src, "--out", str(out), "--repeat", "1", "--json", str(js),
+                   "--quiet"])
+        assert rc == 0, name
+        rep = json.loads(js.read_text())
+        assert rep["input"]["frame"] == "L", name
+        assert {"primitives_3d_L.ply", "primitives_3d_L.npz", "primitives_3d.html"} <= \
+            set(rep["files"]), (name, rep["files"])
+        html = (out / "primitives_3d.html").read_text()
+        assert len(html) > 10_000 and "primitives" in html
+        P = load_primitives_ply(out / "primitives_3d_L.ply")
+        assert P.frame == "L" and len(P) == rep["num_primitives_3d"] > 50, name
+        assert float(np.median(_seg_dist(P.X, A_L, B_L))) < 2.0e-3, name
+
+
+def test_draw_primitives_3d_in_a_camera_frame_needs_its_pose():
+    """Meshcat drawing of primitives not in W: refused without the frame's pose (a clear
+    error), drawn with it."""
+    from pydrake.geometry import Meshcat
+
+    from oac_drake.perception.types import Primitives3D
+    from oac_drake.systems.stereo_primitives import draw_primitives_3d
+
+    rng = np.random.default_rng(0)
+    n = 20
+    P = Primitives3D(rng.normal(0, 0.1, (n, 3)) + [0, 0, 0.8], rng.normal(size=(n, 3)),
+                     np.zeros(n), rng.uniform(0, 1, (n, 3, 3)), np.ones(n), np.full(n, 0.01),
+                     "L")
+    mc = Meshcat()
+    with pytest.raises(InputError, match="X_WF"):
+        draw_primitives_3d(mc, P)
+    assert draw_primitives_3d(mc, P, X_WF=np.eye(4)) >= 1

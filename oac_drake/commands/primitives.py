@@ -23,19 +23,20 @@ from pathlib import Path
 
 import numpy as np
 
-from oac_drake.commands._common import add_common_arguments, finish, say
+from oac_drake.commands._common import add_common_arguments, add_serve_argument, finish, say
 from oac_drake.errors import InputError
 
 
 def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int = 3,
                    html: bool = True, params2d=None, params3d=None,
                    figure: str | None = None, parallel: bool = False,
-                   save_stereo: bool = False) -> dict:
+                   save_stereo: bool = False, meshcat=None) -> dict:
     """Run the front end on a scenario; returns the JSON-ready report (SI units).
 
     With ``out_dir`` the PNG overlays, the PLY/npz files and (if ``html``) the Meshcat HTML are
     written there; ``save_stereo`` also writes the rendered pair, its calibration and the RGBD
-    depth as stereo files in ``out_dir/stereo`` (:func:`write_stereo_files`).
+    depth as stereo files in ``out_dir/stereo`` (:func:`write_stereo_files`). ``meshcat``: the
+    ``Meshcat`` to draw in (default: a new one when ``html``).
     """
     from oac_drake.perception.evaluation import (SceneSurfaces, evaluate_feature_edges,
                                                  evaluate_primitives_3d)
@@ -48,8 +49,7 @@ def run_primitives(scenario_path: str, out_dir: str | None = None, repeat: int =
     if int(repeat) < 1:
         raise InputError(f"--repeat: expected >= 1, got {repeat}")
     scenario = load_scenario(scenario_path)
-    meshcat = None
-    if html and out_dir is not None:
+    if meshcat is None and html and out_dir is not None:
         from pydrake.geometry import Meshcat
         meshcat = Meshcat()
     t0 = time.perf_counter()
@@ -165,20 +165,42 @@ def write_outputs(out_dir, left_rgb, right_rgb, L, R, P, matched=None, meshcat=N
     save_primitives(out / f"{stem}.npz", P, meta={"what": "3D primitives of a stereo pair"})
     files += [f"{stem}.ply", f"{stem}_segments.ply", f"{stem}.npz"]
     if meshcat is not None:
-        from oac_drake.systems.stereo_primitives import draw_primitives_3d
-
-        draw_primitives_3d(meshcat, P, "/primitives")
+        draw_in_meshcat(meshcat, P)
         (out / "primitives_3d.html").write_text(meshcat.StaticHtml())
         files.append("primitives_3d.html")
     return files
 
 
+#: how a camera frame (OpenCV: +x right, +y down, +z forward) is shown in Meshcat's z-up world
+#: when there is no world pose: x right, the optical axis along +y, image "up" along +z
+R_DISPLAY_CAMERA = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+
+def draw_in_meshcat(meshcat, P) -> None:
+    """Draw ``P`` under ``/primitives``: in W as they are; in a camera frame (e.g. "L", a
+    calibration without ``X_WL``) rotated by :data:`R_DISPLAY_CAMERA`, with Meshcat's camera at
+    the stereo camera looking at the primitives, so the page shows what that camera saw."""
+    from oac_drake.systems.stereo_primitives import draw_primitives_3d
+
+    if P.frame == "W":
+        draw_primitives_3d(meshcat, P, "/primitives")
+        return
+    X = np.eye(4)
+    X[:3, :3] = R_DISPLAY_CAMERA
+    draw_primitives_3d(meshcat, P, "/primitives", X_WF=X)
+    if len(P):
+        target = R_DISPLAY_CAMERA @ np.median(P.X, axis=0)
+        meshcat.SetCameraPose(np.zeros(3) - 0.05 * target, target)
+
+
 def run_primitives_on_files(left, right=None, calib=None, out_dir: str | None = None,
                             rectify: str = "auto", repeat: int = 1, html: bool = True,
-                            params2d=None, params3d=None) -> dict:
+                            params2d=None, params3d=None, meshcat=None) -> dict:
     """Run the front end on a stereo pair from files (see
     :func:`oac_drake.perception.stereo_files.load_stereo_pair` for ``left``/``right``/``calib``);
-    returns the JSON-ready report."""
+    returns the JSON-ready report. The HTML page (``html``; drawn in ``meshcat`` or a new
+    ``Meshcat``) shows the primitives in the calibration's frame: W with ``X_WL``, else the left
+    camera's frame L (:func:`draw_in_meshcat`)."""
     from oac_drake.perception.stereo_files import extract_primitives_from_pair, load_stereo_pair
 
     if int(repeat) < 1:
@@ -208,8 +230,7 @@ def run_primitives_on_files(left, right=None, calib=None, out_dir: str | None = 
         "mean_confidence": float(np.mean(P.confidence)) if len(P) else None,
     }
     if out_dir is not None:
-        meshcat = None
-        if html:
+        if meshcat is None and html:
             from pydrake.geometry import Meshcat
 
             meshcat = Meshcat()
@@ -225,26 +246,30 @@ def run_primitives_on_files(left, right=None, calib=None, out_dir: str | None = 
 
 
 def _handler(args) -> int:
+    from oac_drake.commands._common import new_meshcat, serve_meshcat
+
     if args.left or args.right or args.calib:
         missing = [n for n, v in (("--left", args.left), ("--right", args.right),
                                   ("--calib", args.calib)) if not v]
         if missing:
             raise InputError(f"{', '.join(missing)}: a stereo pair from files needs --left, "
                              "--right and --calib (or --stereo DIR)")
+    mc = new_meshcat(args, wanted=not args.no_html)
+    html = mc is not None
     if args.scenario:
-        report = run_primitives(args.scenario, args.out, repeat=args.repeat,
-                                html=not args.no_html, figure=args.figure,
-                                parallel=args.parallel, save_stereo=args.save_stereo)
+        report = run_primitives(args.scenario, args.out, repeat=args.repeat, html=html,
+                                figure=args.figure, parallel=args.parallel,
+                                save_stereo=args.save_stereo, meshcat=mc)
     else:
         if args.save_stereo or args.figure:
             raise InputError("--save-stereo and --figure: only with --scenario (the figure "
                              "shows errors against the simulator's ground truth)")
         if args.stereo:
             report = run_primitives_on_files(args.stereo, None, None, args.out, args.rectify,
-                                             args.repeat, not args.no_html)
+                                             args.repeat, html, meshcat=mc)
         else:
             report = run_primitives_on_files(args.left, args.right, args.calib, args.out,
-                                             args.rectify, args.repeat, not args.no_html)
+                                             args.rectify, args.repeat, html, meshcat=mc)
     say(args, f"2D primitives: left {report['num_primitives_2d_left']}, right "
               f"{report['num_primitives_2d_right']}; 3D primitives: "
               f"{report['num_primitives_3d']}")
@@ -255,9 +280,11 @@ def _handler(args) -> int:
                   f"{100 * report['fraction_within_5mm']:.1f}%; orientation error median "
                   f"{report['median_orientation_error_deg']:.1f} deg")
     say(args, f"outputs in {args.out}")
-    return finish(args, report, ok=report["num_primitives_3d"] > 0,
-                  reason="no 3D primitive was reconstructed (no stereo match: check the "
-                         "calibration, the image order left/right and --rectify)")
+    rc = finish(args, report, ok=report["num_primitives_3d"] > 0,
+                reason="no 3D primitive was reconstructed (no stereo match: check the "
+                       "calibration, the image order left/right and --rectify)")
+    serve_meshcat(args, mc)
+    return rc
 
 
 def register(subparsers) -> None:
@@ -290,6 +317,7 @@ def register(subparsers) -> None:
     p.add_argument("--repeat", type=int, default=3,
                    help="extractions to time (the median is reported)")
     p.add_argument("--no-html", action="store_true", help="skip the Meshcat HTML")
+    add_serve_argument(p)
     p.add_argument("--parallel", action="store_true",
                    help="scenario: extract the two images' primitives in two threads")
     p.add_argument("--save-stereo", action="store_true",

@@ -206,7 +206,11 @@ def rig_from_calibration(stereo: StereoCalibration, D1=None, D2=None,
 # ------------------------------------------------------------------------------------------------
 
 def _node_value(node, where: str):
-    """A FileStorage node as a numpy array / float / str / list (recursively)."""
+    """A FileStorage node as a numpy array / float / str / list (recursively).
+
+    Matrices are read by OpenCV itself (``FileNode.mat()``): ``!!opencv-matrix`` (rows, cols,
+    dt, data, as ``fs.write(name, 2-D array)`` writes them) and ``!!opencv-nd-matrix`` (sizes,
+    dt, data: what ``fs.write("imageSize", np.array([w, h]))`` writes)."""
     if node.empty():
         return None
     if node.isString():
@@ -215,10 +219,14 @@ def _node_value(node, where: str):
         return node.real()
     if node.isMap():
         keys = node.keys()
-        if {"rows", "cols", "data"} <= set(keys):
-            m = node.mat()
+        if "data" in keys and ({"rows", "cols"} <= set(keys) or "sizes" in keys):
+            try:
+                m = node.mat()
+            except (cv2.error, SystemError):
+                m = None
             if m is None:
-                raise DataError(f"{where}: a matrix entry that OpenCV cannot read")
+                raise DataError(f"{where}: a matrix entry that OpenCV cannot read (expected "
+                                "rows, cols (or sizes), dt and data)")
             return np.asarray(m, float)
         return {k: _node_value(node.getNode(k), f"{where}.{k}") for k in keys}
     if node.isSeq():
@@ -389,7 +397,11 @@ def _image_size(d: dict, source: str):
     for key in ("imageSize", "image_size", "size"):
         v = d.get(key)
         if v is not None:
-            a = np.asarray(v, float).reshape(-1)
+            try:
+                a = np.asarray(v, float).reshape(-1)
+            except (TypeError, ValueError):
+                raise DataError(f"{source}: {key}: expected [width, height], got "
+                                f"{type(v).__name__}") from None
             if a.size != 2:
                 raise DataError(f"{source}: {key}: expected [width, height], got {a.tolist()}")
             return int(a[0]), int(a[1])

@@ -99,18 +99,27 @@ class StereoPrimitiveExtractor(LeafSystem):
 
 def draw_primitives_3d(meshcat: Meshcat, P: Primitives3D, path: str = "/primitives",
                        line_width: float = 3.0, half_length: float | None = None,
-                       levels: int = 5) -> int:
+                       levels: int = 5, X_WF=None) -> int:
     """Draw 3D primitives as short segments along Θ, coloured by their middle colour.
 
     Segments of similar colour (each channel quantised to ``levels``) share one
     ``Meshcat.SetLineSegments`` object. ``half_length`` defaults to half of each primitive's
-    ``length`` (at least 2 mm). Returns the number of colour groups drawn.
+    ``length`` (at least 2 mm). Primitives in W are drawn as they are; primitives in another
+    frame F (e.g. the left camera "L" of a calibration without a world pose) need ``X_WF``, the
+    pose (4×4 or ``RigidTransform``) at which F is shown in Meshcat's world, set on ``path``.
+    Returns the number of colour groups drawn.
     """
+    from pydrake.math import RigidTransform
+
     meshcat.Delete(path)
+    if P.frame != "W" and X_WF is None:
+        raise InputError(f"draw_primitives_3d: primitives in frame {P.frame!r}: give X_WF, "
+                         f"the pose of {P.frame!r} in Meshcat's world (or primitives in W)")
+    if X_WF is not None:
+        meshcat.SetTransform(path, X_WF if isinstance(X_WF, RigidTransform)
+                             else RigidTransform(np.asarray(X_WF, float)))
     if len(P) == 0:
         return 0
-    if P.frame != "W":
-        raise InputError(f"draw_primitives_3d: primitives must be in W, got {P.frame!r}")
     h = (np.maximum(0.5 * P.length, 0.002) if half_length is None
          else np.full(len(P), float(half_length)))
     a = P.X - h[:, None] * P.direction
