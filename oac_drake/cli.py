@@ -12,7 +12,9 @@ regenerates (checks) the tables of docs/ from ``benchmarks/results/*.json``
 
 The convention every command follows (``--out``, ``--json``, ``--seed``, ``--quiet``, defaults
 in ``--help``, exit codes) is :mod:`oac_drake.commands._common`; docs/cli.md describes it.
-:func:`main` turns errors into exit codes: an :class:`~oac_drake.errors.OacError` (bad input) or
+:func:`main` applies the output rule (:func:`~oac_drake.commands._common.command_streams`:
+with ``--json -`` standard output holds the JSON only; ``--quiet`` prints nothing but errors)
+and turns errors into exit codes: an :class:`~oac_drake.errors.OacError` (bad input) or
 an unreadable/unwritable file → 1 with a one-line message naming it; an unexpected exception →
 4 with its type and message (``--traceback`` or ``OAC_DRAKE_TRACEBACK=1`` shows the traceback).
 """
@@ -27,7 +29,8 @@ import sys
 
 from oac_drake import __version__
 from oac_drake.commands._common import (EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_USAGE,
-                                        OacArgumentParser, exit_codes_epilog)
+                                        OacArgumentParser, clean_help, command_streams,
+                                        exit_codes_epilog)
 from oac_drake.errors import OacError
 
 
@@ -111,12 +114,24 @@ def build_parser() -> argparse.ArgumentParser:
             p.description = helps.get(name)
         if not p.epilog:
             p.epilog = exit_codes_epilog()
+    clean_help(parser)          # docstrings as descriptions: no reST markup in --help
     return parser
 
 
 def _filename_of(e: OSError) -> str:
     name = e.filename if e.filename is not None else ""
     return f"{name}: " if name else ""
+
+
+def _streams_of(args: argparse.Namespace) -> tuple[bool, bool]:
+    """(JSON to standard output, quiet) of a parsed command line; for ``bench`` read from the
+    arguments passed to the benchmark."""
+    if args.command == "bench":
+        rest = list(getattr(args, "bench_args", None) or [])
+        json_stdout = "--json=-" in rest or any(a == "--json" and b == "-"
+                                                for a, b in zip(rest, rest[1:]))
+        return json_stdout, "--quiet" in rest
+    return getattr(args, "json", None) == "-", bool(getattr(args, "quiet", False))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -128,8 +143,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(e.code or 0) if not isinstance(e.code, str) else EXIT_USAGE
     name = getattr(args, "oac_command", None) or args.command
     show_tb = args.traceback or os.environ.get("OAC_DRAKE_TRACEBACK", "") not in ("", "0")
+    json_stdout, quiet = _streams_of(args)
     try:
-        return int(args.func(args) or 0)
+        with command_streams(json_stdout, quiet):   # the output rule of docs/cli.md
+            return int(args.func(args) or 0)
     except OacError as e:
         print(f"oac-drake {name}: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -25,7 +25,24 @@ from pathlib import Path, PurePath
 
 import numpy as np
 
-__all__ = ["to_jsonable", "dumps", "write_json", "strict_loads"]
+__all__ = ["to_jsonable", "dumps", "write_json", "strict_loads", "data_stdout",
+           "set_data_stdout"]
+
+#: where ``write_json("-")`` writes: the process's standard output as it was when a command
+#: started with ``--json -`` (:func:`oac_drake.commands._common.command_streams` then sends every
+#: other print to standard error), else None (= whatever ``sys.stdout`` is now)
+_DATA_STDOUT = None
+
+
+def data_stdout():
+    """The stream that carries data on standard output (see :func:`set_data_stdout`)."""
+    return _DATA_STDOUT if _DATA_STDOUT is not None else sys.stdout
+
+
+def set_data_stdout(stream) -> None:
+    """Make ``stream`` the one :func:`write_json` writes ``"-"`` to (None: ``sys.stdout``)."""
+    global _DATA_STDOUT
+    _DATA_STDOUT = stream
 
 
 def to_jsonable(obj, _where: str = "$"):
@@ -85,8 +102,9 @@ def write_json(path: str | Path, obj, indent: int = 1, **dump_kwargs) -> Path:
     returns the path. Non-finite floats become ``null``; numpy values become plain numbers."""
     text = dumps(obj, indent=indent, **dump_kwargs) + "\n"
     if str(path) == "-":
-        sys.stdout.write(text)
-        sys.stdout.flush()
+        out = data_stdout()
+        out.write(text)
+        out.flush()
         return Path("-")
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)

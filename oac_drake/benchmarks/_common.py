@@ -9,7 +9,8 @@
   changes), the date, the machine (cores, CPU model from /proc/cpuinfo, load average at the
   start and the end), the versions, the command line, the seeds and how the sweep ran (engine,
   worker count). :meth:`Run.finish` puts it under ``"provenance"`` in the report.
-* **Results files.** ``--json FILE`` writes the report anywhere; ``--publish`` writes it to
+* **Results files.** ``--out DIR`` (default ``out/bench``) always receives the report as
+  ``DIR/NAME.json``; ``--json FILE`` writes it anywhere else too (``-``: standard output); ``--publish`` writes it to
   ``benchmarks/results/NAME.json`` in the repository (the committed figures that the tables in
   docs/ are generated from, :mod:`oac_drake.benchmarks._tables`).
 """
@@ -46,8 +47,16 @@ def paper_label(same_quantity: bool) -> str:
 
 def add_bench_arguments(ap, *, seed_default: int = EVALUATION_SEED, quick: bool = True,
                         sweep: bool = True) -> None:
-    """``--seed``, ``--json``, ``--publish``, ``--quiet`` (+ ``--quick``) and the sweep options."""
+    """``--seed``, ``--out``, ``--json``, ``--publish``, ``--quiet`` (+ ``--quick``) and the sweep
+    options. ``--help`` shows no reST markup of the module docstrings."""
+    from oac_drake.commands._common import plain_help
+
+    plain_help(ap)
     g = ap.add_argument_group("benchmark options (every oac-drake benchmark)")
+    if not any("--out" in a.option_strings for a in ap._actions):
+        g.add_argument("--out", metavar="DIR", default=str(Path("out") / "bench"),
+                       help="output directory: the report is written to DIR/NAME.json "
+                            "(default: out/bench)")
     g.add_argument("--seed", type=int, default=seed_default,
                    help=f"base seed; default {seed_default} is an evaluation seed no tuning used "
                         f"(the development runs used {DEVELOPMENT_SEED})")
@@ -233,6 +242,9 @@ class Run:
         report = dict(report)
         report["benchmark"] = self.name
         report["provenance"] = self.provenance(seeds)
+        if getattr(self.args, "out", None):
+            p = write_json(Path(self.args.out) / f"{self.name}.json", report)
+            print(f"report -> {p}")
         if getattr(self.args, "json", None):
             p = write_json(self.args.json, report)
             if str(p) != "-":

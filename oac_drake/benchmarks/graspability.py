@@ -19,6 +19,7 @@ plain reflex run (six attempts in the reflex's own ranking, as ``oac-drake bench
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import time
 
 import numpy as np
@@ -128,21 +129,29 @@ def main(argv: list[str]) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--objects", default=",".join(ALL))
     ap.add_argument("--tries", type=int, default=4, help="EGAs tried per type at most")
-    ap.add_argument("--json", default=None)
-    args = ap.parse_args(argv)
+    ap.add_argument("--json", default=None, metavar="FILE",
+                    help="also write the rows as strict JSON to FILE ('-': standard output)")
+    ap.add_argument("--out", default="out/bench", metavar="DIR",
+                    help="output directory: the rows go to DIR/graspability.json")
+    ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    from oac_drake.commands._common import plain_help
+
+    args = plain_help(ap).parse_args(argv)
     yaws = default_yaws()
     out = []
     for name in [o for o in args.objects.split(",") if o]:
         r = measure(name, yaws[name], args.tries)
         out.append(r)
         pt = r["per_type"]
-        print(f"{name:7s} yaw {r['yaw_deg']:5.1f}  grasped by EGA {r['grasping_types'] or 'none'}  "
-              f"(available/tried: " + ", ".join(f"{t}:{v['available']}/{len(v['tried'])}"
-                                                for t, v in pt.items())
-              + f")  reflex: {'EGA' + str(r['reflex']['ega_type']) if r['reflex']['lifted'] else 'failed'}"
-              f"  {r['wall_seconds']} s", flush=True)
-        if args.json:
-            write_json(args.json, out)
+        if not args.quiet:
+            print(f"{name:7s} yaw {r['yaw_deg']:5.1f}  grasped by EGA {r['grasping_types'] or 'none'}  "
+                  f"(available/tried: " + ", ".join(f"{t}:{v['available']}/{len(v['tried'])}"
+                                                    for t, v in pt.items())
+                  + f")  reflex: {'EGA' + str(r['reflex']['ega_type']) if r['reflex']['lifted'] else 'failed'}"
+                  f"  {r['wall_seconds']} s", flush=True)
+        write_json(Path(args.out) / "graspability.json", out)
+    if args.json:
+        write_json(args.json, out)
     return 0
 
 

@@ -30,7 +30,7 @@ def register(subparsers) -> None:
 def add_arguments(p, command: str) -> None:
     """The options of ``birth`` (and ``run``), with the common ones (--out, --json, --seed,
     --quiet)."""
-    from oac_drake.commands._common import add_common_arguments
+    from oac_drake.commands._common import add_common_arguments, add_serve_argument
 
     p.add_argument("--scenario", default="default", help="scenario YAML file or built-in name")
     p.add_argument("--frames", type=int, default=36, help="accumulation frames (5°/frame)")
@@ -40,6 +40,7 @@ def add_arguments(p, command: str) -> None:
                    help="seed of the scenario's random choices (free-spot placement, IK "
                         "restarts); default: the scenario's own seed")
     p.add_argument("--no-meshcat", action="store_true", help="no Meshcat (no episode.html)")
+    add_serve_argument(p)
     add_common_arguments(p, command)
 
 
@@ -54,7 +55,7 @@ def scenario_for(args):
 
 
 def handler(args) -> int:
-    from oac_drake.commands._common import finish
+    from oac_drake.commands._common import finish, new_meshcat, serve_meshcat
     from oac_drake.errors import InputError
     from oac_drake.systems.supervisor import SupervisorConfig
 
@@ -63,39 +64,48 @@ def handler(args) -> int:
                          f"must be >= 1 and --t-max ({args.t_max}) > 0")
     scenario = scenario_for(args)
     cfg = SupervisorConfig(frames=args.frames, max_attempts=args.max_attempts)
-    run, summary = run_and_write(scenario, cfg, Path(args.out), meshcat=not args.no_meshcat,
-                                 quiet=args.quiet, t_max=args.t_max)
-    return finish(args, summary, ok=run.result.born,
-                  reason=f"nothing was born: {run.result.outcome}")
+    mc = new_meshcat(args)
+    run, summary = run_and_write(scenario, cfg, Path(args.out), meshcat=mc, quiet=args.quiet,
+                                 t_max=args.t_max, label=args.oac_command)
+    rc = finish(args, summary, ok=run.result.born,
+                reason=f"nothing was born: {run.result.outcome}")
+    serve_meshcat(args, mc)
+    return rc
 
 
-def run_and_write(scenario, cfg, out: Path, *, meshcat: bool, quiet: bool, t_max: float):
-    """Run the episode (:func:`oac_drake.oac.episode.run_episode`), write the files, print the
-    result line; returns the :class:`~oac_drake.oac.episode.EpisodeRun` and the summary."""
+def run_and_write(scenario, cfg, out: Path, *, meshcat, quiet: bool, t_max: float,
+                  label: str = "birth"):
+    """Run the episode (:func:`oac_drake.oac.episode.run_episode`) with a progress line on
+    stderr (:class:`oac_drake.progress.EpisodeProgress`), write the files, print the result
+    line; returns the :class:`~oac_drake.oac.episode.EpisodeRun` and the summary. ``meshcat``:
+    a ``Meshcat`` to draw in, True for a new one, or False/None for none."""
     from oac_drake.oac.episode import birth_summary, run_episode
+    from oac_drake.progress import EpisodeProgress
 
     out.mkdir(parents=True, exist_ok=True)
     mc = None
-    if meshcat:
+    if meshcat is True:
         from pydrake.geometry import Meshcat
 
         mc = Meshcat()
-        if not quiet:
-            print(f"Meshcat (live): {mc.web_url()}", file=sys.stderr, flush=True)
-    say = None if quiet else (lambda m: print(m, file=sys.stderr, flush=True))
-    run = run_episode(scenario, cfg, meshcat=mc, t_max=t_max, progress=say)
+    elif meshcat:
+        mc = meshcat
+    if mc is not None and not quiet:
+        print(f"Meshcat (live): {mc.web_url()}", file=sys.stderr, flush=True)
+    progress = EpisodeProgress(label, disable=quiet)
+    run = run_episode(scenario, cfg, meshcat=mc, t_max=t_max, progress=progress)
     summary = birth_summary(run.result, run.evaluation)
     summary["scenario"] = scenario.source
     write_birth_files(run, out, summary)
     if not quiet:
         print(f"born: {summary['born']} ({summary['outcome']}); attempts: {summary['num_attempts']}; "
-          f"EGA type: {summary['successful_ega_type']}; model: "
-          f"{summary['model_num_primitives']} primitives; within 5 mm: "
-          f"{_fmt(summary['model_within_5mm_fraction'])}; coverage: {_fmt(summary['coverage'])}; "
-          f"alpha/beta/gamma: {_fmt(summary['alpha'])}/{_fmt(summary['beta'])}/"
-          f"{_fmt(summary['gamma'])}; {summary['sim_seconds']:.1f} s simulated in "
-          f"{summary['wall_seconds']:.1f} s wall (x{_fmt(summary['realtime_factor'])}); "
-          f"files in {out}")
+              f"EGA type: {summary['successful_ega_type']}; model: "
+              f"{summary['model_num_primitives']} primitives; within 5 mm: "
+              f"{_fmt(summary['model_within_5mm_fraction'])}; coverage: {_fmt(summary['coverage'])}; "
+              f"alpha/beta/gamma: {_fmt(summary['alpha'])}/{_fmt(summary['beta'])}/"
+              f"{_fmt(summary['gamma'])}; {summary['sim_seconds']:.1f} s simulated in "
+              f"{summary['wall_seconds']:.1f} s wall (x{_fmt(summary['realtime_factor'])}); "
+              f"files in {out}")
     return run, summary
 
 

@@ -23,7 +23,8 @@ from oac_drake.errors import InputError
 
 
 def register(subparsers) -> None:
-    from oac_drake.commands._common import HelpFormatter, add_common_arguments
+    from oac_drake.commands._common import (HelpFormatter, add_common_arguments,
+                                            add_serve_argument)
     from oac_drake.grasping.grasp_io import add_grasp_format_arguments
 
     p = subparsers.add_parser("mvbb", help="MVBB fit-and-split decomposition of a point/mesh file "
@@ -34,6 +35,7 @@ def register(subparsers) -> None:
                                 "(.ply .pcd .npy .xyz .txt .pts .csv)")
     _common(p)
     p.add_argument("--html", metavar="OUT", help="write a Meshcat HTML page of points and boxes")
+    add_serve_argument(p)
     add_common_arguments(p, "mvbb")
     p.set_defaults(func=_mvbb)
 
@@ -63,6 +65,7 @@ def register(subparsers) -> None:
     g.add_argument("--html", metavar="OUT", help="write a Meshcat HTML page of the points, the "
                    "boxes and the three best grasps")
     add_grasp_format_arguments(g)
+    add_serve_argument(g)
     from oac_drake.sweep import add_sweep_arguments
 
     add_sweep_arguments(g)
@@ -97,33 +100,40 @@ def _tree_json(points, tree, seconds) -> dict:
     return d
 
 
-def _print_tree(points, tree, seconds) -> None:
+def _print_tree(args, points, tree, seconds) -> None:
+    from oac_drake.commands._common import say
+
     r = tree.root
-    print(f"{len(points)} points, {tree.num_leaves} leaf boxes ({tree.num_nodes} nodes) "
+    say(args, f"{len(points)} points, {tree.num_leaves} leaf boxes ({tree.num_nodes} nodes) "
           f"in {seconds:.3f} s")
-    print(f"root: extent {r.extent.round(5).tolist()} volume {r.volume:.6g}")
+    say(args, f"root: extent {r.extent.round(5).tolist()} volume {r.volume:.6g}")
     for k, b in enumerate(tree.leaf_boxes()):
-        print(f"  leaf {k}: {b.num_points:6d} pts  extent {b.extent.round(5).tolist()}  "
+        say(args, f"  leaf {k}: {b.num_points:6d} pts  extent {b.extent.round(5).tolist()}  "
               f"centre {b.center.round(5).tolist()}")
 
 
 def _mvbb(args) -> int:
     from oac_drake.geometry.pointcloud_io import load_points
 
-    from oac_drake.commands._common import finish
+    from oac_drake.commands._common import finish, say, serve_meshcat
 
     points = load_points(args.file, args.scale)
     tree, seconds = _decompose(points, args)
-    if not args.quiet:
-        _print_tree(points, tree, seconds)
-    if args.html:
-        write_html(args.html, points, tree)
-    return finish(args, _tree_json(points, tree, seconds), ok=tree.num_leaves > 0,
-                  reason="no box")
+    _print_tree(args, points, tree, seconds)
+    mc = None
+    if args.html or args.serve:
+        path, mc = write_html(args.html, points, tree)
+        if path is not None:
+            say(args, f"wrote {path}")
+    rc = finish(args, _tree_json(points, tree, seconds), ok=tree.num_leaves > 0,
+                reason="no box")
+    serve_meshcat(args, mc)
+    return rc
 
 
-def write_html(path, points, tree, hyps=None) -> Path:
-    """Meshcat static HTML: the points, the transparent leaf boxes, the best grasps."""
+def write_html(path, points, tree, hyps=None):
+    """Draw the points, the transparent leaf boxes and the best grasps in a new Meshcat and
+    write its static HTML page to ``path`` (skipped when None); returns ``(path, meshcat)``."""
     import numpy as np
     from pydrake.geometry import Meshcat, Rgba
     from pydrake.perception import PointCloud
@@ -142,11 +152,12 @@ def write_html(path, points, tree, hyps=None) -> Path:
     r = max(float(np.ptp(points, axis=0).max()), 1e-3)
     meshcat.SetProperty("/Grid", "visible", False)
     meshcat.SetCameraPose(c + r * np.array([2.2, -2.2, 1.6]), c)
+    if path is None:
+        return None, meshcat
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(meshcat.StaticHtml())
-    print(f"wrote {out}")
-    return out
+    return out, meshcat
 
 
 def _grasp_boxes(args) -> int:
@@ -185,17 +196,19 @@ def _grasp_boxes(args) -> int:
         raise InputError("grasp-boxes: give a FILE or --object NAME")
     if table_z is None and (spec is not None):
         table_z = 0.0
+    from oac_drake.commands._common import say
+
     tree, seconds = _decompose(points, args)
-    _print_tree(points, tree, seconds)
+    _print_tree(args, points, tree, seconds)
     t0 = time.perf_counter()
     hyps = box_grasp_hypotheses(points, tree, table_z=table_z, seed=args.seed)
     t_h = time.perf_counter() - t0
     nv = int(hyps.valid.sum())
-    print(f"{len(hyps)} hypotheses ({12 * tree.num_leaves} faces x strategies), {nv} valid, "
+    say(args, f"{len(hyps)} hypotheses ({12 * tree.num_leaves} faces x strategies), {nv} valid, "
           f"{int(hyps.force_closure.sum())} force closure; {t_h:.2f} s")
-    print(" rank  box face close strategy  width    epsilon   volume     reason")
+    say(args, " rank  box face close strategy  width    epsilon   volume     reason")
     for i in range(min(args.top, len(hyps))):
-        print(f" {i:4d} {hyps.box[i]:4d} {hyps.face[i]:4d} {hyps.closing_axis[i]:5d} "
+        say(args, f" {i:4d} {hyps.box[i]:4d} {hyps.face[i]:4d} {hyps.closing_axis[i]:5d} "
               f"{STRATEGY_NAMES[hyps.strategy[i]]:8s} {hyps.width[i]:.4f}  {hyps.epsilon[i]:.5f}  "
               f"{hyps.volume[i]:.3e}  {REASONS[hyps.reason[i]]}")
     data = _tree_json(points, tree, seconds)
@@ -211,20 +224,26 @@ def _grasp_boxes(args) -> int:
                                   progress=not args.quiet)
         for i, r in zip(idx, results):
             data["hypotheses"][i]["physics"] = r.as_dict()
-            print(f"  rank {i}: {'SUCCESS' if r.success else 'fail   '} {r.reason}; lift "
+            say(args, f"  rank {i}: {'SUCCESS' if r.success else 'fail   '} {r.reason}; lift "
                   f"{r.lift_achieved * 100:.1f} cm, width {r.final_width * 1000:.1f} mm, "
                   f"{r.wall_seconds:.2f} s wall")
         if results:
-            print(f"physics: {sum(r.success for r in results)}/{len(results)} succeeded")
-    from oac_drake.commands._common import finish
+            say(args, f"physics: {sum(r.success for r in results)}/{len(results)} succeeded")
+    from oac_drake.commands._common import finish, serve_meshcat
     from oac_drake.grasping.grasp_io import grasps_from_box_hypotheses, write_grasps
 
     gp = write_grasps(Path(args.out) / "grasps", grasps_from_box_hypotheses(hyps, args.frame_id),
                       args.format, args.quaternion_order)
     data["grasps_file"] = str(gp)
-    if args.html:
-        write_html(args.html, points, tree, hyps)
+    mc = None
+    if args.html or args.serve:
+        path, mc = write_html(args.html, points, tree, hyps)
+        if path is not None:
+            say(args, f"wrote {path}")
     if args.simulate:
         n_ok = sum(1 for h in data["hypotheses"] if h.get("physics", {}).get("success"))
-        return finish(args, data, ok=n_ok > 0, reason="no simulated grasp succeeded")
-    return finish(args, data, ok=len(hyps) > 0, reason="no grasp hypothesis")
+        rc = finish(args, data, ok=n_ok > 0, reason="no simulated grasp succeeded")
+    else:
+        rc = finish(args, data, ok=len(hyps) > 0, reason="no grasp hypothesis")
+    serve_meshcat(args, mc)
+    return rc

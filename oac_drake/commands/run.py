@@ -46,7 +46,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from oac_drake.commands import birth
-    from oac_drake.commands._common import finish
+    from oac_drake.commands._common import finish, new_meshcat, serve_meshcat
 
     sc = birth.scenario_for(args)
     out = Path(args.out)
@@ -54,28 +54,44 @@ def run(args) -> int:
         from oac_drake.commands.station import summary_lines
         from oac_drake.oac.station_episode import run_station_episode
 
-        print(f"oac-drake run: running the station episode (a top-down grasp scripted from "
-              f"ground truth, force-limited close, lift of the first object) on {sc.source}")
-        r = run_station_episode(sc, out, meshcat=not args.no_meshcat, progress=not args.quiet)
-        if not args.quiet:
-            print("\n".join(summary_lines(r)))
-        return finish(args, r, ok=r["lifted"], reason=f"the object was not lifted: "
-                                                      f"{r['outcome']}")
+        _note(args, f"oac-drake run: running the station episode (a top-down grasp scripted "
+                    f"from ground truth, force-limited close, lift of the first object) on "
+                    f"{sc.source}")
+        mc = new_meshcat(args)
+        r = run_station_episode(sc, out, meshcat=mc or False, progress=not args.quiet)
+        say(args, "\n".join(summary_lines(r)))
+        rc = finish(args, r, ok=r["lifted"], reason=f"the object was not lifted: "
+                                                    f"{r['outcome']}")
+        serve_meshcat(args, mc)
+        return rc
     if args.until == "born":
-        print(f"oac-drake run: simulating the OAC diagram on {sc.source}: the birth-of-the-"
+        _note(args, f"oac-drake run: simulating the OAC diagram on {sc.source}: the birth-of-the-"
               f"object episode (paper E: observe, propose and reduce EGAs, grasp reflex judged "
-              f"by the jaw width, rotate and accumulate); outputs in {out}/", flush=True)
+              f"by the jaw width, rotate and accumulate); outputs in {out}/")
         return birth.handler(args)
-    print(f"oac-drake run: the OAC life cycle on {sc.source}: explore (birth after birth, "
+    _note(args, f"oac-drake run: the OAC life cycle on {sc.source}: explore (birth after birth, "
           f"learning each object), then a new scene: recognise, localise, plan and re-grasp; "
-          f"outputs in {out}/", flush=True)
+          f"outputs in {out}/")
     return run_cycle(args, sc, out)
 
 
+def say(args, text: str) -> None:
+    from oac_drake.commands._common import say as _say
+
+    _say(args, text, flush=True)
+
+
+def _note(args, text: str) -> None:
+    """What the command is about to do: progress, so on standard error (docs/cli.md)."""
+    if not args.quiet:
+        print(text, file=sys.stderr, flush=True)
+
+
 def run_cycle(args, sc, out: Path) -> int:
-    from oac_drake.commands._common import finish
+    from oac_drake.commands._common import finish, serve_meshcat
     from oac_drake.errors import InputError
     from oac_drake.jsonio import write_json
+    from oac_drake.progress import EpisodeProgress
     from oac_drake.cognition.knowledge import load_knowledge, save_knowledge
     from oac_drake.oac.lifecycle import run_lifecycle
 
@@ -98,9 +114,10 @@ def run_cycle(args, sc, out: Path) -> int:
             print(f"Meshcat (live): {mc.web_url()}", file=sys.stderr, flush=True)
         return mc
 
-    say = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
+    progress = EpisodeProgress("run", disable=args.quiet)
     res = run_lifecycle(sc, knowledge=kb, recognise_seed=args.recognise_seed,
-                        meshcat_factory=None if args.no_meshcat else new_meshcat, progress=say,
+                        meshcat_factory=None if args.no_meshcat and not args.serve
+                        else new_meshcat, progress=progress,
                         baseline=not args.no_baseline, max_objects=args.max_objects)
     out.mkdir(parents=True, exist_ok=True)
     m = res.metrics
@@ -111,11 +128,12 @@ def run_cycle(args, sc, out: Path) -> int:
         save_knowledge(res.knowledge, args.memory, command="oac-drake run")
     m["files"] = sorted(files + ["memory/", "lifecycle.json"])
     write_json(out / "lifecycle.json", m)
-    if not args.quiet:
-        print(cycle_summary(m, out), flush=True)
+    say(args, cycle_summary(m, out))
     ok = bool(m["objects_born"] or kb is not None) and bool(m.get("plan_success"))
-    return finish(args, m, ok=ok, reason="the plan's goal was not reached in the simulator"
-                  if m["objects_born"] or kb is not None else "no object was born")
+    rc = finish(args, m, ok=ok, reason="the plan's goal was not reached in the simulator"
+                if m["objects_born"] or kb is not None else "no object was born")
+    serve_meshcat(args, *meshcats)
+    return rc
 
 
 def cycle_summary(m: dict, out: Path) -> str:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 
 def register(sub) -> None:
-    from oac_drake.commands._common import HelpFormatter, add_common_arguments
+    from oac_drake.commands._common import HelpFormatter, add_common_arguments, add_serve_argument
 
     p = sub.add_parser("station", help="build a scenario, grasp and lift its first object with a "
                                        "grasp scripted from ground truth; write camera images, "
@@ -23,6 +23,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=None,
                    help="seed of the scenario's random choices; default: the scenario's own")
     p.add_argument("--no-meshcat", action="store_true", help="skip the Meshcat recording")
+    add_serve_argument(p)
     add_common_arguments(p, "station")
     p.set_defaults(func=run)
 
@@ -47,15 +48,17 @@ def _mm(v, digits: int = 2) -> str:
 
 
 def run(args) -> int:
-    from oac_drake.commands._common import finish
+    from oac_drake.commands._common import finish, new_meshcat, say, serve_meshcat
     from oac_drake.commands.birth import scenario_for
     from oac_drake.oac.station_episode import run_station_episode
 
     sc = scenario_for(args)
-    r = run_station_episode(sc, args.out, meshcat=not args.no_meshcat, progress=not args.quiet,
+    mc = new_meshcat(args)
+    r = run_station_episode(sc, args.out, meshcat=mc or False, progress=not args.quiet,
                             object_name=args.object)
-    if not args.quiet:
-        print("\n".join(summary_lines(r)))
-        print(f"wrote {Path(args.out) / 'station.json'} and images/depth/meshcat.html in "
+    say(args, "\n".join(summary_lines(r)))
+    say(args, f"wrote {Path(args.out) / 'station.json'} and images/depth/meshcat.html in "
               f"{args.out}")
-    return finish(args, r, ok=r["lifted"], reason=f"the object was not lifted: {r['outcome']}")
+    rc = finish(args, r, ok=r["lifted"], reason=f"the object was not lifted: {r['outcome']}")
+    serve_meshcat(args, mc)
+    return rc

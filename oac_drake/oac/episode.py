@@ -68,21 +68,25 @@ def terminal_monitor(oac):
 
 
 def simulate_episode(oac, t_max: float = 240.0, *, simulator: Simulator | None = None,
-                     record: bool = False) -> tuple[Simulator, EpisodeResult]:
+                     record: bool = False, progress=None) -> tuple[Simulator, EpisodeResult]:
     """Simulate ``oac`` (an :class:`~oac_drake.oac.diagram.OacDiagram`) until the supervisor
     reaches a terminal mode or ``t_max``; returns the simulator and the episode's result.
-    ``record``: record the Meshcat animation (publish it with :func:`save_meshcat_html`)."""
+    ``record``: record the Meshcat animation (publish it with :func:`save_meshcat_html`).
+    ``progress``: an :class:`oac_drake.progress.EpisodeProgress` showing a progress line."""
     sim = simulator or Simulator(oac.diagram)
     if record:
         vis = oac.visualizer()
         if vis is None:
             raise OacError("simulate_episode(record=True) needs an OAC diagram built with meshcat")
         vis.StartRecording(False)
-    sim.set_monitor(terminal_monitor(oac))
+    mon = terminal_monitor(oac)
+    sim.set_monitor(mon if progress is None else progress.monitor(oac, t_max, mon))
     sim.Initialize()
     t0 = time.perf_counter()
     sim.AdvanceTo(float(t_max))
     wall = time.perf_counter() - t0
+    if progress is not None:
+        progress.close()
     sim.clear_monitor()
     res = episode_result(oac, sim.get_context())
     res.wall_seconds = wall
@@ -258,7 +262,8 @@ def run_episode(scenario, config=None, *, meshcat=None, t_max: float = 240.0,
     oac = build_oac_diagram(scenario, config=config, meshcat=meshcat, progress=progress,
                             evaluation_logger=True, grasp_candidates=grasp_candidates,
                             knowledge=knowledge)
-    sim, res = simulate_episode(oac, t_max, record=meshcat is not None)
+    sim, res = simulate_episode(oac, t_max, record=meshcat is not None,
+                                progress=progress if hasattr(progress, "monitor") else None)
     ev = {}
     if evaluate:
         log = oac.logger()

@@ -37,9 +37,12 @@ def scripted_grasp(scenario: Scenario, name: str):
     return Egas(X_grasp[None], [opening], [4], [[0, 0]], [0], [1.0]), width
 
 
-def run_station_episode(scenario: Scenario, out_dir: str | Path, *, meshcat: bool = True,
+def run_station_episode(scenario: Scenario, out_dir: str | Path, *, meshcat=True,
                         progress: bool = True, object_name: str | None = None) -> dict:
-    """Run the episode and write its files into ``out_dir``; returns the ``station.json`` dict."""
+    """Run the episode and write its files into ``out_dir``; returns the ``station.json`` dict.
+    ``meshcat``: True (a new Meshcat), a ``Meshcat`` to draw in, or False; ``progress``: the
+    progress line and the supervisor's decisions on stderr
+    (:class:`oac_drake.progress.EpisodeProgress`)."""
     import cv2
 
     from oac_drake.jsonio import write_json
@@ -57,13 +60,17 @@ def run_station_episode(scenario: Scenario, out_dir: str | Path, *, meshcat: boo
     t_wall0 = time.perf_counter()
     egas, obj_width = scripted_grasp(scenario, name)
     mc = None
-    if meshcat:
+    if meshcat is True:
         from pydrake.geometry import Meshcat
 
         mc = Meshcat()
+    elif meshcat:
+        mc = meshcat
     cfg = SupervisorConfig(until="grasped", grasp_source="given", max_attempts=1, settle_time=0.3)
-    say = (lambda m: print(m, flush=True)) if progress else None
-    run = run_episode(scenario, cfg, meshcat=mc, t_max=60.0, progress=say, evaluate=False,
+    from oac_drake.progress import EpisodeProgress
+
+    run = run_episode(scenario, cfg, meshcat=mc, t_max=60.0,
+                      progress=EpisodeProgress("station", disable=not progress), evaluate=False,
                       grasp_candidates=egas)
     oac, ctx, res = run.oac, run.context, run.result
     d = oac.diagram
