@@ -17,7 +17,7 @@ used wherever a correspondence is made:
   from 3 to 1 voxel (:data:`ICP_GATES`; chosen on the scenes of seeds 2–4, which the benchmark
   does not use).
 
-Needs ``open3d`` (a dependency of the dev extra).
+Needs ``open3d`` (the ``baseline`` extra; :func:`oac_drake.optional.import_open3d`).
 """
 
 from __future__ import annotations
@@ -86,10 +86,9 @@ def labelled_fpfh_ransac_icp(ref_points, ref_classes, scene_points, scene_classe
                              max_iterations: int = 100000,
                              confidence: float = 0.999) -> RegistrationResult:
     """Register the labelled reference onto the labelled scene (module docstring)."""
-    try:
-        import open3d as o3d
-    except ImportError as e:  # pragma: no cover - open3d is in the dev extra
-        raise InputError("the class-aware FPFH baseline needs open3d (pip install open3d)") from e
+    from oac_drake.optional import import_open3d
+
+    o3d = import_open3d("the class-aware FPFH baseline")
     reg = o3d.pipelines.registration
     A = np.asarray(ref_points, float)
     B = np.asarray(scene_points, float)

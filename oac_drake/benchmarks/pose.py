@@ -113,11 +113,9 @@ def pose_task(task: dict) -> dict:
     from oac_drake.pose.synthetic import pose_errors
     from oac_drake.registration import labelled_fpfh_ransac_icp
 
-    try:
-        import open3d as o3d
-        o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
-    except ImportError:  # pragma: no cover - open3d is a dev dependency
-        pass
+    from oac_drake.optional import import_open3d
+
+    import_open3d("the pose benchmark's baseline (FPFH+RANSAC+ICP)")
     name, j = task["experiment"], task["run"]
     s = run_seed(task["seed"], j)
     exp = make_scene(name, s)

@@ -263,10 +263,11 @@ def row_pose(ctx: SpeedContext) -> dict:
     from oac_drake.pose.model import HierarchicalModel
     from oac_drake.pose.synthetic import make_experiment, pose_errors
 
+    from oac_drake.optional import OptionalDependencyError, import_open3d
+
     try:
-        import open3d as o3d
-        o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
-    except ImportError:  # pragma: no cover
+        import_open3d("the speed row 'pose'")
+    except OptionalDependencyError:  # pragma: no cover
         return make_row("pose, 2-level model", None, "time ratio <= 1.0", None,
                         peer="Open3D FPFH+RANSAC+ICP (not installed)")
     t_ok, r_ok = 0.05, 5.0

@@ -165,7 +165,12 @@ def _run_coacd(vertices: np.ndarray, faces: np.ndarray, params: DecompositionPar
 
 
 def _simplify_open3d(V, F, target):
-    import open3d as o3d
+    from oac_drake.optional import OptionalDependencyError, import_open3d
+
+    try:
+        o3d = import_open3d("mesh simplification")
+    except OptionalDependencyError as e:
+        raise ImportError(str(e)) from None
 
     m = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(V), o3d.utility.Vector3iVector(F))
     s = m.simplify_quadric_decimation(int(target))

@@ -131,11 +131,12 @@ def _load_pcd(path: Path) -> np.ndarray:
         rec = np.frombuffer(raw, dtype=dt, count=npts, offset=offset)
         return np.c_[rec["x"], rec["y"], rec["z"]].astype(np.float64)
     if data_kind == "binary_compressed":
+        from oac_drake.optional import OptionalDependencyError, import_open3d
+
         try:
-            import open3d as o3d
-        except ImportError:
-            raise ModelError(f"{path}: a binary_compressed PCD file needs Open3D to read; "
-                             f"install the 'baseline' extra: {OPEN3D_EXTRA}") from None
+            o3d = import_open3d("reading a binary_compressed PCD file")
+        except OptionalDependencyError as e:
+            raise ModelError(f"{path}: {e}") from None
         return np.asarray(o3d.io.read_point_cloud(str(path)).points, np.float64)
     raise ModelError(f"{path}: unknown PCD DATA kind {data_kind!r} (expected ascii, binary or "
                      f"binary_compressed)")
