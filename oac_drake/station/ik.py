@@ -20,7 +20,8 @@ from pydrake.systems.framework import DiagramBuilder
 from oac_drake import arm as arm_model
 from oac_drake import gripper as pg70
 from oac_drake.errors import IkError
-from oac_drake.station.models import ARM_BASE_XY, TABLE_SDF_PATH
+from oac_drake.station.models import (ARM_BASE_XY, TABLE_SDF_PATH, add_oac_drake_package,
+                                      package_uri)
 
 # The arm base is turned so that j1 = 0 faces the table (+y of W).
 X_W_ARMBASE = RigidTransform(RollPitchYaw(0, 0, np.pi / 2), [ARM_BASE_XY[0], ARM_BASE_XY[1], 0.0])
@@ -28,11 +29,13 @@ X_W_ARMBASE = RigidTransform(RollPitchYaw(0, 0, np.pi / 2), [ARM_BASE_XY[0], ARM
 
 def add_robot(plant: MultibodyPlant, parser: Parser):
     """Add the table (static), the arm welded at X_W_ARMBASE and the PG 70 welded to the
-    flange; returns the (arm, gripper) model instances."""
-    parser.AddModels(str(TABLE_SDF_PATH))  # static model: welded to W
-    (arm,) = parser.AddModels(str(arm_model.ARM_SDF_PATH))
+    flange, through the ``oac_drake`` package (registered in ``parser``'s package map:
+    ``package://oac_drake/...``); returns the (arm, gripper) model instances."""
+    add_oac_drake_package(parser)
+    parser.AddModels(url=package_uri("station", TABLE_SDF_PATH.name))  # static: welded to W
+    (arm,) = parser.AddModels(url=package_uri("arm", arm_model.ARM_SDF_PATH.name))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_W_ARMBASE)
-    (grip,) = parser.AddModels(str(pg70.PG70_SDF_PATH))
+    (grip,) = parser.AddModels(url=package_uri("pg70", pg70.PG70_SDF_PATH.name))
     plant.WeldFrames(plant.GetFrameByName("flange", arm), plant.GetFrameByName("pg70_body", grip))
     return arm, grip
 
