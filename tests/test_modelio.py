@@ -49,8 +49,11 @@ def test_ply_keeps_direction_side_colours_confidence_and_loads_back(tmp_path, bi
     P = _primitives(frame="W")
     path = save_primitives_ply(tmp_path / "p.ply", P, binary=binary)
     head = path.read_bytes()[:2000].decode("ascii", "replace")
-    for prop in ("nx", "left_r", "middle_g", "right_b", "confidence", "phase", "red"):
+    for prop in ("tx", "ty", "tz", "left_r", "middle_g", "right_b", "confidence", "phase",
+                 "red"):
         assert f" {prop}\n" in head
+    for prop in ("nx", "ny", "nz"):          # the edge tangent is no surface normal
+        assert f" {prop}\n" not in head
     Q = load_primitives_ply(path)
     # doubles for geometry are exact; colours, phase, confidence are float32 in the file
     np.testing.assert_array_equal(Q.X, P.X)
@@ -182,3 +185,59 @@ def test_pose_model_reloaded_estimates_the_same_pose_without_refitting(tmp_path)
     assert a.inlier_fraction == b.inlier_fraction
     # and the estimate is the motion applied (the model works, not only reloads)
     assert np.linalg.norm(b.transform[:3, 3] - T[:3, 3]) < 0.005
+
+
+def test_ply_tangent_is_no_normal_in_open3d_and_trimesh(tmp_path):
+    """Open3D and trimesh read the primitives PLY as points with colours and no normals (the
+    tangent is the custom properties tx ty tz, which they do not take for normals)."""
+    from oac_drake.optional import import_open3d
+
+    P = _primitives(frame="W")
+    path = save_primitives_ply(tmp_path / "p.ply", P)
+    o3d = import_open3d("this test")
+    pc = o3d.io.read_point_cloud(str(path))
+    assert len(pc.points) == len(P) and pc.has_colors() and not pc.has_normals()
+    np.testing.assert_allclose(np.asarray(pc.points), P.X, atol=1e-12)
+    import trimesh
+
+    t = trimesh.load(str(path), process=False)
+    assert len(t.vertices) == len(P)
+    ply = t.metadata.get("_ply_raw", {}).get("vertex", {}).get("data")
+    if ply is not None:
+        np.testing.assert_allclose(np.stack([ply["tx"], ply["ty"], ply["tz"]], 1),
+                                   P.direction, atol=1e-12)
+
+
+def test_version_1_ply_with_the_tangent_in_nx_ny_nz_still_loads(tmp_path):
+    """Files written before the tangent moved to tx ty tz (comment 'oac-drake primitives3d 1',
+    direction in nx ny nz) load with the same directions."""
+    P = _primitives(frame="O")
+    n = len(P)
+    rgb8 = np.clip(np.round(P.color[:, 1] * 255), 0, 255).astype(int)
+    head = ["ply", "format ascii 1.0", "comment oac-drake primitives3d 1", "comment frame O",
+            f"element vertex {n}"]
+    names = (["x", "y", "z", "nx", "ny", "nz"], ["red", "green", "blue"],
+             [f"{s}_{c}" for s in ("left", "middle", "right") for c in "rgb"],
+             ["phase", "confidence", "length"])
+    head += [f"property double {k}" for k in names[0]]
+    head += [f"property uchar {k}" for k in names[1]]
+    head += [f"property float {k}" for k in names[2] + names[3]]
+    rows = []
+    for k in range(n):
+        vals = [*P.X[k], *P.direction[k]]
+        rows.append(" ".join([repr(float(v)) for v in vals] + [str(v) for v in rgb8[k]]
+                             + [repr(float(v)) for v in P.color[k].ravel()]
+                             + [repr(float(P.phase[k])), repr(float(P.confidence[k])),
+                                repr(float(P.length[k]))]))
+    path = tmp_path / "v1.ply"
+    path.write_text("\n".join(head + ["end_header"] + rows) + "\n")
+    Q = load_primitives_ply(path)
+    assert Q.frame == "O"
+    np.testing.assert_allclose(Q.direction, P.direction, atol=1e-15)
+    np.testing.assert_array_equal(Q.X, P.X)
+    # a plain PLY's nx ny nz are surface normals, not directions
+    plain = tmp_path / "plain.ply"
+    plain.write_text("ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+                     "property float y\nproperty float z\nproperty float nx\nproperty float ny"
+                     "\nproperty float nz\nend_header\n0 0 0 0 0 1\n")
+    np.testing.assert_allclose(load_primitives_ply(plain).direction, [[1.0, 0.0, 0.0]])

@@ -8,7 +8,7 @@ file's units times ``scale``: the vertices of a mesh file (read through
 comma separated rows whose first three columns are x, y, z; ``.pcd`` is the Point Cloud
 Library's format, ascii or binary here, binary_compressed through Open3D, the ``baseline``
 extra; a ``.ply`` without faces is a cloud). ``load_geometry`` also returns the mesh and colours. ``save_ply(path, points, colors=None, segments=None)``
-writes a binary little-endian PLY point cloud, optionally with per-point RGB colours and an
+writes a binary little-endian PLY point cloud (PLY through plyfile: :mod:`oac_drake.plyio`), optionally with per-point RGB colours and an
 integer ``segment`` label per point (readable by :func:`load_points` and by trimesh/MeshLab).
 """
 
@@ -177,16 +177,21 @@ def load_geometry(path: str | Path, scale: float = 1.0) -> Geometry:
     if suffix == ".pcd":
         return Geometry(_finite_points(_load_pcd(p), str(p)) * s, None, None, str(p))
     if suffix == ".ply" and _ply_is_point_cloud(p):
-        import trimesh
+        from oac_drake.errors import DataError
+        from oac_drake.plyio import read_ply
 
         try:
-            pc = trimesh.load(str(p), process=False)
-        except Exception as e:
-            raise ModelError(f"{p}: cannot read as a PLY point cloud ({type(e).__name__}: {e})") \
-                from None
-        colors = getattr(pc, "colors", None)
-        colors = None if colors is None or len(colors) == 0 else np.asarray(colors)[:, :3]
-        return Geometry(_finite_points(np.asarray(pc.vertices), str(p)) * s, None, colors, str(p))
+            ply = read_ply(p)
+        except DataError as e:
+            raise ModelError(f"cannot read as a PLY point cloud: {e}") from None
+        v = ply.elements.get("vertex")
+        names = set(v.dtype.names or ()) if v is not None else set()
+        if not {"x", "y", "z"} <= names:
+            raise ModelError(f"{p}: a PLY point cloud needs vertex properties x y z")
+        pts = np.stack([np.asarray(v[k], np.float64) for k in "xyz"], axis=1)
+        colors = (np.stack([np.asarray(v[k]) for k in ("red", "green", "blue")], axis=1)
+                  .astype(np.uint8) if {"red", "green", "blue"} <= names else None)
+        return Geometry(_finite_points(pts, str(p)) * s, None, colors, str(p))
     from oac_drake.geometry.mesh_import import import_mesh
 
     m = import_mesh(p, scale=s)
@@ -214,14 +219,16 @@ def load_points(path: str | Path, scale: float = 1.0) -> np.ndarray:
 
 def save_ply(path: str | Path, points: np.ndarray, colors: np.ndarray | None = None,
              segments: np.ndarray | None = None) -> Path:
-    """Write ``points`` (N, 3) as a binary PLY; ``colors`` (N, 3) uint8 or floats in [0, 1];
-    ``segments`` (N,) integer labels (written as the int32 vertex property ``segment``)."""
+    """Write ``points`` (N, 3) as a binary PLY (:mod:`oac_drake.plyio`, plyfile); ``colors``
+    (N, 3) uint8 or floats in [0, 1]; ``segments`` (N,) integer labels (written as the int32
+    vertex property ``segment``)."""
+    from oac_drake.plyio import write_ply
+
     pts = np.asarray(points, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise InputError(f"save_ply: points must have shape (N, 3), got {pts.shape}")
     n = len(pts)
-    fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
-    header_props = ["property float x", "property float y", "property float z"]
+    props = [("x", "f4", pts[:, 0]), ("y", "f4", pts[:, 1]), ("z", "f4", pts[:, 2])]
     if colors is not None:
         c = np.asarray(colors)
         if c.shape != (n, 3):
@@ -229,25 +236,10 @@ def save_ply(path: str | Path, points: np.ndarray, colors: np.ndarray | None = N
         if c.dtype.kind == "f":
             c = np.clip(np.round(c * 255.0), 0, 255)
         c = c.astype(np.uint8)
-        fields += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
-        header_props += ["property uchar red", "property uchar green", "property uchar blue"]
+        props += [("red", "u1", c[:, 0]), ("green", "u1", c[:, 1]), ("blue", "u1", c[:, 2])]
     if segments is not None:
-        s = np.asarray(segments)
-        if s.shape != (n,):
-            raise InputError(f"save_ply: segments must have shape ({n},), got {s.shape}")
-        fields += [("segment", "<i4")]
-        header_props += ["property int segment"]
-    data = np.empty(n, dtype=fields)
-    data["x"], data["y"], data["z"] = pts[:, 0], pts[:, 1], pts[:, 2]
-    if colors is not None:
-        data["red"], data["green"], data["blue"] = c[:, 0], c[:, 1], c[:, 2]
-    if segments is not None:
-        data["segment"] = s.astype(np.int32)
-    header = "\n".join(["ply", "format binary_little_endian 1.0", f"element vertex {n}",
-                        *header_props, "end_header"]) + "\n"
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with open(out, "wb") as f:
-        f.write(header.encode("ascii"))
-        f.write(data.tobytes())
-    return out
+        sg = np.asarray(segments)
+        if sg.shape != (n,):
+            raise InputError(f"save_ply: segments must have shape ({n},), got {sg.shape}")
+        props += [("segment", "i4", sg.astype(np.int32))]
+    return write_ply(path, props)

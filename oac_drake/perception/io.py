@@ -57,21 +57,23 @@ def draw_primitives_2d(image_rgb: np.ndarray, P: Primitives2D, scale: int = 2,
     return out
 
 
-#: vertex properties of a primitives PLY, in file order, with their PLY types
+#: vertex properties of a primitives PLY, in file order, with their PLY types; the contour
+#: direction Θ (the edge tangent) is stored as the custom properties ``tx ty tz``, not as
+#: ``nx ny nz``: viewers (Open3D, MeshLab, CloudCompare) take ``n*`` for surface normals
 PLY_PROPERTIES = (
     ("x", "double"), ("y", "double"), ("z", "double"),
-    ("nx", "double"), ("ny", "double"), ("nz", "double"),
+    ("tx", "double"), ("ty", "double"), ("tz", "double"),
     ("red", "uchar"), ("green", "uchar"), ("blue", "uchar"),
     ("left_r", "float"), ("left_g", "float"), ("left_b", "float"),
     ("middle_r", "float"), ("middle_g", "float"), ("middle_b", "float"),
     ("right_r", "float"), ("right_g", "float"), ("right_b", "float"),
     ("phase", "float"), ("confidence", "float"), ("length", "float"),
 )
-_PLY_NP = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2",
-           "int16": "i2", "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4",
-           "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8",
-           "float64": "f8"}
-PLY_COMMENT = "oac-drake primitives3d 1"
+_PLY_NP = {"uchar": "u1", "float": "f4", "double": "f8", "int": "i4"}
+#: format comment of a primitives PLY: version 2 stores the direction in ``tx ty tz``; files of
+#: version 1 (``oac-drake primitives3d 1``) had it in ``nx ny nz`` and still load
+PLY_COMMENT = "oac-drake primitives3d 2"
+_PLY_COMMENT_V1 = "oac-drake primitives3d 1"
 
 
 def save_primitives_ply(path, P: Primitives3D, binary: bool = True, segments: bool = False,
@@ -79,163 +81,91 @@ def save_primitives_ply(path, P: Primitives3D, binary: bool = True, segments: bo
     """Write 3D primitives as a PLY file that keeps every attribute and loads back.
 
     One vertex per primitive with the properties :data:`PLY_PROPERTIES`: position ``x y z`` (m),
-    the contour direction Θ as ``nx ny nz`` (so MeshLab, CloudCompare and Open3D draw it as a
-    "normal"; it is the edge tangent, *not* a surface normal), the middle colour as ``red green
-    blue`` (uchar, what viewers show), the left/middle/right colours as floats in [0, 1], the phase
-    Ω (rad), the confidence and the length (m). Header comments give the format
-    (``oac-drake primitives3d 1``), the frame and the units. ``binary=False`` writes ASCII
-    (17 significant digits, so it also loads back exactly). Read it with
-    :func:`load_primitives_ply`.
+    the contour direction Θ (the edge tangent, a unit vector) as the custom properties
+    ``tx ty tz`` — there are no ``nx ny nz``: a primitive has no surface normal, and viewers
+    would shade it with a fake one —, the middle colour as ``red green blue`` (uchar, what
+    viewers show), the left/middle/right colours as floats in [0, 1], the phase Ω (rad), the
+    confidence and the length (m). Header comments give the format (``oac-drake primitives3d
+    2``), the frame and the units. ``binary=False`` writes ASCII (17 significant digits, so it
+    also loads back exactly). Written with :mod:`plyfile` (:mod:`oac_drake.plyio`); read it
+    with :func:`load_primitives_ply`.
 
     ``segments=True`` instead writes the viewing layout: two vertices per primitive (the ends of
     a segment along Θ of the primitive's length, at least ``half_length``/2 mm) joined by an
     ``edge`` element, coloured by the middle colour, with ``confidence`` and ``phase`` — for
     looking at contours; it does not load back.
     """
+    from oac_drake.plyio import write_ply
+
     if not isinstance(P, Primitives3D):
         raise InputError(f"save_primitives_ply: expected Primitives3D, got {type(P).__name__}")
     if segments:
         return _save_segments_ply(path, P, half_length)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    n = len(P)
     rgb8 = np.clip(np.round(P.color[:, 1] * 255), 0, 255).astype(np.uint8)
     cols = [P.X[:, 0], P.X[:, 1], P.X[:, 2], P.direction[:, 0], P.direction[:, 1],
             P.direction[:, 2], rgb8[:, 0], rgb8[:, 1], rgb8[:, 2],
             *[P.color[:, side, c] for side in range(3) for c in range(3)],
             P.phase, P.confidence, P.length]
-    header = ["ply", "format " + ("binary_little_endian 1.0" if binary else "ascii 1.0"),
-              f"comment {PLY_COMMENT}", f"comment frame {P.frame}",
-              "comment units: metres (x y z length), radians (phase); colours in [0, 1]",
-              "comment nx ny nz: contour direction (edge tangent), not a surface normal",
-              f"element vertex {n}"]
-    header += [f"property {t} {name}" for name, t in PLY_PROPERTIES]
-    header.append("end_header")
-    head = ("\n".join(header) + "\n").encode("ascii")
-    if binary:
-        dt = np.dtype([(name, "<" + _PLY_NP[t]) for name, t in PLY_PROPERTIES])
-        rec = np.empty(n, dt)
-        for (name, _), col in zip(PLY_PROPERTIES, cols):
-            rec[name] = col
-        p.write_bytes(head + rec.tobytes())
-    else:
-        rows = []
-        for k in range(n):
-            vals = []
-            for (name, t), col in zip(PLY_PROPERTIES, cols):
-                vals.append(str(int(col[k])) if t == "uchar" else repr(float(col[k])))
-            rows.append(" ".join(vals))
-        p.write_bytes(head + ("\n".join(rows) + ("\n" if rows else "")).encode("ascii"))
-    return p
+    comments = [PLY_COMMENT, f"frame {P.frame}",
+                "units: metres (x y z length), radians (phase); colours in [0, 1]",
+                "tx ty tz: contour direction (edge tangent, unit vector); no surface normal"]
+    return write_ply(path, [(name, _PLY_NP[t], col) for (name, t), col in
+                            zip(PLY_PROPERTIES, cols)], comments=comments, binary=binary)
 
 
 def _save_segments_ply(path, P: Primitives3D, half_length: float | None) -> Path:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
+    from oac_drake.plyio import write_ply
+
     n = len(P)
     h = (np.maximum(0.5 * P.length, 0.002) if half_length is None
          else np.full(n, float(half_length)))
     ends = np.empty((2 * n, 3))
     ends[0::2] = P.X - h[:, None] * P.direction
     ends[1::2] = P.X + h[:, None] * P.direction
-    col = np.repeat(np.clip(np.round(P.color[:, 1] * 255), 0, 255).astype(int), 2, axis=0)
-    conf = np.repeat(P.confidence, 2)
-    ph = np.repeat(P.phase, 2)
-    lines = ["ply", "format ascii 1.0", f"comment oac-drake 3D primitives, frame {P.frame}",
-             f"element vertex {2 * n}", "property float x", "property float y",
-             "property float z", "property uchar red", "property uchar green",
-             "property uchar blue", "property float confidence", "property float phase",
-             f"element edge {n}", "property int vertex1", "property int vertex2", "end_header"]
-    body = [f"{e[0]:.6f} {e[1]:.6f} {e[2]:.6f} {c[0]} {c[1]} {c[2]} {w:.4f} {f:.4f}"
-            for e, c, w, f in zip(ends, col, conf, ph)]
-    edges = [f"{2 * k} {2 * k + 1}" for k in range(n)]
-    p.write_text("\n".join(lines + body + edges) + "\n")
-    return p
-
-
-def _read_ply_vertices(p: Path):
-    """(comments, {property: array}) of the vertex element of an ASCII or binary PLY."""
-    from oac_drake.errors import DataError
-
-    raw = p.read_bytes()
-    end = raw.find(b"end_header")
-    if not raw.startswith(b"ply") or end < 0:
-        raise DataError(f"{p}: not a PLY file (no 'ply' magic / 'end_header')")
-    nl = raw.find(b"\n", end)
-    header = raw[:end].decode("ascii", "replace").splitlines()
-    body = raw[nl + 1:] if nl >= 0 else b""
-    fmt, comments, elements = None, [], []
-    for line in header[1:]:
-        parts = line.split()
-        if not parts:
-            continue
-        if parts[0] == "format":
-            fmt = parts[1]
-        elif parts[0] == "comment":
-            comments.append(line[len("comment "):].strip())
-        elif parts[0] == "element":
-            elements.append([parts[1], int(parts[2]), []])
-        elif parts[0] == "property":
-            if not elements:
-                raise DataError(f"{p}: property before any element in the header")
-            if parts[1] == "list":
-                elements[-1][2].append((parts[-1], "list", parts[2], parts[3]))
-            else:
-                if parts[1] not in _PLY_NP:
-                    raise DataError(f"{p}: unknown PLY property type {parts[1]!r}")
-                elements[-1][2].append((parts[2], parts[1]))
-    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
-        raise DataError(f"{p}: unsupported PLY format {fmt!r}")
-    if not elements or elements[0][0] != "vertex":
-        raise DataError(f"{p}: expected the first PLY element to be 'vertex'")
-    _, n, props = elements[0]
-    if any(len(pr) != 2 for pr in props):
-        raise DataError(f"{p}: list properties on vertices are not supported")
-    names = [pr[0] for pr in props]
-    if fmt == "ascii":
-        text = body.decode("ascii", "replace").split()
-        k = len(props)
-        if len(text) < n * k:
-            raise DataError(f"{p}: {n} vertices of {k} values announced, the file has "
-                            f"{len(text)} values")
-        a = np.asarray(text[:n * k], float).reshape(n, k)
-        data = {nm: a[:, i] for i, nm in enumerate(names)}
-    else:
-        e = "<" if fmt == "binary_little_endian" else ">"
-        dt = np.dtype([(nm, e + _PLY_NP[t]) for nm, t in props])
-        if len(body) < n * dt.itemsize:
-            raise DataError(f"{p}: truncated: {n} vertices of {dt.itemsize} bytes announced, "
-                            f"{len(body)} bytes present")
-        rec = np.frombuffer(body[:n * dt.itemsize], dt, count=n)
-        data = {nm: rec[nm].astype(float) for nm in names}
-    return comments, data
+    col = np.repeat(np.clip(np.round(P.color[:, 1] * 255), 0, 255).astype(np.uint8), 2, axis=0)
+    verts = [("x", "f4", ends[:, 0]), ("y", "f4", ends[:, 1]), ("z", "f4", ends[:, 2]),
+             ("red", "u1", col[:, 0]), ("green", "u1", col[:, 1]), ("blue", "u1", col[:, 2]),
+             ("confidence", "f4", np.repeat(P.confidence, 2)),
+             ("phase", "f4", np.repeat(P.phase, 2))]
+    return write_ply(path, verts, comments=[f"oac-drake 3D primitives, frame {P.frame}",
+                                            "segments: two vertices and an edge per primitive"],
+                     binary=False, edges=np.arange(2 * n).reshape(-1, 2))
 
 
 def load_primitives_ply(path) -> Primitives3D:
-    """Read a PLY written by :func:`save_primitives_ply` (ASCII or binary) back into
+    """Read a PLY written by :func:`save_primitives_ply` (ASCII or binary; version 2 with the
+    direction in ``tx ty tz``, or version 1 with it in ``nx ny nz``) back into
     :class:`Primitives3D` (frame from the ``comment frame`` line, "W" if absent).
 
-    A plain point PLY (only ``x y z``, maybe ``nx ny nz`` and ``red green blue``) loads too:
-    missing attributes get neutral values (direction +x, colours from red/green/blue or grey,
-    phase 0, confidence 1, length 0)."""
+    A plain point PLY (``x y z``, maybe ``red green blue``) loads too: missing attributes get
+    neutral values (direction +x, colours from red/green/blue or grey, phase 0, confidence 1,
+    length 0); its ``nx ny nz``, if any, are surface normals and are not taken for directions.
+    """
     from oac_drake.errors import DataError
+    from oac_drake.plyio import read_ply
 
     p = Path(path)
-    if not p.is_file():
-        raise DataError(f"{p}: no such PLY file")
-    comments, d = _read_ply_vertices(p)
+    ply = read_ply(p)
+    comments = ply.comments
+    if "vertex" not in ply.elements:
+        raise DataError(f"{p}: no 'vertex' element (expected x y z positions)")
+    v = ply.vertex()
+    names = set(v.dtype.names or ())
     for c in ("x", "y", "z"):
-        if c not in d:
+        if c not in names:
             raise DataError(f"{p}: vertex property {c!r} missing (expected x y z positions)")
-    if "vertex1" in d or any("3D primitives, frame" in c for c in comments):
+    if ply.has("edge") or any("3D primitives, frame" in c for c in comments):
         raise DataError(f"{p}: a segment PLY (two vertices per primitive, for viewing) does "
                         "not load back; save with save_primitives_ply(..., segments=False)")
+    d = {k: np.asarray(v[k], float) for k in names if v.dtype[k].shape == ()}
     frame = next((c.split()[1] for c in comments if c.startswith("frame ") and
                   len(c.split()) > 1), "W")
-    n = len(d["x"])
+    n = len(v)
     X = np.stack([d["x"], d["y"], d["z"]], axis=1)
-    if all(k in d for k in ("nx", "ny", "nz")):
-        D = np.stack([d["nx"], d["ny"], d["nz"]], axis=1)
+    if all(k in d for k in ("tx", "ty", "tz")):
+        D = np.stack([d["tx"], d["ty"], d["tz"]], axis=1)
+    elif _PLY_COMMENT_V1 in comments and all(k in d for k in ("nx", "ny", "nz")):
+        D = np.stack([d["nx"], d["ny"], d["nz"]], axis=1)      # version 1: Θ in nx ny nz
     else:
         D = np.tile([1.0, 0.0, 0.0], (n, 1))
     col = np.empty((n, 3, 3))
