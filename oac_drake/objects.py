@@ -504,12 +504,11 @@ def _support_points(spec: ObjectSpec, scale: float = 1.0) -> np.ndarray:
 
 
 def _rpy_matrix(rpy) -> np.ndarray:
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-    return Rz @ Ry @ Rx
+    """Rz(yaw) Ry(pitch) Rx(roll) of an SDF ``<pose>``'s roll, pitch, yaw (scipy's extrinsic
+    ``"xyz"``, the same convention as Drake's RollPitchYaw and SDFormat)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_euler("xyz", np.asarray(rpy, float).reshape(3)).as_matrix()
 
 
 def _place(m, part: Part, scale: float):

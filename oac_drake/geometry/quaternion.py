@@ -1,7 +1,12 @@
-"""Unit-quaternion helpers, vectorised over leading axes (numpy only).
+"""Unit-quaternion helpers, vectorised over leading axes (numpy and scipy, no Drake: a pure core).
 
 Convention: quaternions are ``(w, x, y, z)`` (scalar first), as in Drake's ``Quaternion`` and
-``RotationMatrix``. ``q`` and ``-q`` are the same rotation; every function here that compares
+``RotationMatrix``. The conversions (matrix, rotation vector, axis–angle, rotating vectors, the
+mean rotation) are :class:`scipy.spatial.transform.Rotation`'s (``scalar_first=True``); what is
+kept here is the array convention (shapes ``(..., 4)``, ``w >= 0`` where stated), the Hamilton
+product on plain arrays (``oac-drake bench speed``, row ``quaternion_product``: scipy's
+composition is the slower peer for particle arrays), the paper's distance and the
+von Mises–Fisher kernel of paper A. ``q`` and ``-q`` are the same rotation; every function here that compares
 rotations is antipodal-symmetric. Arrays of quaternions have shape ``(..., 4)``.
 
 Paper A §V: the distance between rotations is d(q, q') = 2 arccos(|q · q'|), the angle of the
@@ -14,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import special
+from scipy.spatial.transform import Rotation
 
 from oac_drake.errors import InputError
 
@@ -75,90 +81,77 @@ def canonical(q) -> np.ndarray:
     return a * s
 
 
-def to_matrix(q) -> np.ndarray:
-    """Rotation matrices ``(..., 3, 3)`` of unit quaternions ``(..., 4)``."""
+def _rotations(q) -> tuple[Rotation, tuple]:
+    """scipy Rotations of ``(..., 4)`` (w, x, y, z) quaternions (flattened) and the batch shape."""
     a = np.asarray(q, float)
-    w, x, y, z = np.moveaxis(a, -1, 0)
-    R = np.empty(a.shape[:-1] + (3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - w * z)
-    R[..., 0, 2] = 2 * (x * z + w * y)
-    R[..., 1, 0] = 2 * (x * y + w * z)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - w * x)
-    R[..., 2, 0] = 2 * (x * z - w * y)
-    R[..., 2, 1] = 2 * (y * z + w * x)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    return Rotation.from_quat(a.reshape(-1, 4), scalar_first=True), a.shape[:-1]
+
+
+def to_matrix(q) -> np.ndarray:
+    """Rotation matrices ``(..., 3, 3)`` of unit quaternions ``(..., 4)`` (scipy)."""
+    a = np.asarray(q, float)
+    if a.shape[-1] != 4:
+        raise InputError(f"to_matrix: expected (..., 4) quaternions (w, x, y, z), got {a.shape}")
+    if a.size == 0:
+        return np.zeros(a.shape[:-1] + (3, 3))
+    r, shape = _rotations(a)
+    return r.as_matrix().reshape(shape + (3, 3))
 
 
 def from_matrix(R) -> np.ndarray:
-    """Unit quaternions (w >= 0) of rotation matrices ``(..., 3, 3)`` (Shepperd's method)."""
+    """Unit quaternions (w >= 0) of rotation matrices ``(..., 3, 3)`` (scipy)."""
     M = np.asarray(R, float)
     if M.shape[-2:] != (3, 3):
         raise InputError(f"from_matrix: expected (..., 3, 3) rotation matrices, got {M.shape}")
-    flat = M.reshape(-1, 3, 3)
-    tr = np.trace(flat, axis1=1, axis2=2)
-    d = np.stack([tr, flat[:, 0, 0], flat[:, 1, 1], flat[:, 2, 2]], axis=1)
-    k = np.argmax(d, axis=1)
-    q = np.empty((flat.shape[0], 4))
-    m = flat
-    # case 0: trace largest
-    s = np.sqrt(np.maximum(1.0 + tr, 1e-300)) * 2
-    c0 = np.stack([0.25 * s, (m[:, 2, 1] - m[:, 1, 2]) / s, (m[:, 0, 2] - m[:, 2, 0]) / s,
-                   (m[:, 1, 0] - m[:, 0, 1]) / s], axis=1)
-    s1 = np.sqrt(np.maximum(1.0 + m[:, 0, 0] - m[:, 1, 1] - m[:, 2, 2], 1e-300)) * 2
-    c1 = np.stack([(m[:, 2, 1] - m[:, 1, 2]) / s1, 0.25 * s1, (m[:, 0, 1] + m[:, 1, 0]) / s1,
-                   (m[:, 0, 2] + m[:, 2, 0]) / s1], axis=1)
-    s2 = np.sqrt(np.maximum(1.0 - m[:, 0, 0] + m[:, 1, 1] - m[:, 2, 2], 1e-300)) * 2
-    c2 = np.stack([(m[:, 0, 2] - m[:, 2, 0]) / s2, (m[:, 0, 1] + m[:, 1, 0]) / s2, 0.25 * s2,
-                   (m[:, 1, 2] + m[:, 2, 1]) / s2], axis=1)
-    s3 = np.sqrt(np.maximum(1.0 - m[:, 0, 0] - m[:, 1, 1] + m[:, 2, 2], 1e-300)) * 2
-    c3 = np.stack([(m[:, 1, 0] - m[:, 0, 1]) / s3, (m[:, 0, 2] + m[:, 2, 0]) / s3,
-                   (m[:, 1, 2] + m[:, 2, 1]) / s3, 0.25 * s3], axis=1)
-    q = np.choose(k[:, None], [c0, c1, c2, c3])
-    q = canonical(q / np.linalg.norm(q, axis=1, keepdims=True))
+    if M.size == 0:
+        return np.zeros(M.shape[:-2] + (4,))
+    q = Rotation.from_matrix(M.reshape(-1, 3, 3)).as_quat(canonical=True, scalar_first=True)
     return q.reshape(M.shape[:-2] + (4,))
 
 
 def rotate(q, v) -> np.ndarray:
-    """Rotate vectors ``(..., 3)`` by unit quaternions ``(..., 4)`` (broadcasting)."""
+    """Rotate vectors ``(..., 3)`` by unit quaternions ``(..., 4)`` (broadcasting; scipy)."""
     a = np.asarray(q, float)
     v = np.asarray(v, float)
-    u = a[..., 1:]
-    w = a[..., :1]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    shape = np.broadcast_shapes(a.shape[:-1], v.shape[:-1])
+    if int(np.prod(shape)) == 0:
+        return np.zeros(shape + (3,))
+    if a.ndim == 1:                       # one rotation, any number of vectors
+        return Rotation.from_quat(a, scalar_first=True).apply(v.reshape(-1, 3)).reshape(
+            shape + (3,))
+    a = np.broadcast_to(a, shape + (4,)).reshape(-1, 4)
+    v = np.broadcast_to(v, shape + (3,)).reshape(-1, 3)
+    a, v = (x if x.flags.writeable else x.copy() for x in (a, v))   # scipy wants writeable
+    return Rotation.from_quat(a, scalar_first=True).apply(v).reshape(shape + (3,))
 
 
 def from_axis_angle(axis, angle) -> np.ndarray:
-    """Quaternion of a rotation by ``angle`` (rad) about ``axis`` (need not be unit)."""
+    """Quaternion ``(cos(θ/2), sin(θ/2) n)`` of a rotation by ``angle`` θ (rad) about ``axis``
+    (need not be unit)."""
     ax = np.asarray(axis, float)
     n = np.linalg.norm(ax, axis=-1, keepdims=True)
     if np.any(n < 1e-12):
         raise InputError("from_axis_angle: axis must be non-zero")
-    ang = np.asarray(angle, float)[..., None]
-    return np.concatenate([np.cos(ang / 2), np.sin(ang / 2) * ax / n], axis=-1)
+    return exp_map(ax / n * np.asarray(angle, float)[..., None])
 
 
 def exp_map(rotvec) -> np.ndarray:
-    """Quaternion of rotation vectors ``(..., 3)`` (axis × angle)."""
+    """Quaternion of rotation vectors ``(..., 3)`` (axis × angle): ``(cos(θ/2), sin(θ/2) n)``
+    (scipy's ``Rotation.from_rotvec``; w < 0 for θ > π, as the formula gives)."""
     r = np.asarray(rotvec, float)
-    th = np.linalg.norm(r, axis=-1, keepdims=True)
-    half = th / 2
-    with np.errstate(invalid="ignore", divide="ignore"):
-        k = np.where(th > 1e-12, np.sin(half) / np.where(th > 1e-12, th, 1.0), 0.5 - th ** 2 / 48)
-    return np.concatenate([np.cos(half), k * r], axis=-1)
+    if r.size == 0:
+        return np.zeros(r.shape[:-1] + (4,))
+    q = Rotation.from_rotvec(r.reshape(-1, 3)).as_quat(scalar_first=True)
+    return q.reshape(r.shape[:-1] + (4,))
 
 
 def log_map(q) -> np.ndarray:
-    """Rotation vectors ``(..., 3)`` of unit quaternions (angle in [0, pi])."""
-    a = canonical(np.asarray(q, float))
-    s = np.linalg.norm(a[..., 1:], axis=-1, keepdims=True)
-    ang = 2 * np.arctan2(s, a[..., :1])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        k = np.where(s > 1e-12, ang / np.where(s > 1e-12, s, 1.0), 2.0)
-    return k * a[..., 1:]
+    """Rotation vectors ``(..., 3)`` of unit quaternions (angle in [0, pi]; scipy)."""
+    a = np.asarray(q, float)
+    if a.size == 0:
+        return np.zeros(a.shape[:-1] + (3,))
+    r, shape = _rotations(a)
+    return r.as_rotvec().reshape(shape + (3,))
 
 
 def distance(q1, q2) -> np.ndarray:
@@ -172,18 +165,18 @@ def distance_deg(q1, q2) -> np.ndarray:
 
 
 def average(q, weights=None) -> np.ndarray:
-    """Weighted mean rotation of ``(N, 4)`` quaternions (Markley et al. 2007).
-
-    The mean is the principal eigenvector of ``Σ w_i q_i q_iᵀ``: antipodal-symmetric, so the signs
-    of the inputs do not matter. Returned with ``w >= 0``.
+    """Weighted mean rotation of ``(N, 4)`` quaternions (Markley et al. 2007, scipy's
+    ``Rotation.mean``): the principal eigenvector of ``Σ w_i q_i q_iᵀ``, antipodal-symmetric,
+    so the signs of the inputs do not matter. Returned with ``w >= 0``.
     """
     a = np.asarray(q, float).reshape(-1, 4)
     if a.shape[0] == 0:
         raise InputError("average: need at least one quaternion")
-    w = np.ones(a.shape[0]) if weights is None else np.asarray(weights, float).reshape(-1)
-    M = (a * w[:, None]).T @ a
-    vals, vecs = np.linalg.eigh(M)
-    return canonical(vecs[:, -1])
+    w = None if weights is None else np.asarray(weights, float).reshape(-1)
+    if w is not None and np.any(w < 0):
+        raise InputError("average: weights must be >= 0")
+    m = Rotation.from_quat(a, scalar_first=True).mean(weights=w)
+    return m.as_quat(canonical=True, scalar_first=True)
 
 
 def average_batched(q) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""SE(3) helpers on (position, quaternion) arrays, vectorised over particles (numpy only).
+"""SE(3) helpers on (position, quaternion) arrays, vectorised over particles (numpy and scipy).
 
 A pose ``x = (p, q)`` stands for the rigid transform ``X(v) = R(q) v + p`` (monogram: ``X_AB`` with
 ``p = p_AB``, ``q`` the rotation of B in A). Arrays: positions ``(..., 3)``, quaternions ``(..., 4)``

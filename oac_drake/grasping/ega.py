@@ -48,35 +48,36 @@ TWO_EDGE_TYPES = (2, 4)
 # rotations
 # --------------------------------------------------------------------------------------------
 def rotation_from_rpy(rpy) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll) (Drake's RollPitchYaw convention); rpy (..., 3) → (..., 3, 3)."""
+    """R = Rz(yaw) Ry(pitch) Rx(roll) (Drake's RollPitchYaw convention: scipy's extrinsic
+    ``"xyz"`` Euler angles); rpy (..., 3) → (..., 3, 3)."""
+    from scipy.spatial.transform import Rotation
+
     a = np.asarray(rpy, float)
-    r, p, y = a[..., 0], a[..., 1], a[..., 2]
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    R = np.empty(a.shape[:-1] + (3, 3))
-    R[..., 0, 0] = cy * cp
-    R[..., 0, 1] = cy * sp * sr - sy * cr
-    R[..., 0, 2] = cy * sp * cr + sy * sr
-    R[..., 1, 0] = sy * cp
-    R[..., 1, 1] = sy * sp * sr + cy * cr
-    R[..., 1, 2] = sy * sp * cr - cy * sr
-    R[..., 2, 0] = -sp
-    R[..., 2, 1] = cp * sr
-    R[..., 2, 2] = cp * cr
-    return R
+    if a.size == 0:
+        return np.zeros(a.shape[:-1] + (3, 3))
+    return Rotation.from_euler("xyz", a.reshape(-1, 3)).as_matrix().reshape(a.shape[:-1] + (3, 3))
 
 
 def rpy_from_rotation(R) -> np.ndarray:
-    """Inverse of :func:`rotation_from_rpy` (pitch in [-π/2, π/2]); R (..., 3, 3) → (..., 3)."""
-    R = np.asarray(R, float)
-    pitch = np.arcsin(np.clip(-R[..., 2, 0], -1.0, 1.0))
-    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
-    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
-    # gimbal lock (|pitch| = π/2): put everything into yaw
-    lock = np.abs(R[..., 2, 0]) > 1.0 - 1e-9
-    if np.any(lock):
-        roll = np.where(lock, 0.0, roll)
-        yaw = np.where(lock, np.arctan2(-R[..., 0, 1], R[..., 1, 1]), yaw)
-    return np.stack([roll, pitch, yaw], axis=-1)
+    """Inverse of :func:`rotation_from_rpy` (pitch in [-π/2, π/2]; scipy's ``as_euler("xyz")``);
+    R (..., 3, 3) → (..., 3). At gimbal lock (|pitch| = π/2, only yaw ∓ roll is defined) the
+    whole angle goes into yaw (roll = 0)."""
+    import warnings
+
+    from scipy.spatial.transform import Rotation
+
+    M = np.asarray(R, float)
+    if M.size == 0:
+        return np.zeros(M.shape[:-2] + (3,))
+    flat = M.reshape(-1, 3, 3)
+    with warnings.catch_warnings():        # "Gimbal lock detected": handled below
+        warnings.simplefilter("ignore", UserWarning)
+        rpy = Rotation.from_matrix(flat).as_euler("xyz")
+    lock = np.abs(flat[:, 2, 0]) > 1.0 - 1e-9
+    if np.any(lock):     # R depends on yaw - sign(pitch) roll only: move it all into yaw
+        r, p, y = rpy[lock].T
+        rpy[lock] = np.stack([np.zeros_like(r), p, y - np.sign(p) * r], axis=1)
+    return rpy.reshape(M.shape[:-2] + (3,))
 
 
 # --------------------------------------------------------------------------------------------
