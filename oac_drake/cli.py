@@ -62,7 +62,10 @@ def _bench(args: argparse.Namespace) -> int:
     if not hasattr(module, "main"):
         print(f"oac-drake bench: {module.__name__} defines no main(argv)", file=sys.stderr)
         return EXIT_INTERNAL
-    rc = module.main(list(args.bench_args))
+    try:
+        rc = module.main(list(args.bench_args))
+    except SystemExit as e:         # the benchmark's own argparse: --help (0) or a usage error
+        return int(e.code or 0) if not isinstance(e.code, str) else EXIT_USAGE
     return int(rc or 0)
 
 

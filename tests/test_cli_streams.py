@@ -209,3 +209,28 @@ def test_serve_keeps_meshcat_up_until_ctrl_c(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_help_texts_show_no_rest_markup(capsys):
+    """`--help` of every command and benchmark reads as plain text: no ``literal`` double
+    backticks and no :func:/:mod:/:class: roles from the docstrings it is made of."""
+    import argparse
+    import re
+
+    from oac_drake.cli import available_benchmarks
+
+    markup = re.compile(r"``|:(func|mod|class|meth|data|attr):`")
+
+    def walk(p, name):
+        yield name, p
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for n, sp in a.choices.items():
+                    yield from walk(sp, f"{name} {n}")
+
+    bad = [n for n, p in walk(build_parser(), "oac-drake") if markup.search(p.format_help())]
+    for b in available_benchmarks():
+        assert main(["bench", b, "--help"]) == 0
+        if markup.search(capsys.readouterr().out):
+            bad.append(f"bench {b}")
+    assert bad == [], bad

@@ -295,3 +295,50 @@ def test_docs_command_examples_run(tmp_path):
     assert len(ran) >= 5, ran
     assert failed == [], "\n".join(f"docs/{p}: {ln}\n  -> exit {rc}: {e}"
                                    for p, ln, rc, e in failed)
+
+
+# ------------------------------------------------------------------------------------------
+# links between the pages
+# ------------------------------------------------------------------------------------------
+
+def github_slug(heading: str) -> str:
+    """The anchor GitHub gives a Markdown heading: lower case, punctuation (but - and _)
+    dropped, spaces turned into hyphens."""
+    text = re.sub(r"`|\*\*|__", "", heading.strip()).lower()
+    text = re.sub(r"[^\w\- ]", "", text)
+    return text.replace(" ", "-")
+
+
+def _anchors(page: Path) -> set[str]:
+    text = FENCE.sub("", page.read_text())
+    seen: dict[str, int] = {}
+    out = set()
+    for m in re.finditer(r"^#{1,6}\s+(.+?)\s*#*$", text, re.M):
+        s = github_slug(m.group(1))
+        k = seen.get(s, 0)
+        out.add(s if k == 0 else f"{s}-{k}")
+        seen[s] = k + 1
+    return out
+
+
+def test_github_slug_of_the_grasps_heading():
+    assert github_slug("Grasps (`oac_drake.grasping.grasp_io`)") == \
+        "grasps-oac_drakegraspinggrasp_io"
+
+
+def test_markdown_links_to_pages_and_anchors_resolve():
+    """Every relative link of README.md and docs/*.md names an existing file, and every
+    `#anchor` one of that page's headings as GitHub spells it."""
+    bad = []
+    for page in [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]:
+        text = FENCE.sub("", page.read_text())
+        for target in re.findall(r"\]\(([^)\s]+)\)", text):
+            if re.match(r"[a-z]+://|mailto:", target):
+                continue
+            path, _, anchor = target.partition("#")
+            dest = (page.parent / path).resolve() if path else page
+            if not dest.exists():
+                bad.append(f"{page.name}: {target}: no such file")
+            elif anchor and dest.suffix == ".md" and anchor not in _anchors(dest):
+                bad.append(f"{page.name}: {target}: no heading with that anchor")
+    assert bad == [], "\n".join(bad)
