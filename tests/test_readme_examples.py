@@ -342,3 +342,22 @@ def test_markdown_links_to_pages_and_anchors_resolve():
             elif anchor and dest.suffix == ".md" and anchor not in _anchors(dest):
                 bad.append(f"{page.name}: {target}: no heading with that anchor")
     assert bad == [], "\n".join(bad)
+
+
+def test_grasp_boxes_on_a_low_poly_cad_mesh_finds_valid_grasps(tmp_path):
+    """`oac-drake grasp-boxes my_part.obj` on a CAD-like mesh (a box: 8 vertices) samples its
+    surface, so the pads touch points and valid hypotheses exist (README: grasps --valid-only
+    reads them); with --surface-samples 0 (vertices only) none is valid."""
+    import json
+
+    import trimesh
+
+    from oac_drake.cli import main
+
+    trimesh.creation.box((0.06, 0.04, 0.03)).export(tmp_path / "my_part.obj")
+    for n, expect_valid in (("2000", True), ("0", False)):
+        js = tmp_path / f"gb{n}.json"
+        assert main(["grasp-boxes", str(tmp_path / "my_part.obj"), "--surface-samples", n,
+                     "--out", str(tmp_path / "o"), "--json", str(js), "--quiet"]) == 0
+        valid = sum(h["valid"] for h in json.loads(js.read_text())["hypotheses"])
+        assert (valid > 0) == expect_valid, (n, valid)

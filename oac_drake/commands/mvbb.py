@@ -49,6 +49,9 @@ def register(subparsers) -> None:
     g.add_argument("file", nargs="?", help="points/mesh file (optional with --object)")
     g.add_argument("--object", metavar="NAME", help="a built-in object (oac_drake.objects); its "
                    "surface is sampled if FILE is not given, and it is the body simulated")
+    g.add_argument("--surface-samples", type=int, default=2000, metavar="N",
+                   help="mesh FILE: also sample N points on its surface (seeded), so a mesh "
+                        "with few vertices has points where the pads touch; 0: vertices only")
     g.add_argument("--surface", choices=("visual", "collision"), default="visual",
                    help="with --object and no FILE: sample the visual surface (what a camera "
                         "sees) or the collision surface Drake simulates")
@@ -177,6 +180,14 @@ def _grasp_boxes(args) -> int:
 
         geom = load_geometry(args.file, args.scale)
         points = geom.points
+        if geom.is_mesh and args.surface_samples > 0:
+            # a mesh's vertices alone (8 for a CAD box) leave the pads nothing to touch: add
+            # points on its surface, as --object does
+            import trimesh
+
+            extra, _ = trimesh.sample.sample_surface(geom.mesh, int(args.surface_samples),
+                                                     seed=args.seed)
+            points = np.vstack([points, np.asarray(extra, float)])
         if spec is None and args.simulate:
             if not geom.is_mesh:
                 raise InputError(f"{args.file}: --simulate needs a mesh file or --object NAME "
