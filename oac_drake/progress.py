@@ -5,9 +5,9 @@ for the tens of seconds it takes nothing returns to the caller. :class:`EpisodeP
 what is happening meanwhile, through a simulator *monitor* (Drake calls it after every step),
 so the time still advances only inside the ``Simulator``::
 
-    birth [rotate] frame 12/36 | sim 21.4 s | wall 31 s | x0.69 | ETA 38 s
+    birth [accumulate] | frame 12/36 | sim 21.4 s | wall 31 s | x0.69 | ETA 38 s
 
-the supervisor's mode, the accumulation frame, the simulated and the wall time, the real-time
+the sequencer's mode, the accumulation frame, the simulated and the wall time, the real-time
 factor and the estimated time left: during accumulation from the frames still to capture
 (their wall time so far), else an upper bound from ``t_max`` (``ETA <= ...``: an episode ends
 at its first terminal mode, usually long before ``t_max``). The supervisor's decisions
@@ -203,13 +203,19 @@ def _mode(oac, root_context) -> str:
         return "?"
 
 
+#: modes of the OAC diagram's ``mode`` output while an object is turned and accumulated
+ACCUMULATING = ("accumulate", "rotate", "capture")
+
+
 def _frames(oac, root_context):
-    """(accumulation frames captured, frames planned) of the supervisor, or None."""
+    """(accumulation frames captured, frames planned) while the diagram accumulates, else None:
+    the accumulator's reports of the running session against the configured frames."""
     try:
-        s = oac.episode(root_context)
-    except Exception:  # noqa: BLE001
+        if str(oac.mode(root_context)) not in ACCUMULATING:
+            return None
+        done = len(oac.accumulator_reports(root_context))
+        cfg = oac.config
+        total = getattr(getattr(cfg, "explore", None), "frames", None) or cfg.birth.frames
+        return int(done), int(total)
+    except Exception:  # noqa: BLE001 - the line must never break a simulation
         return None
-    frames, schedule = getattr(s, "frames", None), getattr(s, "schedule", None)
-    if frames is None or not schedule:
-        return None
-    return len(frames), len(schedule)

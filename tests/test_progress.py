@@ -16,15 +16,17 @@ from oac_drake.progress import EpisodeProgress, compose_monitors, format_seconds
 
 
 class FakeOac:
-    """mode() and episode() as the OAC diagram has them: 'rotate' with frames captured one
-    per 0.5 s of simulated time out of 10 planned."""
+    """mode(), accumulator_reports() and config as the OAC diagram has them: 'accumulate' with
+    one frame accumulated per 0.5 s of simulated time out of 10 planned."""
+
+    config = SimpleNamespace(explore=SimpleNamespace(frames=10),
+                             birth=SimpleNamespace(frames=36))
 
     def mode(self, ctx):
-        return "rotate"
+        return "accumulate"
 
-    def episode(self, ctx):
-        return SimpleNamespace(frames=[0] * min(10, int(ctx.get_time() / 0.5)),
-                               schedule=tuple(range(10)))
+    def accumulator_reports(self, ctx):
+        return (None,) * min(10, int(ctx.get_time() / 0.5))
 
 
 def _sim():
@@ -58,10 +60,10 @@ def test_line_shows_mode_frames_times_and_eta_and_composes_with_a_stop():
     p.close()
     assert sim.get_context().get_time() == pytest.approx(3.0, abs=0.02)
     line = p.last_line
-    assert line.startswith("birth [rotate] | frame 6/10 | sim 3.0 s | wall 6 s | x0.50"), line
+    assert line.startswith("birth [accumulate] | frame 6/10 | sim 3.0 s | wall 6 s | x0.50"), line
     # 4 frames to go at 1 s wall each
     assert line.endswith("ETA 4 s"), line
-    assert "birth [rotate]" in out.getvalue() and p.updates > 10
+    assert "birth [accumulate]" in out.getvalue() and p.updates > 10
 
 
 def test_messages_above_the_line_and_disable():
@@ -83,9 +85,6 @@ def test_eta_is_an_upper_bound_from_t_max_outside_accumulation():
     class Observing(FakeOac):
         def mode(self, ctx):
             return "observe"
-
-        def episode(self, ctx):
-            return SimpleNamespace(frames=[], schedule=())
 
     sim = _sim()
     p = EpisodeProgress("birth", file=io.StringIO(), min_interval=0.0,
