@@ -10,8 +10,8 @@
   start and the end), the versions, the command line, the seeds and how the sweep ran (engine,
   worker count). :meth:`Run.finish` puts it under ``"provenance"`` in the report.
 * **Results files.** ``--out DIR`` (default ``out/bench``) always receives the report as
-  ``DIR/NAME.json``; ``--json FILE`` writes it anywhere else too (``-``: standard output); ``--publish`` writes it to
-  ``benchmarks/results/NAME.json`` in the repository (the committed figures that the tables in
+  ``DIR/NAME.json``; ``--json FILE`` writes it anywhere else too (``-``: standard output);
+  ``--publish`` writes it to ``benchmarks/results/NAME.json`` in the repository (the committed figures that the tables in
   docs/ are generated from, :mod:`oac_drake.benchmarks._tables`).
 """
 

@@ -6,8 +6,9 @@
 
 FILE is a mesh (.obj .ply .stl .off .glb .gltf: its vertices, read through the station's mesh
 import; ``grasp-boxes`` adds ``--surface-samples`` points on its surface) or a point cloud (.ply
-.pcd .npy .xyz .txt .pts .csv), in the file's units times --scale. ``grasp-boxes`` writes its grasps to ``OUT/grasps.json`` (or ``.yaml``) as position + quaternion
-with the order stated (docs/formats.md). Exit code 0 when it did its job (a decomposition; for
+.pcd .npy .xyz .txt .pts .csv), in the file's units times --scale. ``grasp-boxes`` writes its
+grasps to ``OUT/grasps.json`` (or ``.yaml``) as position + quaternion with the order stated
+(docs/formats.md). Exit code 0 when it did its job (a decomposition; for
 grasp-boxes its hypotheses, and with --simulate at least one succeeding in physics), 3 when it
 ran but did not, 1 on bad input.
 """
