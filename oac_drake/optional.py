@@ -70,8 +70,9 @@ def import_open3d(purpose: str):
                 f"{purpose} needs Open3D; it is installed but cannot load the system library "
                 f"{lib} ({msg}): {fix}") from None
         raise OptionalDependencyError(
-            f"{purpose} needs Open3D; it is installed but fails to import: "
-            f"{type(e).__name__}: {msg}") from None
+            f"{purpose} needs Open3D; it is installed but fails to import "
+            f"({type(e).__name__}: {msg}): reinstall the baseline extra, pip install "
+            "--force-reinstall 'oac-drake[baseline]'") from None
     try:
         o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
     except AttributeError:  # pragma: no cover - very old Open3D

@@ -360,12 +360,13 @@ def test_station_exports_the_robot_interface():
 
 def test_run_until_born_runs_the_birth_episode(tmp_path, capsys):
     """`oac-drake run --until born`: the birth episode of paper E on the default scenario, and it
-    says what it ran; the block is born accurately."""
+    says what it ran (on stderr, with the progress: docs/cli.md); the block is born
+    accurately."""
     from oac_drake.cli import main
 
     out = tmp_path / "run"
-    assert main(["run", "--until", "born", "--out", str(out), "--quiet"]) == 0
-    said = capsys.readouterr().out
+    assert main(["run", "--until", "born", "--out", str(out)]) == 0
+    said = capsys.readouterr().err
     assert "birth-of-the-object" in said and "default.yaml" in said
     r = json.loads((out / "birth.json").read_text())
     assert r["born"] is True and r["mode"] == "born" and len(r["attempts"]) >= 1
@@ -383,9 +384,8 @@ def test_run_main_job_lives_the_cycle_on_the_default_table(tmp_path, capsys):
     from oac_drake.cli import main
 
     out = tmp_path / "cycle"
-    main(["run", "--out", str(out), "--quiet", "--no-baseline", "--max-objects", "2",
-          "--no-meshcat"])
-    assert "life cycle" in capsys.readouterr().out
+    main(["run", "--out", str(out), "--no-baseline", "--max-objects", "2", "--no-meshcat"])
+    assert "life cycle" in capsys.readouterr().err      # what it runs: stderr (docs/cli.md)
     m = json.loads((out / "lifecycle.json").read_text())
     assert "block" in m["born"]
     block = [x for x in m["recognitions"] if x["true_object"] == "block"]

@@ -268,28 +268,37 @@ def pregrasp_motion(ik, q0, X_WG, t0: float, *, q_home, jaw_opening: float, dist
     raise err
 
 
-def place_motion(ik, q0, X_WG_grasp, spots, t0: float, *, q_home, jaw_opening: float,
-                 clearance: float, approach: float,
-                 yaws_deg=(0.0, 90.0, -90.0, 180.0, 45.0, -45.0)):
-    """Where to put a held object down: the first of ``spots`` ((x, y) in W) where G, in the
-    grasp's orientation turned about the vertical by one of ``yaws_deg``, as high above the
-    table as at the grasp (+ ``clearance``: the object stands as it stood when picked), and
-    ``approach`` above that, both have IK solutions. Returns (the joint move to the pose above,
-    the place pose X_WG, the spot's index); raises :class:`IkError` when no spot works."""
+def place_poses(X_WG_grasp, spots, clearance: float,
+                yaws_deg=(0.0, 90.0, -90.0, 180.0, 45.0, -45.0)) -> list[tuple[int, np.ndarray]]:
+    """Candidate poses of G to put a held object down at ``spots`` ((x, y) in W): the grasp's
+    orientation turned about the vertical by each of ``yaws_deg``, G as high above the table
+    as at the grasp (+ ``clearance``: the object stands as it stood when picked). Returns
+    [(spot index, X_WG), ...] in trial order."""
     X_g = np.asarray(X_WG_grasp, float)
+    out = []
     for k, (x, y) in enumerate(spots):
         for yaw in yaws_deg:
             X = np.eye(4)
             X[:3, :3] = _rot([0, 0, 1], yaw) @ X_g[:3, :3]
             X[:3, 3] = [x, y, X_g[2, 3] + clearance]
-            try:
-                traj = joint_move_to(ik, q0, lifted_pose(X, approach), t0, q_home=q_home,
-                                     jaw_opening=jaw_opening)
-                ik.solve(X, end_position(traj), q_home, jaw_opening=jaw_opening)
-            except IkError:
-                continue
-            return traj, X, k
-    raise IkError(f"place: no reachable free spot among {len(spots)}")
+            out.append((k, X))
+    return out
+
+
+def place_motion(ik, q0, candidates, t0: float, *, q_home, jaw_opening: float,
+                 approach: float):
+    """The first of ``candidates`` ([(label, X_WG), ...], e.g. :func:`place_poses`) where G and
+    the pose ``approach`` above it both have IK solutions. Returns (the joint move to the pose
+    above, the place pose X_WG, its label); raises :class:`IkError` when none works."""
+    for label, X in candidates:
+        try:
+            traj = joint_move_to(ik, q0, lifted_pose(X, approach), t0, q_home=q_home,
+                                 jaw_opening=jaw_opening)
+            ik.solve(X, end_position(traj), q_home, jaw_opening=jaw_opening)
+        except IkError:
+            continue
+        return traj, np.asarray(X, float), label
+    raise IkError(f"place: no reachable pose among {len(candidates)} candidates")
 
 
 def lifted_pose(X_WG: np.ndarray, dz: float) -> np.ndarray:

@@ -48,7 +48,8 @@ class GraspRequest:
     ``known_points_W`` and ``side_distances`` (a side grasp descends at the distance whose path
     clears these points), ``max_joint_step`` (refuse straight lines whose IK jumps). Place:
     ``spots`` ((x, y) in W) and ``X_WG_grasp`` (where G was at the grasp: the object is put down
-    as it stood)."""
+    as it stood), or ``place_poses`` (poses of G, tried in order; the result's ``spot`` is the
+    index of the one used)."""
 
     serial: int = 0
     action: Action = Action.IDLE
@@ -63,6 +64,7 @@ class GraspRequest:
     max_joint_step: float | None = None
     spots: tuple = ()
     X_WG_grasp: np.ndarray | None = None
+    place_poses: tuple = ()               # place: exact poses of G to try instead of spots
 
     def __deepcopy__(self, memo):
         return self

@@ -1,15 +1,22 @@
-"""``RecogniseSequencer``: the life cycle's second phase — recognise, localise, plan, execute.
+"""``RecogniseSequencer``: the life cycle's second phase — recognise, localise, plan, execute and
+watch the plan's effects (paper E's hand-off to the planning side).
 
-In a new scene (the experiment re-placed the objects): ``observe`` → ``recognise`` (the
-recogniser attends to each object hypothesis: a known object or unknown, and localises the
-known ones) → ``plan`` (the task planner, from what the robot recognised and knows) → each
-step with the OACs: a ``pick`` first looks again when other actions came before
-(``look`` → ``relocalise``: the recogniser on the hypothesis nearest to where the object was),
-then transfers the object's grasps (X_WG = X_WO · X_OG, through the proposer's reachability
-filters: ``filter``) and asks the grasp executor to try them (``pick``); a failed grasp that
-changed the scene is followed by another look and the untried grasps; every result goes back
-to the object memory as a try (``learning`` feedback); a ``place`` puts the object down at the
-step's location → terminal ``done``.
+In a new scene: ``observe`` → ``recognise`` (the recogniser: each object hypothesis a known
+object or unknown, the known ones localised) → ``plan`` (the task planner, from the belief:
+the known objects at their estimated poses, the unknown ones as obstacles) → each step with
+the OACs:
+
+* ``pick``: after other actions, ``look`` → ``relocalise`` (the object again, in a fresh
+  frame); its grasps transferred (X_WG = X_WO · X_OG, the planned one first) through the
+  proposer's reachability filters (``filter``) → the grasp executor tries them (``pick``);
+* ``place`` / ``stack``: the executor puts the held object where the step says (``put``),
+  then the robot looks (``check``): is the object where the action put it?
+
+On any failure — a pick whose grasps all failed, an object not where it was, one not where it
+was put — the belief is re-estimated from the cameras (observe → recognise) and the planner is
+called again, excluding what failed (``replan``, at most ``max_replans`` times). Every grasp's
+result goes to the object memory as a try (``learning`` feedback). Every planner call, its plan
+and why it was made, and every check are in the episode (``plans``, ``checks``).
 """
 
 from __future__ import annotations
@@ -20,49 +27,44 @@ from enum import Enum
 import numpy as np
 from pydrake.common.value import AbstractValue
 
+from oac_drake.cognition import plan_execution as X
 from oac_drake.cognition.records import Observation
+from oac_drake.cognition.task_planning import Plan, PlanningRequest, no_plan
+from oac_drake.cognition.task_state import Failure
 from oac_drake.grasping import ega as E
 from oac_drake.perception.types import Primitives3D
 from oac_drake.station.models import ARM_BASE_XY
-from oac_drake.systems.explore_sequencer import PARKING
-from oac_drake.systems.messages import (Action, GraspRequest, RecognitionRequest, SceneBelief,
-                                        Status)
+from oac_drake.systems.messages import Action, GraspRequest, RecognitionRequest, SceneBelief, Status
 from oac_drake.systems.sequencing import SequencerBase
-from oac_drake.systems.task_planner import Plan, PlanningRequest
 
-
-class Mode(str, Enum):
-    SETTLE = "settle"
-    OBSERVE = "observe"
-    RECOGNISE = "recognise"
-    PLAN = "plan"
-    LOOK = "look"
-    RELOCALISE = "relocalise"
-    FILTER = "filter"
-    PICK = "pick"
-    PLACE = "place"
-    DONE = "done"
-    FAILED = "failed"
+Mode = Enum("Mode", [(m.upper(), m) for m in (
+    "settle observe recognise plan look relocalise filter pick put verify check done "
+    "failed").split()],
+    type=str)
 
 
 @dataclass(frozen=True)
 class RecogniseConfig:
-    """The recognise task (m, rad, s)."""
+    """The recognise task (m, rad, s). ``goal``: a PDDL goal over the known objects'
+    ids and the destinations (``""``: every known object in the bin within its capacity, the
+    rest in the tray; docs/planning.md); ``planner``: ``"planner"`` or ``"fixed-order"`` (the
+    baseline loop, not re-planned)."""
 
-    goal: str = "all-in:bin"              # the planner's goal (oac_drake.cognition.pddl)
+    goal: str = ""
+    planner: str = "planner"
+    bin_capacity: int | None = None
     max_attempts: int = 6                 # transferred grasps tried per pick
+    max_replans: int = 6
     # a pick after other actions first localises the object again in a fresh frame, in the
     # hypothesis nearest (horizontally, within this radius) to where it was; 0: never
     relocalise_radius: float = 0.06
+    effect_tolerance: float = 0.03        # a put-down object must be seen this near its target
     # a transferred side grasp descends at the first of these pre-grasp distances whose
     # descent clears the object's model and the perceived scene (planning.rank_side_pregrasps)
     transfer_side_distances: tuple = (0.04, 0.06, 0.08, 0.10)
     # a straight-line approach whose IK jumps more than this on one joint is refused
     max_joint_step: float | None = 0.6
     settle_time: float = 0.1
-    locations: dict = field(default_factory=lambda: {
-        "bin": PARKING, "left": ((-0.22, -0.22), (-0.30, -0.12)),
-        "right": ((0.20, -0.24), (0.12, -0.28))})
     period: float = 0.02
 
 
@@ -70,22 +72,26 @@ class RecogniseConfig:
 class _Work:
     grasp_request: GraspRequest = GraspRequest()
     recognition_request: RecognitionRequest = RecognitionRequest()
-    planning_request: PlanningRequest = PlanningRequest()
+    planning_request: object = None
     learning: object = None
     transferred: E.Egas = field(default_factory=E.Egas.empty)   # output to the proposer
     grab_request: int = 0
     awaited_frame: int = 0
     belief: SceneBelief = SceneBelief()
+    plan: Plan = field(default_factory=no_plan)
     step: int = 0
     relocalised: int = -1                 # the step a re-localisation was done for
     resume: bool = False                  # ... after a failed grasp of the same pick
-    pick_poses: tuple = ()                # (object id, X_WO) from re-localisations
+    poses: tuple = ()                     # (object id, X_WO): the latest estimates
     picking: str = ""
     pick_attempts0: int = 0
     tried: tuple = ()                     # memory grasp indices tried in this pick
     holding: str = ""
     X_WG_held: np.ndarray | None = None
-    spots_used: tuple = ()
+    X_WO_picked: np.ndarray | None = None
+    failures: tuple = ()                  # Failure: excluded from the next plans
+    replans: int = 0
+    why: str = "the scene as recognised"
 
     def __deepcopy__(self, memo):
         return self
@@ -110,7 +116,7 @@ class RecogniseSequencer(SequencerBase):
         self._kb = self.DeclareAbstractInputPort("knowledge", AbstractValue.Make(None))
         self._belief = self.DeclareAbstractInputPort("scene_belief",
                                                      AbstractValue.Make(SceneBelief()))
-        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(Plan()))
+        self._plan = self.DeclareAbstractInputPort("plan", AbstractValue.Make(no_plan()))
         self._filtered = self.DeclareAbstractInputPort("candidates_reduced",
                                                        AbstractValue.Make(empty))
         w0 = _Work(learning=LearnCommand())
@@ -123,8 +129,20 @@ class RecogniseSequencer(SequencerBase):
     def config(self) -> RecogniseConfig:
         return self._cfg
 
-    def _knowledge(self, context):
+    def _kbase(self, context):
         return self._kb.Eval(context) if self._kb.HasValue(context) else None
+
+    def _answer(self, context, wk) -> SceneBelief | None:
+        b = self._belief.Eval(context)
+        return b if b.serial == wk.recognition_request.serial and b.done else None
+
+    def _ask(self, wk, kind, frame_id, oid="", near=(), radius=0.06):
+        return replace(wk, recognition_request=RecognitionRequest(
+            wk.recognition_request.serial + 1, kind, frame_id, oid, tuple(float(v) for v in near),
+            radius))
+
+    def _pose(self, wk, oid):
+        return dict(wk.poses).get(oid)
 
     # ------------------------------------------------------------------ look, recognise, plan
     def _do_settle(self, context, t, ep, wk):
@@ -136,12 +154,7 @@ class RecogniseSequencer(SequencerBase):
         frame = self.frame_ready(context, wk)
         if frame is None:
             return None
-        req = RecognitionRequest(wk.recognition_request.serial + 1, "scene", frame.frame_id)
-        return Mode.RECOGNISE, ep, replace(wk, recognition_request=req)
-
-    def _answer(self, context, wk) -> SceneBelief | None:
-        b = self._belief.Eval(context)
-        return b if b.serial == wk.recognition_request.serial and b.done else None
+        return Mode.RECOGNISE, ep, self._ask(wk, "scene", frame.frame_id)
 
     def _do_recognise(self, context, t, ep, wk):
         b = self._answer(context, wk)
@@ -153,130 +166,133 @@ class RecogniseSequencer(SequencerBase):
         obs = Observation(len(ep.observations), t, frame, 0, 0, b.primitives or
                           Primitives3D.empty("W"), np.zeros((0, 2), int), E.Egas.empty(),
                           E.Egas.empty(), E.ReductionTable(), np.zeros(0, int), 0.0)
-        ep = replace(ep, observations=ep.observations + (obs,), hypotheses=b.hypotheses,
-                     recognitions=b.recognitions, poses=b.poses)
-        kb = self._knowledge(context)
-        objects = tuple((oid, len(kb.get(oid).grasps)) for oid, _, _ in b.poses
-                        if kb.get(oid).grasps)
-        if not objects:
-            mode, ep = self.finish(ep, t, Mode.DONE, "no known object recognised and "
-                                                     "localised: nothing to plan")
-            return mode, ep, replace(wk, belief=b)
-        req = PlanningRequest(wk.planning_request.serial + 1, objects, self._cfg.goal,
-                              "the scene as recognised")
-        return Mode.PLAN, ep, replace(wk, belief=b, planning_request=req)
+        ep = replace(ep, observations=ep.observations + (obs,))
+        if not ep.hypotheses:                 # the first look is the scene's record
+            ep = replace(ep, hypotheses=b.hypotheses, recognitions=b.recognitions,
+                         poses=b.poses)
+        wk = replace(wk, belief=b, poses=tuple((o, np.asarray(Xo)) for o, Xo, _ in b.poses))
+        kb = self._kbase(context)
+        try:
+            state = X.belief_from_scene(kb, b.poses, b.hypotheses, b.recognitions,
+                                        excluded=wk.failures, holding=wk.holding,
+                                        destinations=self._destinations())
+        except Exception as e:                # noqa: BLE001 — a belief the planner cannot use
+            return self._done(ep, wk, t, f"no belief to plan from: {e}")
+        if not state.objects:
+            return self._done(ep, wk, t, "no known object recognised and localised: nothing "
+                                         "to plan")
+        req = PlanningRequest(self._serial(wk), state, X.pddl_goal(self._cfg.goal),
+                              reason=wk.why, mode=self._cfg.planner)
+        return Mode.PLAN, ep, replace(wk, planning_request=req)
+
+    def _destinations(self):
+        from oac_drake.cognition.task_state import default_destinations
+
+        return default_destinations(self._cfg.bin_capacity)
+
+    @staticmethod
+    def _serial(wk) -> int:
+        return (wk.planning_request.serial if wk.planning_request is not None else 0) + 1
 
     def _do_plan(self, context, t, ep, wk):
         p = self._plan.Eval(context)
-        if p.serial != wk.planning_request.serial or not p.done:
+        if wk.planning_request is None or p.serial != wk.planning_request.serial:
             return None
-        ep = self.say(ep, t, f"plan for {self._cfg.goal} ({len(p.steps)} steps): "
-                             + " ".join(str(x) for x in p.steps))
-        ep = replace(ep, problem=p.problem, plan_steps=p.steps, plans=ep.plans + (dict(
-            reason=p.reason, steps=[str(x) for x in p.steps], message=p.message),))
-        if not p.steps:
-            mode, ep = self.finish(ep, t, Mode.DONE, p.message)
-            return mode, ep, wk
-        return self._next_step(context, ep, replace(wk, step=0), t)
+        ep = self.say(ep, t, p.as_text())
+        ep = replace(ep, problem=p.problem_pddl, plan_steps=ep.plan_steps + p.steps,
+                     plans=ep.plans + (dict(p.as_dict(), text=p.as_text(), t=round(t, 3)),))
+        if not p.solved:
+            return self._done(ep, wk, t, f"no plan: {p.reason}")
+        return self._next(context, ep, replace(wk, plan=p, step=0), t)
+
+    def _replan(self, context, ep, wk, t, why, failure=None):
+        """Something failed: look again, re-estimate the belief, plan again without it."""
+        fails = wk.failures + ((failure,) if failure is not None else ())
+        ep = self.say(ep, t, f"re-planning: {why}")
+        if self._cfg.planner != "planner" or wk.replans >= self._cfg.max_replans:
+            return self._next(context, ep, replace(wk, failures=fails, step=wk.step + 1), t)
+        wk = replace(self.request_frame(context, wk), failures=fails, replans=wk.replans + 1,
+                     why=why, relocalised=-1)
+        return Mode.OBSERVE, ep, wk
 
     # ------------------------------------------------------------------ execute the plan
-    def _next_step(self, context, ep, wk, t):
-        while wk.step < len(ep.plan_steps):
-            step = ep.plan_steps[wk.step]
+    def _next(self, context, ep, wk, t):
+        steps = wk.plan.steps
+        while wk.step < len(steps):
+            step = steps[wk.step]
             if step.action == "pick":
-                if wk.step > 0 and wk.relocalised != wk.step and self._cfg.relocalise_radius > 0:
+                if wk.holding:                # a pick while holding: put the held one back
+                    wk = replace(wk, step=wk.step + 1)
+                    continue
+                if (wk.step > 0 or wk.replans) and wk.relocalised != wk.step \
+                        and self._cfg.relocalise_radius > 0:
                     return self._look(context, ep, replace(wk, resume=False), t)
                 return self._start_pick(context, ep, wk, t)
-            if step.action == "place" and wk.holding == step.object_id:
-                spots = self._cfg.locations.get(step.location, PARKING)
-                free = tuple(p for k, p in enumerate(spots) if (step.location, k)
-                             not in wk.spots_used)
-                ep = self.say(ep, t, f"placing {step.object_id} in {step.location}")
-                wk = self.ask_executor(wk, action=Action.PLACE, spots=free,
-                                       X_WG_grasp=wk.X_WG_held)
-                return Mode.PLACE, ep, wk
-            wk = replace(wk, step=wk.step + 1)    # a place whose pick failed: skipped
+            if wk.holding == step.object_id:
+                return self._start_put(context, ep, wk, t, step)
+            wk = replace(wk, step=wk.step + 1)    # a put-down whose pick failed: skipped
         n = sum(1 for r in ep.step_results if r[1])
-        mode, ep = self.finish(ep, t, Mode.DONE, f"plan executed: {len(ep.plan_steps)} steps, "
-                                                 f"{n} picks succeeded")
+        return self._done(ep, wk, t, f"plan executed: {len(ep.plan_steps)} steps in "
+                                     f"{len(ep.plans)} plan(s), {n} picks succeeded")
+
+    def _done(self, ep, wk, t, outcome):
+        mode, ep = self.finish(ep, t, Mode.DONE, outcome)
         return mode, ep, wk
 
-    def _pose(self, wk, oid):
-        latest = dict((o, X) for o, X, _ in wk.belief.poses)
-        latest.update(dict(wk.pick_poses))
-        return latest[oid]
-
     def _look(self, context, ep, wk, t):
-        """Actions since the scene was localised may have moved this object: look again."""
         return Mode.LOOK, ep, replace(self.request_frame(context, wk), relocalised=wk.step)
 
     def _do_look(self, context, t, ep, wk):
         frame = self.frame_ready(context, wk)
         if frame is None:
             return None
-        oid = ep.plan_steps[wk.step].object_id
-        c = self._knowledge(context).get(oid).axis_point_W(self._pose(wk, oid))[:2]
-        req = RecognitionRequest(wk.recognition_request.serial + 1, "relocalise",
-                                 frame.frame_id, oid, tuple(float(v) for v in c),
-                                 self._cfg.relocalise_radius)
-        return Mode.RELOCALISE, ep, replace(wk, recognition_request=req)
+        oid = wk.plan.steps[wk.step].object_id
+        X_old = self._pose(wk, oid)
+        c = self._kbase(context).get(oid).axis_point_W(X_old)[:2]
+        return Mode.RELOCALISE, ep, self._ask(wk, "relocalise", frame.frame_id, oid, c,
+                                              self._cfg.relocalise_radius)
 
     def _do_relocalise(self, context, t, ep, wk):
         b = self._answer(context, wk)
         if b is None:
             return None
-        oid = ep.plan_steps[wk.step].object_id
+        oid = wk.plan.steps[wk.step].object_id
         for _, msg in b.log:
             ep = self.say(ep, t, msg)
+        found = [Xo for o, Xo, _ in b.poses if o == oid]
         old = self._pose(wk, oid)
-        for o, X, spread in b.poses:
-            moved = float(np.linalg.norm(X[:3, 3] - old[:3, 3]))
-            if o == oid and moved <= self._cfg.relocalise_radius:
-                ep = self.say(ep, t, f"{oid} localised again, {moved * 1000:.0f} mm from the "
-                                     f"earlier estimate")
-                wk = replace(wk, pick_poses=wk.pick_poses + ((oid, X),))
-                break
-        else:
-            ep = self.say(ep, t, f"{oid}: no consistent new estimate; picking at the earlier one")
-        wk = replace(wk, belief=replace(wk.belief, hypotheses=b.hypotheses or
-                                        wk.belief.hypotheses))
+        if not found or np.linalg.norm(found[0][:2, 3] - old[:2, 3]) > self._cfg.relocalise_radius:
+            return self._replan(context, ep, wk, t, f"{oid} is not where it was seen")
+        wk = replace(wk, poses=wk.poses + ((oid, np.asarray(found[0])),),
+                     belief=replace(wk.belief, hypotheses=b.hypotheses or wk.belief.hypotheses))
         return self._start_pick(context, ep, wk, t, resume=wk.resume)
 
     def _start_pick(self, context, ep, wk, t, resume: bool = False):
         """The pick OAC: the object's grasps transferred into W (the planned one first, then
-        the others by their record), untried ones only when resuming."""
-        step = ep.plan_steps[wk.step]
-        rec = self._knowledge(context).get(step.object_id)
+        the others by their record; those that failed before left out)."""
+        step = wk.plan.steps[wk.step]
+        rec = self._kbase(context).get(step.object_id)
         X_WO = self._pose(wk, step.object_id)
         sym = rec.yaw_symmetry()
-        ranked = rec.ranked_grasps()
-        tried = set(wk.tried) if resume else set()
-        order = [step.grasp_index] + [k for k in range(len(ranked)) if k != step.grasp_index]
-        Xs, opening, types, idx = [], [], [], []
-        for k in order:
-            g = ranked[k]
-            gi = next(i for i, x in enumerate(rec.grasps) if x is g)   # its index in memory
-            if gi in tried:
-                continue
-            Xs.append(rec.transfer_grasp(g, X_WO, base_xy=ARM_BASE_XY, symmetry=sym))
-            opening.append(g.opening)
-            types.append(g.ega_type if g.ega_type in (1, 2, 3, 4) else 4)
-            idx.append(gi)
-        egas = E.Egas(np.array(Xs).reshape(-1, 4, 4), opening, types,
-                      np.zeros((len(Xs), 2), int), np.array(idx, int), np.ones(len(Xs)))
-        wk = replace(wk, picking=step.object_id, transferred=egas,
-                     pick_attempts0=wk.pick_attempts0 if resume else len(ep.attempts),
-                     tried=tuple(tried))
-        ep = self.say(ep, t, f"pick {rec.id}: {len(egas)} grasps transferred (X_WG = X_WO · "
-                             f"X_OG{', turned by its symmetry to the side that worked' if sym[0] or len(sym[1]) > 1 else ''})")
+        bad = {f.grasp_index for f in wk.failures if f.kind == "grasp"
+               and f.object_id == step.object_id} | (set(wk.tried) if resume else set())
+        idx = [i for i in X.grasp_order(rec, step.grasp_index) if i not in bad]
+        Xs = [rec.transfer_grasp(rec.grasps[i], X_WO, base_xy=ARM_BASE_XY, symmetry=sym)
+              for i in idx]
+        egas = E.Egas(np.array(Xs).reshape(-1, 4, 4), [rec.grasps[i].opening for i in idx],
+                      [rec.grasps[i].ega_type if rec.grasps[i].ega_type in (1, 2, 3, 4) else 4
+                       for i in idx], np.zeros((len(idx), 2), int), np.array(idx, int),
+                      np.ones(len(idx)))
+        wk = replace(wk, picking=step.object_id, transferred=egas, tried=wk.tried if resume
+                     else (), pick_attempts0=wk.pick_attempts0 if resume else len(ep.attempts))
+        ep = self.say(ep, t, f"pick {rec.id}: {len(egas)} grasps transferred (X_WG = X_WO · X_OG)")
         if not len(egas):
             return self._pick_failed(context, ep, wk, t)
         return Mode.FILTER, ep, wk
 
     def _do_filter(self, context, t, ep, wk):
         prop = self._filtered.Eval(context)
-        if len(prop.egas) != len(wk.transferred) or not np.array_equal(
-                prop.egas.pair_id, wk.transferred.pair_id):
+        if not np.array_equal(prop.egas.pair_id, wk.transferred.pair_id):
             return None                            # the proposer sees the new input next tick
         kept = prop.reduced
         ep = self.say(ep, t, f"{len(kept)} of {len(prop.egas)} transferred grasps pass the "
@@ -285,32 +301,19 @@ class RecogniseSequencer(SequencerBase):
         if not len(kept) or left <= 0:
             return self._pick_failed(context, ep, wk, t)
         frame = self._frame.Eval(context)
-        table = E.ReductionTable()
-        table.rows = list(prop.table.rows)
         obs = Observation(len(ep.observations), t, frame, 0, 0, Primitives3D.empty(),
-                          np.zeros((0, 2), int), prop.egas, kept, table,
+                          np.zeros((0, 2), int), prop.egas, kept, prop.table,
                           np.arange(len(kept)), 0.0)
-        ep = replace(ep, observations=ep.observations + (obs,))
-        known = self._known_points(context, wk)
         wk = self.ask_executor(wk, action=Action.GRASP, candidates=kept,
                                candidate_ids=tuple(int(i) for i in kept.pair_id),
                                max_attempts=left, attempt_base=len(ep.attempts),
                                observation=obs.index, reference_rgb=frame.left_rgb,
-                               known_points_W=known,
+                               known_points_W=X.known_points_W(
+                                   self._kbase(context).get(wk.picking),
+                                   self._pose(wk, wk.picking), wk.belief.hypotheses),
                                side_distances=tuple(self._cfg.transfer_side_distances),
                                max_joint_step=self._cfg.max_joint_step)
-        return Mode.PICK, ep, wk
-
-    def _known_points(self, context, wk) -> np.ndarray:
-        """What the robot knows is on the table: the object's model at its estimated pose and
-        every hypothesis's perceived points (W)."""
-        rec = self._knowledge(context).get(wk.picking)
-        parts = [np.zeros((0, 3))]
-        if len(rec.model_O):
-            parts.append(rec.model_O.transformed(self._pose(wk, wk.picking), "W").X)
-        parts += [np.asarray(h.points, float).reshape(-1, 3) for h in wk.belief.hypotheses
-                  if h.points is not None]
-        return np.concatenate(parts)
+        return Mode.PICK, replace(ep, observations=ep.observations + (obs,)), wk
 
     def _do_pick(self, context, t, ep, wk):
         res = self.executor_answer(context, wk)
@@ -328,31 +331,69 @@ class RecogniseSequencer(SequencerBase):
             n = len(ep.attempts) - wk.pick_attempts0
             ep = replace(ep, step_results=ep.step_results + ((wk.picking, True, n),))
             wk = replace(wk, holding=wk.picking, X_WG_held=res.X_WG_grasp, picking="",
-                         step=wk.step + 1)
-            return self._next_step(context, ep, wk, t)
+                         X_WO_picked=self._pose(wk, wk.picking), step=wk.step + 1)
+            return self._next(context, ep, wk, t)
         left = self._cfg.max_attempts - (len(ep.attempts) - wk.pick_attempts0)
         if res.status == Status.SCENE_CHANGED and left > 0 and self._cfg.relocalise_radius > 0:
             ep = self.say(ep, t, f"the scene changed: localising {wk.picking} again")
-            return Mode.LOOK, ep, replace(self.request_frame(context, wk), resume=True)
+            return Mode.LOOK, ep, replace(self.request_frame(context, wk), resume=True,
+                                          relocalised=wk.step)
         return self._pick_failed(context, ep, wk, t)
 
     def _pick_failed(self, context, ep, wk, t):
         n = len(ep.attempts) - wk.pick_attempts0
-        ep = replace(ep, step_results=ep.step_results + ((wk.picking, False, n),))
-        return self._next_step(context, ep, replace(wk, picking="", holding="",
-                                                    step=wk.step + 1), t)
+        oid = wk.picking
+        ep = replace(ep, step_results=ep.step_results + ((oid, False, n),))
+        wk = replace(wk, picking="", failures=wk.failures + tuple(
+            Failure("grasp", oid, int(g), note="failed in execution") for g in wk.tried))
+        return self._replan(context, ep, wk, t, f"every grasp of {oid} tried failed")
 
-    def _do_place(self, context, t, ep, wk):
+    # ------------------------------------------------------------------ put down, check
+    def _start_put(self, context, ep, wk, t, step):
+        poses = X.put_down_poses(step.X_WO_target, wk.X_WO_picked, wk.X_WG_held)
+        ep = self.say(ep, t, str(step))
+        return Mode.PUT, ep, self.ask_executor(wk, action=Action.PLACE, place_poses=tuple(poses))
+
+    def _do_put(self, context, t, ep, wk):
         res = self.executor_answer(context, wk)
         if res is None:
             return None
-        step = ep.plan_steps[wk.step]
+        step = wk.plan.steps[wk.step]
         if res.status != Status.PLACED:
-            mode, ep = self.finish(ep, t, Mode.FAILED, f"cannot place {step.object_id} in "
-                                                       f"{step.location}: {res.message}")
-            return mode, ep, wk
-        spots = self._cfg.locations.get(step.location, PARKING)
-        free = [k for k in range(len(spots)) if (step.location, k) not in wk.spots_used]
-        wk = replace(wk, spots_used=wk.spots_used + ((step.location, free[res.spot]),),
-                     holding="", step=wk.step + 1)
-        return self._next_step(context, ep, wk, t)
+            return self._replan(context, ep, wk, t, f"cannot put {step.object_id} down there "
+                                                    f"({res.message})", X.failure_of(step))
+        wk = replace(self.request_frame(context, wk), holding="")
+        return Mode.VERIFY, ep, replace(wk, poses=wk.poses + ((step.object_id,
+                                                              step.X_WO_target),))
+
+    def _do_verify(self, context, t, ep, wk):
+        """After a put-down the robot looks (a fresh frame), for the object where it put it."""
+        frame = self.frame_ready(context, wk)
+        if frame is None:
+            return None
+        step = wk.plan.steps[wk.step]
+        return Mode.CHECK, ep, self._ask(wk, "relocalise", frame.frame_id, step.object_id,
+                                         np.asarray(step.X_WO_target)[:2, 3],
+                                         2 * self._cfg.effect_tolerance)
+
+    def _do_check(self, context, t, ep, wk):
+        """Is the object where the action put it? If not: re-plan without that placement."""
+        b = self._answer(context, wk)
+        if b is None:
+            return None
+        step = wk.plan.steps[wk.step]
+        seen = [Xo for o, Xo, _ in b.poses if o == step.object_id]
+        rec = self._kbase(context).get(step.object_id)
+        ok = X.effect_seen(seen[0] if seen else None, step.X_WO_target,
+                           self._cfg.effect_tolerance, b.hypotheses, rec.height)
+        ep = replace(ep, checks=ep.checks + (dict(step=str(step), ok=ok, t=round(t, 3),
+                                                  seen=None if not seen else np.round(
+                                                      seen[0][:3, 3], 4).tolist()),))
+        ep = self.say(ep, t, f"check: {step.object_id} {'is' if ok else 'is NOT'} where it was "
+                             f"put")
+        if seen:
+            wk = replace(wk, poses=wk.poses + ((step.object_id, np.asarray(seen[0])),))
+        if not ok:
+            return self._replan(context, ep, wk, t, f"{step.object_id} is not where it was put",
+                                X.failure_of(step))
+        return self._next(context, ep, replace(wk, step=wk.step + 1), t)

@@ -20,10 +20,13 @@ from oac_drake.systems.messages import SceneHypotheses
 
 
 class SceneSegmenter(LeafSystem):
-    """``roi_lo``/``roi_hi``: the region of interest (W, m) the hypotheses must lie in."""
+    """``roi_lo``/``roi_hi``: the region of interest (W, m) the hypotheses must lie in;
+    ``exclude_discs``: ((x, y, r), ...) vertical cylinders whose points are the robot's own
+    body (the arm's base), not objects."""
 
-    def __init__(self, roi_lo=None, roi_hi=None):
+    def __init__(self, roi_lo=None, roi_hi=None, exclude_discs=()):
         super().__init__()
+        self._discs = tuple(tuple(float(v) for v in d) for d in exclude_discs)
         from oac_drake.systems.frame_grabber import CapturedFrame
 
         self._roi = (roi_lo, roi_hi)
@@ -44,6 +47,8 @@ class SceneSegmenter(LeafSystem):
         if self._cloud.HasValue(context):
             xyz = self._cloud.Eval(context).xyzs().T
             cloud = xyz[np.all(np.isfinite(xyz), axis=1)]
+            for x, y, r in self._discs:
+                cloud = cloud[np.hypot(cloud[:, 0] - x, cloud[:, 1] - y) > r]
         hyps = segment_objects(P, cloud, roi_lo=self._roi[0], roi_hi=self._roi[1])
         output.set_value(SceneHypotheses(int(self._frame.Eval(context).frame_id), P,
                                          tuple(hyps)))
