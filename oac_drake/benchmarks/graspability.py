@@ -23,6 +23,7 @@ yaws come from ``--seed`` (default the evaluation seed; ``default_yaws``).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import time
 
 import numpy as np
@@ -133,7 +134,9 @@ def main(argv: list[str]) -> int:
     from oac_drake.benchmarks._common import add_bench_arguments
 
     add_bench_arguments(ap, quick=False, sweep=False)   # --seed --json --publish --quiet
-    args = ap.parse_args(argv)
+    from oac_drake.commands._common import plain_help
+
+    args = plain_help(ap).parse_args(argv)
     run = Run("graspability", argv, args)
     yaws = default_yaws(args.seed)
     out = []
@@ -141,11 +144,12 @@ def main(argv: list[str]) -> int:
         r = measure(name, yaws[name], args.tries)
         out.append(r)
         pt = r["per_type"]
-        print(f"{name:7s} yaw {r['yaw_deg']:5.1f}  grasped by EGA {r['grasping_types'] or 'none'}  "
-              f"(available/tried: " + ", ".join(f"{t}:{v['available']}/{len(v['tried'])}"
-                                                for t, v in pt.items())
-              + f")  reflex: {'EGA' + str(r['reflex']['ega_type']) if r['reflex']['lifted'] else 'failed'}"
-              f"  {r['wall_seconds']} s", flush=True)
+        if not args.quiet:
+            print(f"{name:7s} yaw {r['yaw_deg']:5.1f}  grasped by EGA {r['grasping_types'] or 'none'}  "
+                  f"(available/tried: " + ", ".join(f"{t}:{v['available']}/{len(v['tried'])}"
+                                                    for t, v in pt.items())
+                  + f")  reflex: {'EGA' + str(r['reflex']['ega_type']) if r['reflex']['lifted'] else 'failed'}"
+                  f"  {r['wall_seconds']} s", flush=True)
     run.finish({"objects": out, "tries": args.tries}, seeds=[args.seed])
     return 0
 
