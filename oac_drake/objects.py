@@ -339,14 +339,18 @@ def _collision_items(i: int, spec: ObjectSpec, part: Part, s: float) -> list[str
 
 
 def object_sdf(spec: ObjectSpec, model_name: str | None = None, scale: float = 1.0,
-               color=None, mass: float | None = None, *, collision: bool = True) -> str:
+               color=None, mass: float | None = None, *, collision: bool = True,
+               support_down=None) -> str:
     """SDF text of ``spec`` as one rigid body ``<model_name>`` (link ``body``).
 
     ``color`` overrides the colour of every part; ``mass`` (kg) defaults to ``spec.mass·scale³``
     (or, with ``spec.mass`` None, the density times the solid volume). Centre of mass and
     inertia are those of the solid parts (:func:`object_mass_properties`). Mesh parts collide as
     their convex pieces (``spec.mesh_collision``). ``collision=False`` writes visuals only (a
-    renderer needs no contact geometry, and no decomposition is run).
+    renderer needs no contact geometry, and no decomposition is run). ``support_down``: the
+    direction (in O) in which the object rests on the table, when it does not rest on the
+    bottom of its frame (a mesh turned into a stable pose): the support spheres of its mesh
+    parts go to the face it rests on (see :func:`_support_points`).
     """
     name = model_name or spec.name
     s = float(scale)
@@ -363,7 +367,7 @@ def object_sdf(spec: ObjectSpec, model_name: str | None = None, scale: float = 1
         if collision and part.collision:
             items += _collision_items(i, spec, part, s)
     if collision:
-        for j, sp in enumerate(_support_points(spec, s)):
+        for j, sp in enumerate(_support_points(spec, s, down=support_down)):
             items.append(_collision_item(
                 f"support_{j}", f"{sp[0]:.6f} {sp[1]:.6f} {sp[2]:.6f} 0 0 0",
                 f"<sphere><radius>{SUPPORT_RADIUS:.6f}</radius></sphere>"))
@@ -451,7 +455,7 @@ def object_mass_properties(spec: ObjectSpec, scale: float = 1.0, mass: float | N
 SUPPORT_RADIUS = 0.001
 
 
-def _support_points(spec: ObjectSpec, scale: float = 1.0) -> np.ndarray:
+def _support_points(spec: ObjectSpec, scale: float = 1.0, down=None) -> np.ndarray:
     """Centres (in O, at ``scale``) of small collision spheres (radius :data:`SUPPORT_RADIUS`, in
     metres whatever the scale) at the corners/rims of the flat collision parts.
 
@@ -459,6 +463,11 @@ def _support_points(spec: ObjectSpec, scale: float = 1.0) -> np.ndarray:
     box resting on the table rocks and sinks. Spheres at the corners (boxes), on both rims
     (cylinders) and around the foot (meshes: the lowest vertices, 8 sectors) give a stable
     support polygon on any face, the standard remedy with Drake's point contact.
+
+    ``down`` (a direction in O; None: -z of O): a mesh part's foot is then its vertices within
+    1 mm of its lowest point along ``down``, and the 8 sectors are taken about the foot's centre
+    in the plane normal to ``down`` (a mesh whose origin lies far away, or one resting on its
+    side in a stable pose, still stands on spheres at the corners of the face it rests on).
     """
     r0 = SUPPORT_RADIUS
     s = float(scale)
@@ -477,6 +486,15 @@ def _support_points(spec: ObjectSpec, scale: float = 1.0) -> np.ndarray:
             a = np.linspace(0, 2 * np.pi, 8, endpoint=False)
             ring = np.c_[r * np.cos(a), r * np.sin(a)]
             corners = np.vstack([np.c_[ring, np.full(8, -L / 2)], np.c_[ring, np.full(8, L / 2)]])
+        elif part.kind == "mesh" and down is not None:
+            # the foot of the geometry that collides: its convex pieces (or its hull)
+            if spec.mesh_collision == "convex":
+                v = np.vstack(part_decomposition(spec, part).pieces)
+            else:
+                v = np.asarray(_imported(part).vertices)
+            v = (v * part.size[0] * s) @ R.T + c
+            pts.extend(_foot_spheres(v, np.asarray(down, float), r0))
+            continue
         elif part.kind == "mesh":
             v = np.asarray(_imported(part).vertices) * part.size[0] * s
             foot = v[v[:, 2] < v[:, 2].min() + 1e-3]
@@ -501,6 +519,41 @@ def _support_points(spec: ObjectSpec, scale: float = 1.0) -> np.ndarray:
             continue
         pts.extend(corners @ R.T + c)
     return np.asarray(pts, float).reshape(-1, 3)
+
+
+def _foot_spheres(v: np.ndarray, down: np.ndarray, r0: float, n: int = 8) -> list:
+    """Support-sphere centres at the corners of the face of the points ``v`` (in O) that is
+    lowest along ``down``: up to ``n`` vertices of the face's convex outline (in the plane
+    normal to ``down``; farthest-point order from its widest pair), moved ``r0`` up so that
+    each sphere touches the face's plane (not inwards: a narrow face, a polygonal cylinder
+    lying on its side, keeps its whole width of support)."""
+    d = down / np.linalg.norm(down)
+    h = v @ d                                     # depth along down: the foot has the largest
+    keep = h > h.max() - 1e-3
+    foot, hf = v[keep], h[keep]
+    if len(foot) < 2:
+        return []
+    a = np.cross(d, [1.0, 0.0, 0.0] if abs(d[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(d, a)
+    uv = np.c_[foot @ a, foot @ b]
+    from scipy.spatial import ConvexHull
+
+    try:
+        idx = ConvexHull(uv).vertices
+    except Exception:  # noqa: BLE001 - collinear foot: its two ends
+        t = uv @ (uv[np.argmax(np.linalg.norm(uv - uv[0], axis=1))] - uv[0])
+        idx = np.array([np.argmin(t), np.argmax(t)])
+    ring = uv[idx]
+    if len(idx) > n:                              # farthest-point subset of the outline
+        D = np.linalg.norm(ring[:, None] - ring[None], axis=2)
+        i, j = np.unravel_index(np.argmax(D), D.shape)
+        chosen = [int(i), int(j)]
+        while len(chosen) < n:
+            chosen.append(int(np.argmax(D[:, chosen].min(axis=1))))
+        idx = idx[sorted(chosen)]
+    hmax = float(h.max())
+    return [foot[k] + d * (hmax - hf[k]) - d * r0 for k in idx]
 
 
 def _rpy_matrix(rpy) -> np.ndarray:

@@ -156,9 +156,9 @@ def _check_objects(objects, src: str, base_dir, field_name: str, taken=()) -> No
                         import_mesh(p, scale=float(o.scale))
                 except OacError as e:
                     raise ScenarioError(f"{_loc(src, where + '.mesh')}: {e}") from None
-                for w in caught:
+                for w in caught:      # each with its own category (units, materials)
                     warnings.warn(f"{_loc(src, where)} ({o.name}): {w.message}",
-                                  MeshUnitsWarning, stacklevel=2)
+                                  w.category, stacklevel=2)
         if not (isinstance(o.scale, (int, float)) and o.scale > 0 and math.isfinite(o.scale)):
             raise ScenarioError(f"{_loc(src, where + '.scale')}: expected a positive number, got {o.scale!r}")
         _check_vec(o.position, 3, src, where + ".position")

@@ -72,7 +72,7 @@ def load_view_set_npz(path: str):
 def gng_task(task: dict) -> dict:
     """Task of the sweep: one GNG seed on one view set (``task``: path, set, seed, index) →
     the paper's measures on the training views and recognition of the held-out sector."""
-    from oac_drake.memory.cch import CCHExtractor
+    from oac_drake.memory.cch import CCHExtractor, views_without_foreground
     from oac_drake.memory.gng import GrowingNeuralGas
     from oac_drake.memory.view_memory import ViewMemory
     from oac_drake.sweep import task_seed
@@ -101,6 +101,9 @@ def gng_task(task: dict) -> dict:
         "holdout_accuracy": ho["accuracy"], "holdout_mean_candidates": ho["mean_labels_per_view"],
         "holdout_unique_fraction": ho["unique_fraction"],
         "train_views": int(tr.sum()), "test_views": int(te.sum()),
+        # hard cases (counted, not an abort): views as dark as the background
+        "views_without_foreground": views_without_foreground(
+            vs.images, vs.labels, vs.objects, cch.background_threshold)["count"],
         "seconds_cch": round(t1 - t0, 3), "seconds_gng": round(t2 - t1, 3),
     }
 
@@ -208,7 +211,7 @@ def main(argv: list[str]) -> int:
 
 def _plot(path: str, runs, out: str) -> None:
     from oac_drake.commands.gng import plot_report
-    from oac_drake.memory.cch import CCHExtractor
+    from oac_drake.memory.cch import CCHExtractor, views_without_foreground
     from oac_drake.memory.gng import GrowingNeuralGas
     from oac_drake.memory.view_memory import ViewMemory
 

@@ -8,6 +8,10 @@ and classify new images with a saved memory.
 your own images, one sub-folder per object (``DIR/cup/*.png``, ``DIR/box/*.png``; objects on a
 black background, as paper D's ALOI protocol). The memory is an oac-drake model file
 (:mod:`oac_drake.modelio`, kind ``view_memory``).
+
+Hard cases are counted, never an abort: views with no pixel above the CCH background threshold
+(an object as dark as the black background) have an all-zero CCH; the report's ``hard_cases``
+names their objects and the terminal says so.
 """
 
 from __future__ import annotations
@@ -144,7 +148,7 @@ def train_and_report(vs, e_max=None, r=None, seed=0, holdout=False, sweep=False,
                      sweep_seeds=(0, 1, 2)) -> tuple[dict, dict]:
     """Train on the whole view set; returns (report for JSON, artefacts for plotting)."""
     from oac_drake.errors import DataError
-    from oac_drake.memory.cch import CCHExtractor
+    from oac_drake.memory.cch import CCHExtractor, views_without_foreground
     from oac_drake.memory.view_memory import ViewMemory
 
     if len(vs.labels) < 2:
@@ -156,6 +160,7 @@ def train_and_report(vs, e_max=None, r=None, seed=0, holdout=False, sweep=False,
     mem = ViewMemory(cch, _gng(e_max, r, seed))
     mem.fit_features(F, vs.labels, vs.objects)
     t3 = time.perf_counter()
+    hard = views_without_foreground(vs.images, vs.labels, vs.objects, cch.background_threshold)
     st = mem.statistics(F, vs.labels)
     g = mem.gng
     report = {
@@ -167,6 +172,9 @@ def train_and_report(vs, e_max=None, r=None, seed=0, holdout=False, sweep=False,
         "iterations": int(g.n_iter_), "converged": bool(g.converged_),
         "e_max": float(g.e_max), "r": float(g.r), "feature_scale": float(cch.feature_scale),
         "seconds": t3 - t0, "seconds_cch": t2 - t0, "seconds_gng": t3 - t2,
+        # hard cases, counted (never an abort): views as dark as the background have an
+        # all-zero CCH; they train and are recognised only as "nothing"
+        "hard_cases": {"views_without_foreground": hard["count"], "objects": hard["objects"]},
     }
     art = {"memory": mem, "features": F, "labels": vs.labels}
     if holdout:
@@ -291,6 +299,11 @@ def print_report(report: dict) -> None:
           f"2-3 candidates {100 * report['fraction_2_3']:.0f}%, {report['iterations']} "
           f"iterations, {report['seconds']:.2f} s (CCH {report['seconds_cch']:.2f} s, GNG + labels "
           f"{report['seconds_gng']:.2f} s)")
+    hc = report.get("hard_cases", {})
+    if hc.get("views_without_foreground"):
+        print(f"hard cases: {hc['views_without_foreground']} views with no foreground pixel "
+              f"(as dark as the background; all-zero CCH): " + ", ".join(
+                  f"{k} {v}" for k, v in hc["objects"].items()))
     if "holdout" in report:
         h = report["holdout"]
         print(f"held-out views: {h['test_views']} classified, true object among candidates "

@@ -8,6 +8,12 @@ condition and the PNG path; view 1 is studied, views 2..13 are classified; see
 (``OUT/nim_memory.npz``, :mod:`oac_drake.modelio` kind ``nim_memory``) and optionally writes JSON
 and a PNG.
 
+Hard cases never abort the experiment: a view with no contour location (Canny finds no edge,
+e.g. a near-black object on the black background) or with fewer than ``--s`` / ``--t`` is
+counted and reported (``hard_cases`` in the JSON, a line on the terminal): a study view stores
+the locations it has, a test view with none is counted not correct, one with fewer than t is
+fixated at each of its locations (:func:`oac_drake.memory.nim_class.evaluate` ``hard="count"``).
+
 ``oac-drake nim classify IMAGE [IMAGE ...] --memory M`` classifies your own images with a saved
 memory (the same front-end parameters are stored in the memory).
 """
@@ -125,7 +131,10 @@ def result_figure(ds, tviews, test, correct, occ, mem, args, name):
 
     from oac_drake.memory.nim_class import NimSession
 
-    j = next((k for k, v in enumerate(tviews) if v.occluded), 0)
+    ok = [k for k in range(len(tviews)) if len(test[k]) >= args.t]
+    if not ok:
+        return None
+    j = next((k for k in ok if tviews[k].occluded), ok[0])
     sess = NimSession(mem, test[j], args.top_down, rng=args.seed)
     sess.run(args.t)
     fig = Figure(figsize=(10, 4.2))
@@ -157,7 +166,7 @@ def handler(args) -> int:
 
     from oac_drake.errors import InputError
     from oac_drake.memory.ar13 import load_ar13
-    from oac_drake.memory.nim_class import evaluate, store
+    from oac_drake.memory.nim_class import evaluate, hard_cases, store
     from oac_drake.modelio import save_nim_memory
 
     if not args.dataset:
@@ -169,14 +178,15 @@ def handler(args) -> int:
     study, sl, test, tl, tviews = dataset_features(
         ds, fp, progress=not (args.no_progress or args.quiet))
     correct = evaluate(study, sl, test, tl, [args.s], args.t, args.top_down, seed=args.seed,
-                       params=npar)[0]                            # (n_test, t)
+                       params=npar, hard="count")[0]              # (n_test, t)
+    hard = hard_cases(study, test, args.s, args.t)
     occ = np.array([v.occluded for v in tviews])
     final = correct[:, -1]
     seconds = time.perf_counter() - t0
     name = "NIM-CLASS^TD" if args.top_down else "NIM-CLASS"
     per_view = {int(v): float(final[[tv.view == v for tv in tviews]].mean())
                 for v in sorted({tv.view for tv in tviews})}
-    mem = store(study, sl, args.s, picks=None, rng=args.seed, params=npar)
+    mem = store(study, sl, args.s, picks=None, rng=args.seed, params=npar, allow_short=True)
     save = Path(args.save) if args.save else Path(args.out) / "nim_memory.npz"
     mpath = save_nim_memory(save, mem, fp, list(ds.objects), args.s)
     result = {
@@ -188,6 +198,7 @@ def handler(args) -> int:
         "accuracy_per_view": per_view,
         "accuracy_vs_t": correct.mean(axis=0).round(4).tolist(),
         "seconds": seconds, "memory": str(mpath),
+        "hard_cases": _hard_report(hard, ds, tviews),
     }
     say(args, f"{name}  s={args.s} t={args.t} seed={args.seed}  on {ds.n_classes} classes, "
               f"{final.size} test views")
@@ -195,12 +206,41 @@ def handler(args) -> int:
               f"{100 * (result['accuracy_occluded'] or 0):.1f}%   unoccluded "
               f"{100 * (result['accuracy_unoccluded'] or 0):.1f}%   ({seconds:.1f} s)")
     say(args, "  per view: " + "  ".join(f"{v}:{100 * a:.0f}%" for v, a in per_view.items()))
+    h = result["hard_cases"]
+    if h["count"]:
+        say(args, f"  hard cases: {len(h['test_views_without_contours'])} test views with no "
+                  f"contour location (counted not correct), {len(h['test_views_short'])} with "
+                  f"fewer than t={args.t}, {len(h['study_views_short'])} study views with fewer "
+                  f"than s={args.s}; objects: {', '.join(h['objects']) or '-'}")
     say(args, f"memory -> {mpath}")
     if args.plot:
         fig = result_figure(ds, tviews, test, correct, occ, mem, args, name)
-        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(args.plot, dpi=90)
+        if fig is not None:
+            Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
+            fig.savefig(args.plot, dpi=90)
+        else:
+            say(args, "  no plot: no test view has t contour locations")
     return finish(args, result, ok=True)
+
+
+def _hard_report(hard: dict, ds, tviews) -> dict:
+    """The ``hard_cases`` of the JSON: views (object, view number) with no or too few contour
+    locations, and the objects they belong to."""
+    study = list(ds.study)
+
+    def name(v):
+        return {"object": v.object, "view": int(v.view)}
+
+    out = {"study_views_without_contours": [name(study[i]) for i in hard["study_empty"]],
+           "study_views_short": [name(study[i]) for i in hard["study_short"]
+                                 + hard["study_empty"]],
+           "test_views_without_contours": [name(tviews[j]) for j in hard["test_empty"]],
+           "test_views_short": [name(tviews[j]) for j in hard["test_short"]]}
+    objs = sorted({v["object"] for k in out for v in out[k]})
+    out["objects"] = objs
+    out["count"] = len(out["study_views_short"]) + len(out["test_views_without_contours"]) + len(
+        out["test_views_short"])
+    return out
 
 
 def classify_handler(args) -> int:

@@ -15,6 +15,11 @@ MVBB commands.
 * the colours of the file are kept: one visual part per colour (diffuse from the material, the
   glTF base colour, or the vertex/face colours: a part with up to 16 distinct ones is split by
   colour, else its mean colour is used), textured parts as OBJ + ``.mtl`` + image;
+* a missing or broken material (an OBJ's ``mtllib`` file absent or not a material file, a
+  texture image absent or unreadable, an external glTF image absent) gives **one**
+  :class:`MeshMaterialWarning` naming the file, and the parts it colours are drawn in the
+  caller's default colour (``objects.DEFAULT_COLOR``, grey 0.7) instead of what the reader
+  fabricates (trimesh's stand-in texture renders near black, grey ≤ 40);
 * a copy Drake can render and collide is written once to the cache (OBJ files with normals),
   keyed by the SHA-256 of the file's bytes (and of its ``.mtl``, textures or glTF buffers) and
   the importer's version, so a changed file gets a new copy and an unchanged one is reused.
@@ -57,11 +62,16 @@ MIN_PLAUSIBLE_EXTENT = 0.002
 #: crease angle (degrees) of the vertex normals: smooth below, sharp edges above
 CREASE_ANGLE_DEG = 30.0
 #: bump when the importer's output changes, so old cache entries are not reused
-IMPORT_VERSION = "mesh-import-2"
+IMPORT_VERSION = "mesh-import-3-materials"
 
 
 class MeshUnitsWarning(UserWarning):
     """A mesh's scaled size is implausible for a tabletop object (wrong units or scale)."""
+
+
+class MeshMaterialWarning(UserWarning):
+    """A mesh's material or texture file is missing or unreadable: the mesh is drawn in the
+    default colour instead (one warning per file and process, naming the file)."""
 
 
 def cache_dir() -> Path:
@@ -120,6 +130,7 @@ class ImportedMesh:
     parts: tuple
     notes: tuple
     num_input_parts: int
+    material_problems: tuple = ()     # what was wrong with the file's materials (warned once)
 
     @property
     def has_colors(self) -> bool:
@@ -185,6 +196,60 @@ def file_hash(path: Path) -> str:
         h.update(p.name.encode())
         h.update(p.read_bytes())
     return h.hexdigest()
+
+
+def _image_readable(path: Path) -> bool:
+    try:
+        from PIL import Image
+
+        with Image.open(path) as im:
+            im.verify()
+        return True
+    except Exception:  # noqa: BLE001 - any reader error means "cannot be read"
+        return False
+
+
+def material_problems(path: str | Path) -> list[str]:
+    """What is wrong with the material files a mesh file refers to (empty: nothing), each a
+    sentence naming the file: an OBJ's ``mtllib`` absent or holding no ``newmtl``, a texture
+    map absent or not a readable image; a glTF's external image absent or unreadable."""
+    p = Path(path)
+    out: list[str] = []
+    suffix = p.suffix.lower()
+    try:
+        if suffix == ".obj":
+            text = p.read_text(errors="replace")
+            for m in re.finditer(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
+                mtl = p.parent / m.group(1)
+                if not mtl.is_file():
+                    out.append(f"material library '{mtl}' (mtllib of {p.name}) does not exist")
+                    continue
+                mtext = mtl.read_text(errors="replace")
+                if not re.search(r"^\s*newmtl\s+\S+", mtext, re.M):
+                    out.append(f"material library '{mtl}' defines no material (no 'newmtl' "
+                               f"line): not a material file")
+                    continue
+                for t in re.finditer(r"^\s*map_Kd\s+(?:-\S+\s+\S+\s+)*(\S+)\s*$", mtext, re.M):
+                    tex = mtl.parent / t.group(1)
+                    if not tex.is_file():
+                        out.append(f"texture '{tex}' (map_Kd in {mtl.name}) does not exist")
+                    elif not _image_readable(tex):
+                        out.append(f"texture '{tex}' (map_Kd in {mtl.name}) is not a "
+                                   f"readable image")
+        elif suffix == ".gltf":
+            data = json.loads(p.read_text(errors="replace"))
+            for item in data.get("images", []):
+                uri = item.get("uri", "")
+                if uri and not uri.startswith("data:"):
+                    img = p.parent / uri
+                    if not img.is_file():
+                        out.append(f"texture '{img}' (image of {p.name}) does not exist")
+                    elif not _image_readable(img):
+                        out.append(f"texture '{img}' (image of {p.name}) is not a readable "
+                                   f"image")
+    except (OSError, ValueError):
+        pass   # the reader reports unreadable mesh files
+    return out
 
 
 def _load_parts(path: Path) -> list:
@@ -367,6 +432,7 @@ def import_mesh(path: str | Path, scale: float = 1.0, *, warn_units: bool = True
     if mesh is None or not all(v.path.is_file() for v in mesh.parts):
         mesh = _import(p.resolve())
         _MEMO[key] = mesh
+    warn_materials(mesh)
     if warn_units:
         check_units(mesh, scale)
     return mesh
@@ -390,12 +456,29 @@ def check_units(mesh: ImportedMesh, scale: float = 1.0) -> str | None:
     return msg
 
 
+def warn_materials(mesh: ImportedMesh) -> None:
+    """One :class:`MeshMaterialWarning` per file (and process) listing its material problems."""
+    if mesh.material_problems and str(mesh.source) not in _WARNED_MATERIALS:
+        _WARNED_MATERIALS.add(str(mesh.source))
+        warnings.warn(f"{mesh.source}: " + "; ".join(mesh.material_problems)
+                      + " — drawn in the default colour instead", MeshMaterialWarning,
+                      stacklevel=3)
+
+
+_WARNED_MATERIALS: set = set()
+
+
 def _import(p: Path) -> ImportedMesh:
     import trimesh
 
     h = file_hash(p)
     raw = _load_parts(p)
-    notes: list[str] = []
+    problems = material_problems(p)
+    # a missing/broken material library or texture: what the reader made of it is a stand-in
+    # (trimesh's default material, a near-black stand-in texture, or the Kd that only tints a
+    # texture): the part is drawn in the caller's default colour
+    bad = bool(problems)
+    notes: list[str] = list(problems)
     parts, colors, textured = [], [], []
     for k, g in enumerate(raw):
         name = g.metadata.get("name") or f"part {k}"
@@ -404,6 +487,8 @@ def _import(p: Path) -> ImportedMesh:
             notes.append(f"{name}: no faces left after cleaning; skipped")
             continue
         for sub, c, t in _split_by_color(g):
+            if bad and (t or p.suffix.lower() == ".obj"):
+                c, t = None, False
             parts.append(sub)
             colors.append(c)
             textured.append(t)
@@ -437,4 +522,5 @@ def _import(p: Path) -> ImportedMesh:
     F = np.asarray(merged.faces, np.int64)
     V.setflags(write=False)
     F.setflags(write=False)
-    return ImportedMesh(p, h, V, F, vis, tuple(notes), len(raw))
+    return ImportedMesh(p, h, V, F, vis, tuple(notes), len(raw), tuple(problems))
+

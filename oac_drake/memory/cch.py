@@ -352,3 +352,22 @@ class CCHExtractor:
             raise DataError(f"CCH lookup table has shape {ex._lut.shape}, expected "
                             f"({len(CHANNELS)}, 256, 256)")
         return ex
+
+
+def views_without_foreground(images, labels, object_names, threshold: int = 10) -> dict:
+    """Hard cases of a view set: views with no pixel brighter than ``threshold`` in any channel
+    (an object as dark as the black background; its CCH is all zeros, it can only be told
+    apart as "nothing"). Returns ``{"count": n, "objects": {name: n_views}}`` (objects with at
+    least one such view)."""
+    imgs = np.asarray(images)
+    lab = np.asarray(labels).reshape(-1)
+    if imgs.ndim != 4 or len(imgs) != len(lab):
+        raise InputError(f"images: expected (N, H, W, 3) with N = {len(lab)} labels, got "
+                         f"{imgs.shape}")
+    empty = ~(imgs.reshape(len(imgs), -1, imgs.shape[-1]).max(axis=1) > threshold).any(axis=1)
+    per = {}
+    for i in np.flatnonzero(empty):
+        name = object_names[int(lab[i])]
+        per[name] = per.get(name, 0) + 1
+    return {"count": int(empty.sum()), "objects": per}
+

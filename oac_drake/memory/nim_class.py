@@ -155,8 +155,22 @@ class NimMemory:
     def class_log_likelihoods(self, X: np.ndarray) -> np.ndarray:
         """(t, n) :meth:`class_log_likelihood` of the rows of ``X``."""
         d2 = self._sq_dists(X)
-        dmin = np.minimum.reduceat(d2, self._cache["starts"], axis=1)
-        return -dmin / (2.0 * self.sigma ** 2)
+        ne = self._nonempty()
+        if ne.all():
+            dmin = np.minimum.reduceat(d2, self._cache["starts"], axis=1)
+            return -dmin / (2.0 * self.sigma ** 2)
+        out = np.full((d2.shape[0], self.n_classes), -np.inf)
+        if ne.any():
+            out[:, ne] = -np.minimum.reduceat(d2, self._cache["starts"][ne], axis=1) / (
+                2.0 * self.sigma ** 2)
+        return out
+
+    def _nonempty(self) -> np.ndarray:
+        """(n,) True for the classes that have stored vectors (a class whose study image had
+        no contour location has none: it is never the nearest, its likelihood is 0)."""
+        if "nonempty" not in self._cache:
+            self._cache["nonempty"] = np.bincount(self.labels, minlength=self.n_classes) > 0
+        return self._cache["nonempty"]
 
     def _sq_dists(self, X: np.ndarray) -> np.ndarray:
         self._sq_dist(X[0])  # fills the cache
@@ -171,8 +185,14 @@ class NimMemory:
     def class_log_likelihood(self, x: np.ndarray) -> np.ndarray:
         """(n,) log p(x | c) = −d_c² / (2σ²), d_c = distance to class c's nearest stored vector."""
         d2 = self._sq_dist(x)
-        dmin = np.minimum.reduceat(d2, self._cache["starts"])
-        return -dmin / (2.0 * self.sigma ** 2)
+        ne = self._nonempty()
+        if ne.all():
+            dmin = np.minimum.reduceat(d2, self._cache["starts"])
+            return -dmin / (2.0 * self.sigma ** 2)
+        out = np.full(self.n_classes, -np.inf)
+        if ne.any():
+            out[ne] = -np.minimum.reduceat(d2, self._cache["starts"][ne]) / (2.0 * self.sigma ** 2)
+        return out
 
     def gist_nearest_two(self, gist_raw: np.ndarray) -> np.ndarray:
         """Labels of the two stored gists nearest to the test image's raw gist (§5.2)."""
@@ -417,7 +437,7 @@ def _check_labels(labels, n: int, name: str) -> np.ndarray:
 
 def store(study: Sequence[ImageFeatures], labels: Sequence[int], s: int,
           rng: np.random.Generator | int | None = 0, picks: Sequence[np.ndarray] | None = None,
-          params: NimParams = NimParams()) -> NimMemory:
+          params: NimParams = NimParams(), allow_short: bool = False) -> NimMemory:
     """The storage process: ``s`` random contour fixations per study image, PCA, labels, gists.
 
     Args:
@@ -427,8 +447,13 @@ def store(study: Sequence[ImageFeatures], labels: Sequence[int], s: int,
         rng: seed or generator for the fixation choice (ignored when ``picks`` is given).
         picks: optional candidate-index order per study image; the first ``s`` are stored
             (lets a sweep nest s = 10 ⊂ 20 ⊂ ...).
+        allow_short: a study image with fewer than ``s`` contour locations (a hard case: an
+            object with no edges, e.g. near black on the black background) stores all it has
+            (none at all if Canny found no edge) instead of raising; its class may then have no
+            stored vector (it is never the nearest; see :func:`hard_cases`).
     Raises InputError when ``s`` exceeds the contour locations of a study image (the message
-    names it), when fewer than 2 classes are given, or on mismatched inputs.
+    names it; not with ``allow_short``), when fewer than 2 classes are given, when no study
+    image has a contour location, or on mismatched inputs.
     """
     n_img = len(study)
     lab = _check_labels(labels, n_img, "labels")
@@ -452,16 +477,24 @@ def store(study: Sequence[ImageFeatures], labels: Sequence[int], s: int,
                          f"got {len(picks)}")
     raws, xys, labs = [], [], []
     for i, f in enumerate(study):
+        k = s
         if len(f) < s:
-            raise InputError(f"s={s}: study image {i} (class {lab[i]}) has only {len(f)} contour "
-                             f"locations; choose s <= {len(f)}")
-        sel = (np.asarray(picks[i])[:s] if picks is not None
-               else rng.choice(len(f), size=s, replace=False))
-        if sel.shape != (s,) or sel.min() < 0 or sel.max() >= len(f):
-            raise InputError(f"picks[{i}]: expected >= {s} candidate indices in 0..{len(f) - 1}")
+            if not allow_short:
+                raise InputError(f"s={s}: study image {i} (class {lab[i]}) has only {len(f)} "
+                                 f"contour locations; choose s <= {len(f)}")
+            k = len(f)
+            if k == 0:
+                continue
+        sel = (np.asarray(picks[i])[:k] if picks is not None
+               else rng.choice(len(f), size=k, replace=False))
+        if sel.shape != (k,) or sel.min() < 0 or sel.max() >= len(f):
+            raise InputError(f"picks[{i}]: expected >= {k} candidate indices in 0..{len(f) - 1}")
         raws.append(f.raw[sel])
         xys.append(f.xy[sel])
-        labs.append(np.full(s, lab[i]))
+        labs.append(np.full(k, lab[i]))
+    if not raws:
+        raise InputError("study: no study image has a contour location (Canny found no edges "
+                         "in any); nothing to store")
     raw = np.concatenate(raws).astype(np.float64)
     xy = np.concatenate(xys)
     labels_all = np.concatenate(labs)
@@ -483,7 +516,8 @@ def store(study: Sequence[ImageFeatures], labels: Sequence[int], s: int,
     gmean, gcomps = _fit_pca(gist_raw, params.gist_pca_dim)
     contours = []
     for c in range(n_classes):
-        pts = np.concatenate([study[i].xy for i in range(n_img) if lab[i] == c])
+        pts = np.concatenate([np.asarray(study[i].xy, float).reshape(-1, 2)
+                              for i in range(n_img) if lab[i] == c])
         contours.append(pts)
     return NimMemory(vectors=vectors, labels=labels_all, xy=xy, pca_mean=mean,
                      pca_components=comps, gists=(gist_raw - gmean) @ gcomps.T,
@@ -729,39 +763,72 @@ def classify(memory: NimMemory, test: ImageFeatures, t: int, top_down: bool = Fa
                           fixations_xy=sess.fixation_xy, decisions=dec)
 
 
+def hard_cases(study: Sequence[ImageFeatures], test: Sequence[ImageFeatures], s: int,
+               t: int) -> dict:
+    """The hard images of an experiment (indices): study images with fewer than ``s`` contour
+    locations (``study_short``; ``study_empty``: none), test images with none
+    (``test_empty``: no fixation is possible, counted as not correct) and with fewer than
+    ``t`` (``test_short``: fixated at every location, the decision then kept)."""
+    return dict(study_empty=[i for i, f in enumerate(study) if len(f) == 0],
+                study_short=[i for i, f in enumerate(study) if 0 < len(f) < int(s)],
+                test_empty=[j for j, f in enumerate(test) if len(f) == 0],
+                test_short=[j for j, f in enumerate(test) if 0 < len(f) < int(t)])
+
+
 def evaluate(study: Sequence[ImageFeatures], study_labels: Sequence[int],
              test: Sequence[ImageFeatures], test_labels: Sequence[int],
              s_values: Sequence[int], t_max: int, top_down: bool, seed: int = 0,
-             repeat: int = 0, params: NimParams = NimParams(), progress=None) -> np.ndarray:
+             repeat: int = 0, params: NimParams = NimParams(), progress=None,
+             hard: str = "raise") -> np.ndarray:
     """The s × t experiment of §3.3: (len(s_values), n_test, t_max) bool, correct or not.
 
     Features are computed by the caller once per image; the stored fixations are nested over s
     (the first s of one random order per study image) and NIM-CLASS's test fixations are the
     first t of one random order per test image, so one pass per s gives every t. NIM-CLASS^TD
     makes t_max saccades per (s, test image) and reads the decision after each.
+
+    ``hard="raise"`` (default): an image with too few contour locations raises InputError;
+    ``hard="count"``: it is a hard case (but an ``s`` or ``t_max`` larger than *every* image
+    allows is still an InputError) (:func:`hard_cases`), never an abort — a study image
+    stores what it has (``store(allow_short=True)``), a test image with no contour location
+    is counted not correct at every t, one with fewer than ``t_max`` is fixated at each of
+    its locations and its last decision kept for the larger t.
     """
+    if hard not in ("raise", "count"):
+        raise InputError(f"hard: expected 'raise' or 'count', got {hard!r}")
     tl = _check_labels(test_labels, len(test), "test_labels")
     s_values = [int(s) for s in s_values]
     base = [int(seed), int(repeat)]
     picks = [np.random.default_rng(base + [0, i]).permutation(len(f))
              for i, f in enumerate(study)]
     out = np.zeros((len(s_values), len(test), t_max), bool)
-    for j, f in enumerate(test):
-        check_t(t_max, len(f))
+    if hard == "raise":
+        for j, f in enumerate(test):
+            check_t(t_max, len(f))
+    else:     # a hard case is an image below the others, not a t or s no image allows
+        n_test = max([len(f) for f in test] + [0])
+        if t_max > n_test:
+            check_t(t_max, n_test)
+        n_study = max([len(f) for f in study] + [0])
+        if s_values and max(s_values) > n_study:
+            raise InputError(f"s={max(s_values)}: every study image has fewer contour locations "
+                             f"(at most {n_study}); choose s <= {n_study}")
     with _single_thread_blas():
         _evaluate_into(out, study, study_labels, test, tl, s_values, t_max, top_down, base,
-                       picks, params, progress)
+                       picks, params, progress, allow_short=hard == "count")
     return out
 
 
 def _evaluate_into(out, study, study_labels, test, tl, s_values, t_max, top_down, base, picks,
-                   params, progress) -> None:
+                   params, progress, allow_short: bool = False) -> None:
     geometry = [_geometry(f) for f in test]
     lab = np.asarray(study_labels)
     shape = max((f.shape for f in study), key=lambda sh: sh[0] * sh[1])
     for si, s in enumerate(s_values):
-        mem = store(study, study_labels, s, picks=picks, params=params)
+        mem = store(study, study_labels, s, picks=picks, params=params, allow_short=allow_short)
         for c, cont in enumerate(mem.contours):  # step (iv) memo, shared by every s and sweep
+            if len(cont) == 0:                   # a study image without edges: no targets
+                continue
             imgs = [study[i] for i in np.flatnonzero(lab == c)]
             cache = _image_cache(imgs[0])
             key = ("cmemo", tuple(id(f) for f in imgs))
@@ -774,7 +841,17 @@ def _evaluate_into(out, study, study_labels, test, tl, s_values, t_max, top_down
             # value, so a cell does not depend on which other s values are evaluated
             bu_order = np.random.default_rng(base + [1, j]).permutation(len(f))
             rng = np.random.default_rng(base + [2, s, j])
-            sess = NimSession(mem, f, top_down, rng, bu_order=bu_order, geometry=geometry[j])
-            out[si, j] = sess.run(t_max) == tl[j]
+            n = len(f)
+            if n == 0:                    # hard case: nothing to fixate, no decision
+                out[si, j] = False
+            elif n < t_max:               # hard case: every location, then the last decision
+                sess = NimSession(mem, f, top_down, rng, bu_order=bu_order,
+                                  geometry=geometry[j])
+                dec = sess.run(n)
+                out[si, j] = np.r_[dec, np.full(t_max - n, dec[-1])] == tl[j]
+            else:
+                sess = NimSession(mem, f, top_down, rng, bu_order=bu_order,
+                                  geometry=geometry[j])
+                out[si, j] = sess.run(t_max) == tl[j]
             if progress is not None:
                 progress.update(1)

@@ -57,6 +57,10 @@ from oac_drake.objects import ObjectSpec, get_object, mesh_object_spec, object_s
 from oac_drake.perception.types import CameraCalibration, StereoCalibration
 from oac_drake.scenario import CameraConfig, Scenario
 from oac_drake.station.ik import RobotIk, X_W_ARMBASE, add_robot, filter_arm_collisions
+# where objects start (from their collision geometry, any mesh origin): oac_drake/station/placement.py
+from oac_drake.station.placement import (SETTLE_HEIGHT, PlacementWarning, geometry_centre,  # noqa: F401
+                                         initial_penetrations, placement_watch, placements,
+                                         support_down)
 
 RESERVED_NAMES = {"table", "arm", "pg70", "stereo_head", "WorldModelInstance",
                   "DefaultModelInstance"}
@@ -64,7 +68,6 @@ ARM_KP = np.array([6000.0, 6000.0, 4000.0, 600.0, 600.0, 200.0])
 ARM_KD = np.array([300.0, 300.0, 200.0, 25.0, 25.0, 8.0])
 JAW_KP = 4000.0   # N/m; with the 40 N effort limit the jaw force saturates at 10 mm of error
 JAW_KD = 40.0
-SETTLE_HEIGHT = 0.0005   # objects start this far above their resting pose and settle
 
 
 # --------------------------------------------------------------------------------------------
@@ -215,34 +218,13 @@ def object_spec_of(entry) -> ObjectSpec:
     return get_object(entry.model) if entry.model else mesh_object_spec(entry.name, entry.mesh)
 
 
-def placements(scenario: Scenario) -> dict[str, RigidTransform]:
-    """Initial pose X_WO of every object: the given position, or a free spot on the table
-    (drawn with the scenario's seed, clear of the placed objects)."""
-    rng = np.random.default_rng(scenario.seed)
-    radius, placed, out = {}, [], {}
-    for o in scenario.objects:
-        lo, hi = object_spec_of(o).bounds
-        radius[o.name] = 0.5 * float(np.linalg.norm(((hi - lo) * o.scale)[:2]))
-        if o.position is not None:
-            placed.append((np.asarray(o.position[:2], float), radius[o.name]))
-    for o in scenario.objects:
-        if o.position is None:
-            xy = None
-            for _ in range(2000):
-                c = np.array([rng.uniform(-0.25, 0.25), rng.uniform(-0.15, 0.22)])
-                if all(np.linalg.norm(c - q) > radius[o.name] + r + 0.01 for q, r in placed):
-                    xy = c
-                    break
-            if xy is None:
-                raise ScenarioError(f"{scenario.source}: no free spot on the table for object "
-                                    f"'{o.name}'; give it a position")
-            placed.append((xy, radius[o.name]))
-            p = np.r_[xy, 0.0]
-        else:
-            p = np.asarray(o.position, float)
-        out[o.name] = RigidTransform(RollPitchYaw(np.deg2rad(o.rpy_deg)),
-                                     p + [0.0, 0.0, SETTLE_HEIGHT])
-    return out
+def stereo_calibration(scenario: Scenario) -> StereoCalibration:
+    """The stereo head's calibration of ``scenario`` (what :func:`build_station` gives the
+    robot in ``StationInfo.stereo``), without building anything."""
+    _, X_WL, X_WR = stereo_poses(scenario.stereo)
+    info = camera_info(scenario.stereo.camera)
+    return StereoCalibration(calibration_from(info, X_WL, "left"),
+                             calibration_from(info, X_WR, "right"))
 
 
 # --------------------------------------------------------------------------------------------
@@ -281,11 +263,15 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras
     arm, grip = add_robot(plant, parser)
     q_home = np.deg2rad(np.asarray(scenario.arm_home_deg, float))
     poses = placements(scenario)
+    bodies, centres = {}, {}
     for o in scenario.objects:
-        sdf = object_sdf(object_spec_of(o), model_name=o.name, scale=o.scale, color=o.color,
-                         mass=o.mass)
+        spec = object_spec_of(o)
+        sdf = object_sdf(spec, model_name=o.name, scale=o.scale, color=o.color, mass=o.mass,
+                         support_down=support_down(o, poses[o.name].rotation().matrix()))
         (inst,) = parser.AddModelsFromString(sdf, "sdf")
-        plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("body", inst), poses[o.name])
+        bodies[o.name] = plant.GetBodyByName("body", inst)
+        centres[o.name] = geometry_centre(spec, o.scale)
+        plant.SetDefaultFloatingBaseBodyPose(bodies[o.name], poses[o.name])
     for i, name in enumerate(arm_model.JOINT_NAMES):
         plant.GetJointActuatorByName(name, arm).set_controller_gains(
             PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
@@ -342,8 +328,12 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras
     X_WH, X_WL, X_WR = stereo_poses(scenario.stereo)
     info_s, info_d = camera_info(scenario.stereo.camera), camera_info(scenario.rgbd)
     X_WD = look_at(scenario.rgbd.position, scenario.rgbd.look_at, scenario.rgbd.up)
-    stereo = StereoCalibration(calibration_from(info_s, X_WL, "left"),
-                               calibration_from(info_s, X_WR, "right"))
+    stereo = stereo_calibration(scenario)
+    # ground truth for the user (never the robot): warn when an object left its placement
+    watch = builder.AddNamedSystem("placement_watch", placement_watch(
+        bodies, {n: X.GetAsMatrix4() for n, X in poses.items()}, centres,
+        (stereo.left, stereo.right)))
+    builder.Connect(plant.get_body_poses_output_port(), watch.get_input_port(0))
     if cameras:
         _add_cameras(builder, scene_graph, scenario, info_s, info_d, X_WL, X_WR, X_WD)
     if meshcat is not None:
@@ -355,12 +345,31 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras
         vis.set_name("meshcat_visualizer")
     diagram = builder.Build()
     diagram.set_name("station")
+    if scenario.objects:
+        _warn_inside(diagram, plant, scene_graph, [o.name for o in scenario.objects],
+                     scenario.source)
     info = StationInfo(scenario=scenario, stereo=stereo,
                        rgbd=calibration_from(info_d, X_WD, "rgbd"), X_WH=X_WH, q_home=q_home,
                        ik=RobotIk(seed=scenario.seed + 1), object_names=tuple(
                            o.name for o in scenario.objects), cameras=cameras,
                        time_step=scenario.time_step, arm_command=arm_command, meshcat=meshcat)
     return diagram, info
+
+
+def _warn_inside(diagram, plant, scene_graph, names, source) -> None:
+    """Warn (:class:`PlacementWarning`) about every object that starts more than 1 mm inside
+    another body (given positions that overlap: the contact would push them apart)."""
+    import warnings
+
+    seen = set()
+    for a, b, depth in initial_penetrations(plant, scene_graph, diagram.CreateDefaultContext(),
+                                            names):
+        if (b, a) in seen or (a, b) in seen:
+            continue
+        seen.add((a, b))
+        warnings.warn(f"{source}: object '{a}' starts {depth * 1000:.1f} mm inside '{b}'; "
+                      f"contact will push it out (give it another position)", PlacementWarning,
+                      stacklevel=3)
 
 
 def _add_cameras(builder, scene_graph: SceneGraph, sc: Scenario, info_s, info_d, X_WL, X_WR,

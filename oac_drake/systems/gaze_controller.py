@@ -23,7 +23,9 @@ Every ``period`` seconds (default 0.2 s: humans make about five fixations per se
 saccade of a new image), otherwise at random along the contours (NIM-CLASS); the fixated
 patch then votes. When the input image changes (content hash) a new episode starts. Features of
 the current image are computed once and cached in the system (a pure function of the image);
-the episode itself lives in the abstract state.
+the episode itself lives in the abstract state. An image with no contour location (Canny finds
+no edge: a near-black object on black) is a hard case, never an error: no saccade, uniform
+beliefs, ``decision`` −1, ``GazeState.no_contours`` set and ``hard_images`` counted.
 """
 
 from __future__ import annotations
@@ -51,6 +53,10 @@ class GazeState:
     fixations_px: np.ndarray       # (k, 2) pixels (u, v)
     probabilities: np.ndarray      # (n,) normalised beliefs
     decision: int                  # current class (-1 before the first saccade)
+    # a hard case: the image has no contour location (Canny found no edge: a blank or
+    # near-black view); no saccade is possible, the beliefs stay uniform, decision -1
+    no_contours: bool = False
+    hard_images: int = 0           # images without contour locations seen so far (counted)
 
     @property
     def n_fixations(self) -> int:
@@ -123,9 +129,6 @@ class GazeController(LeafSystem):
         feats = self._features.get(key)
         if feats is None:
             feats = extract_image_features(rgb, self.feature_params)
-            if len(feats) == 0:
-                raise InputError("color_image: no contour locations (Canny found no edges); "
-                                 "the gaze controller needs an image with contours")
             if len(self._features) >= 4:
                 self._features.pop(next(iter(self._features)))
             self._features[key] = feats
@@ -150,6 +153,15 @@ class GazeController(LeafSystem):
         key, feats = self.image_features(rgb)
         key = key + bytes([memory.n_classes % 256])
         prev: GazeState = context.get_abstract_state(self._state).get_value()
+        if len(feats) == 0:                       # hard case: nothing to fixate
+            if prev.image_key == key:
+                return EventStatus.DidNothing()
+            n = memory.n_classes
+            new = GazeState(key, np.zeros(n), np.zeros(0, np.int64), np.zeros((0, 2)),
+                            np.full(n, 1.0 / max(n, 1)), -1, no_contours=True,
+                            hard_images=prev.hard_images + 1)
+            state.get_mutable_abstract_state(self._state).set_value(new)
+            return EventStatus.Succeeded()
         if prev.image_key == key:
             if prev.n_fixations >= len(feats):
                 return EventStatus.DidNothing()     # every contour location was fixated
@@ -160,7 +172,8 @@ class GazeController(LeafSystem):
         sess.step()
         fix = np.asarray(sess.fixations, np.int64)
         new = GazeState(key, sess.beliefs.copy(), fix, feats.xy[fix].copy(),
-                        sess.probabilities.copy(), sess.decision)
+                        sess.probabilities.copy(), sess.decision,
+                        hard_images=prev.hard_images)
         state.get_mutable_abstract_state(self._state).set_value(new)
 
     # -- outputs -------------------------------------------------------------------------------
