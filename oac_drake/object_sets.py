@@ -151,9 +151,10 @@ JAW_OPENING = 0.070                   # the PG 70 (oac_drake.gripper.MAX_OPENING
 
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 _FILE_TYPES = ("obj", "ply", "stl", "off", "glb")
+_FILE_TYPE_P = (0.3, 0.2, 0.2, 0.1, 0.2)
 _MATERIALS = {   # file type -> (material kinds, probabilities)
     "obj": (("mtl", "texture", "missing_mtl", "broken_mtl", "missing_texture", "none"),
-            (0.3, 0.2, 0.15, 0.1, 0.1, 0.15)),
+            (0.25, 0.15, 0.2, 0.15, 0.15, 0.1)),
     "ply": (("vertex_colors", "none"), (0.7, 0.3)),
     "stl": (("none",), (1.0,)),
     "off": (("none",), (1.0,)),
@@ -435,7 +436,7 @@ def unseen_mesh(seed: int, index: int, out_dir: str | Path) -> UnseenMesh:
     wide = bool(ext.min() > JAW_OPENING + 0.005)
     fits_lying = bool(horiz.min() > JAW_OPENING + 0.005 and ext[2] < JAW_OPENING - 0.01)
     # file properties
-    file_type = _FILE_TYPES[int(rng.integers(len(_FILE_TYPES)))]
+    file_type = _FILE_TYPES[int(rng.choice(len(_FILE_TYPES), p=_FILE_TYPE_P))]
     kinds, p = _MATERIALS[file_type]
     material = str(rng.choice(kinds, p=p))
     units = ("m", "cm", "mm")[int(rng.integers(3))]

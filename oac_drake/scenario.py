@@ -8,8 +8,10 @@ Every field has a default, so a file holding only an ``objects:`` list is a vali
       - {name: can, model: can}            # no position: the station finds a free spot
 
 World frame W: origin at the centre of the table top, z up; the **table top is at z = 0**
-(1.2 m × 0.8 m), the floor at z = -0.75. ``position`` is where the object frame O (centre of the
-object's bottom face) goes, so z = 0 puts the object on the table. ``rpy_deg`` turns the object
+(1.2 m × 0.8 m), the floor at z = -0.75. ``position`` x, y is where the object frame O goes
+(a built-in's O is the centre of its bottom face; a mesh's O is the file's origin); z is the
+height of the object's **lowest point** above the table top, so z = 0 puts any object on the
+table, whatever its origin (:mod:`oac_drake.station.placement`). ``rpy_deg`` turns the object
 about its own frame (roll, pitch, yaw in degrees, Drake's RollPitchYaw convention).
 
 Wrong files or fields raise :class:`~oac_drake.errors.ScenarioError` naming the file, the field

@@ -85,12 +85,20 @@ def test_gaze_controller_errors(setup):
         GazeController(mem, FeatureParams())              # 4 scales: another feature length
     with pytest.raises(InputError, match="period"):
         GazeController(mem, SMALL, period=0.0)
+    # an image without contour locations is a hard case, not an error: no saccade, uniform
+    # beliefs, no decision, counted
     sys_ = GazeController(mem, SMALL)
     ctx = sys_.CreateDefaultContext()
     flat = np.full((64, 64, 3), 90, np.uint8)
     sys_.get_input_port(0).FixValue(ctx, AbstractValue.Make(_drake_image(flat)))
-    with pytest.raises(InputError, match="no contour locations"):
-        Simulator(sys_, ctx).Initialize()
+    sim = Simulator(sys_, ctx)
+    sim.Initialize()
+    sim.AdvanceTo(0.5)
+    gs = sys_.GetOutputPort("gaze_state").Eval(ctx)
+    assert gs.no_contours and gs.n_fixations == 0 and gs.decision == -1
+    assert gs.hard_images == 1                          # counted once, not per period
+    assert np.allclose(sys_.GetOutputPort("class_beliefs").Eval(ctx), 0.25)
+    assert np.allclose(sys_.GetOutputPort("fixation_px").Eval(ctx), [-1, -1])
 
 
 def test_nim_command(tmp_path, capsys):

@@ -212,7 +212,7 @@ def nim_rows_task(task: dict) -> np.ndarray:
     study, sl, test, tl, _, _ = features_of(task["root"], task["fp"])
     return evaluate(study, sl, test, tl, [task["s"]], task["t_max"], task["top_down"],
                     seed=task["seed"], repeat=task["repeat"],
-                    params=NimParams(**task["np"]))[0]
+                    params=NimParams(**task["np"]), hard="count")[0]
 
 
 def nim_validation_task(task: dict) -> list[dict]:
@@ -223,22 +223,29 @@ def nim_validation_task(task: dict) -> list[dict]:
 
     study, sl, test, tl, _, _ = features_of(task["root"], task["fp"])
     cells = [int(c) for c in task["cells"]]
-    n_min = min(len(f) for f in study)
+    n_min = _fewest(study)
     s_vals = [c for c in cells if c <= n_min]
-    t_max = min(max(cells), min(len(f) for f in test))
+    t_max = min(max(cells), _fewest(test))
     t_vals = [c for c in cells if c <= t_max]
     results = []
     for var in task["variants"]:
         out = {"point": var["point"], "s_values": s_vals, "t_values": t_vals}
         for name, td in (("bottom_up", False), ("top_down", True)):
             c = evaluate(study, sl, test, tl, s_vals, t_max, td, seed=task["seed"], repeat=0,
-                         params=NimParams(**var["np"]))
+                         params=NimParams(**var["np"]), hard="count")
             acc = 100 * c.mean(axis=1)[:, np.asarray(t_vals) - 1]        # (S, T)
             out[name] = acc.round(2).tolist()
             out[f"{name}_mean"] = float(acc.mean())
         out["score"] = 0.5 * (out["bottom_up_mean"] + out["top_down_mean"])
         results.append(out)
     return results
+
+
+def _fewest(feats) -> int:
+    """Fewest contour locations of the views that have any (a view with none is a hard case,
+    counted by ``nim_class.evaluate(hard="count")``, and does not cap s or t)."""
+    n = [len(f) for f in feats if len(f)]
+    return min(n) if n else 0
 
 
 def ensure_sets(args) -> tuple[Path, Path | None]:
@@ -353,9 +360,11 @@ def main(argv: list[str]) -> int:
             mark = "  <- chosen" if v is scores[best] else ""
             print(f"  {v['point']}: {v['bottom_up_mean']:.1f} / {v['top_down_mean']:.1f}{mark}")
     t_feat0 = time.perf_counter()
+    from oac_drake.memory.nim_class import hard_cases
+
     study, _, test, _, occ, _ = features_of(str(test_root), asdict(fp))
     t_feat = time.perf_counter() - t_feat0
-    n_min = min(len(f) for f in study)
+    n_min = _fewest(study)
     fig3_s = [s for s in fig3_s if s <= n_min or s in s_values]
     t_max = max(t_values)
     s_all = sorted(set(s_values) | set(fig3_s))
@@ -407,6 +416,12 @@ def main(argv: list[str]) -> int:
     print("Fig. 3 (t = 5): s " + " ".join(f"{s:>5d}" for s in fig3_s))
     for key in ("bu_unoccluded", "bu_occluded", "bu_all", "td_all"):
         print(f"  {key:14s}" + " ".join(f"{v:5.1f}" for v in fig3[key]))
+    hard = hard_cases(study, test, max(s_all), t_max)
+    if any(hard.values()):
+        print(f"hard cases (counted, not correct when they have no contour location): "
+              f"{len(hard['test_empty'])} test views without contours, "
+              f"{len(hard['test_short'])} with fewer than t = {t_max}, "
+              f"{len(hard['study_empty']) + len(hard['study_short'])} study views short of s")
     print(f"goals: {goals}")
     print(f"time: {seconds:.1f} s total ({t_feat:.1f} s test features here), {repeats} repeats, "
           f"{len(s_all)} s values, {opts['workers']} worker(s)")
@@ -433,7 +448,7 @@ def main(argv: list[str]) -> int:
         "td_minus_bu_at_t10": ([round(float(v), 2) for v in diff[:, list(t_values).index(10)]]
                                if 10 in t_values else None),
         "fig3": fig3, "goals": goals, "seconds": seconds, "seconds_test_features": t_feat,
-        "plots": files,
+        "plots": files, "hard_cases": {k: len(v) for k, v in hard.items()},
         "params": {"features": asdict(fp), "memory": asdict(npar),
                    "chosen_on": "validation set" if validation else "command line"},
     }

@@ -295,6 +295,9 @@ def stage_figure(summary: dict):
     ax.set_yticks(y)
     ax.set_yticklabels(labels, fontsize=8)
     ax.set_xlabel("objects")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     rate = summary["born_of_graspable"]
     ax.set_title(f"unseen tables: {summary['tables']} tables, {summary['objects']} objects, "
                  f"born {summary['born_graspable']}/{summary['graspable']} graspable"

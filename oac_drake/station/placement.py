@@ -252,6 +252,13 @@ def placement_poses(scenario) -> dict[str, np.ndarray]:
             p = np.r_[xy, 0.0]
         else:
             p = np.asarray(o.position, float).copy()
+            c = fp.centre_xy + p[:2]
+            if abs(c[0]) > TABLE_HALF[0] or abs(c[1]) > TABLE_HALF[1]:
+                off = float(np.linalg.norm(fp.centre_xy))
+                warnings.warn(f"{scenario.source}: object '{o.name}' is placed off the table: "
+                              f"its geometry's centre is at x = {c[0]:.2f}, y = {c[1]:.2f} m "
+                              f"(position x, y is where its frame origin goes, {off:.2f} m "
+                              f"from its geometry)", PlacementWarning, stacklevel=3)
         X = np.eye(4)
         X[:3, :3] = fp.R_WO
         X[:3, 3] = [p[0], p[1], resting_height(fp, p[2]) + SETTLE_HEIGHT]
@@ -373,9 +380,11 @@ def placement_issues(initial: dict, settled: dict, centres_O: dict | None = None
                                       f"settling (now at x = {p1[0]:.2f}, y = {p1[1]:.2f} m)"))
         elif cameras and not all(in_view(cam, p1) for cam in cameras):
             gone = [cam.name for cam in cameras if not in_view(cam, p1)]
-            out.append(PlacementIssue(name, "out_of_view", f"'{name}' is outside the view of "
-                                      f"the {', '.join(gone)} camera(s) (centre at "
-                                      f"{np.round(p1, 3).tolist()})"))
+            how = ("was placed outside" if not all(in_view(cam, p0) for cam in cameras)
+                   else "moved out of")
+            out.append(PlacementIssue(name, "out_of_view", f"'{name}' {how} the view of the "
+                                      f"{', '.join(gone)} camera(s): the robot cannot see all "
+                                      f"of it (centre at {np.round(p1, 3).tolist()})"))
         elif d > moved or a > turned_deg:
             out.append(PlacementIssue(name, "moved", f"'{name}' moved {d * 100:.1f} cm and "
                                       f"turned {a:.0f}° while settling: it was not resting in a "
