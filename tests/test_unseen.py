@@ -456,16 +456,16 @@ def test_attribution_of_every_stage():
                                               count_stages)
 
     full = {"co-colority": 5, "to region of interest": 5, "collision free (table/floor)": 4,
-            "to reachable configurations": 1, "IK budget / collinear groups": 2}
+            "to reachable configurations": 1, "IK budget, collinear groups or self-collision": 2}
     objs = [ObjectTruth("fell", "'fell' fell off the table", (0,), (0,), ({},)),
             ObjectTruth("unseen", None, (0, 0), (0, 0), ({}, {})),
             ObjectTruth("flat", None, (7,), (0,), ({},)),
             ObjectTruth("far", None, (9, 9), (6, 4), (
                 dict(full, **{"to region of interest": 0, "collision free (table/floor)": 0,
                               "to reachable configurations": 0,
-                              "IK budget / collinear groups": 0}),
+                              "IK budget, collinear groups or self-collision": 0}),
                 dict(full, **{"to reachable configurations": 0,
-                              "IK budget / collinear groups": 0}))),
+                              "IK budget, collinear groups or self-collision": 0}))),
             ObjectTruth("waiting", None, (9,), (6,), (full,))] + [
         ObjectTruth(n, None, (9,), (6,), (full,)) for n in
         ("ik", "air", "fake", "lift", "turn", "small", "born")]
@@ -532,3 +532,33 @@ def test_bench_summary_and_figure():
     fig = stage_figure(s)
     assert len(fig.axes[0].patches) == 2 * 4                     # born + 3 stages, 2 stacks
     assert "| objects lost at placement | 1 | 0 |" in markdown({"summary": s})
+
+
+def test_bench_table_errors_are_rows_not_aborts(tmp_path):
+    """A table that cannot run (here: its folder is a file) is reported in its row, so the
+    sweep goes on and the summary lists it."""
+    from oac_drake.benchmarks.unseen import summarise, unseen_table_task
+
+    blocker = tmp_path / "x"
+    blocker.write_text("not a folder")
+    row = unseen_table_task(dict(table=11, dir=str(blocker), max_objects=1, t_max=10.0))
+    assert row["error"] and row["objects"] == []
+    assert summarise([row])["table_errors"][0]["table"] == 11
+
+
+@pytest.mark.slow
+def test_bench_unseen_runs_a_development_table(tmp_path):
+    """End to end on development table 11 (one cylinder): the explore phase runs, and its
+    object gets a placement verdict, a graspability verdict from ground truth and a stage (or
+    born); the row is strict JSON."""
+    from oac_drake.benchmarks.unseen import unseen_table_task
+    from oac_drake.jsonio import dumps
+    from oac_drake.oac.failure_stages import STAGES, stage_key
+
+    row = unseen_table_task(dict(table=11, dir=str(tmp_path), max_objects=1, t_max=150.0))
+    assert "error" not in row, row.get("traceback")
+    (o,) = row["objects"]
+    assert o["placement"] is None and isinstance(o["graspable"], bool)
+    assert o["stage"] == "born" or stage_key(o["stage"]) in STAGES
+    assert o["born"] == (o["stage"] == "born") and row["split"] == "development"
+    dumps(row)

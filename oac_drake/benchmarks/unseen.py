@@ -115,7 +115,7 @@ def _funnel(obs, on: np.ndarray, cfg, stereo, feas) -> dict:
             n_reach += 1
             break                     # one is enough: this reduction did not remove them all
     out["to reachable configurations"] = n_reach if len(cur) else 0
-    out["IK budget / collinear groups"] = int(_on_reduced(obs, on))
+    out["IK budget, collinear groups or self-collision"] = int(_on_reduced(obs, on))
     return out
 
 
@@ -186,14 +186,13 @@ def episode_records(run, scenario, cfg, t_max: float):
         births.append(dict(object_id=oid, attempt=int(k), held=held))
         if held is not None:
             born.append(held)
-    n_att = max([sum(1 for a in res.attempts if a.observation >= 0)] + [0])
     budget = budget_of(res.outcome, res.mode, _attempts_of_last(res, s), cfg.max_attempts,
                        len(res.observations) - s.observations_base, cfg.max_observations,
                        res.mode not in ("explored", "failed", "born", "done", "grasped"),
                        int(res.objects_born), cfg.max_objects)
     rec = EpisodeRecords(objects=objects, attempts=attempts, born=tuple(born),
                          outcome=res.outcome, mode=res.mode, budget=budget)
-    return rec, X1, births, n_att
+    return rec, X1, births
 
 
 def _attempts_of_last(res, s) -> int:
@@ -203,7 +202,22 @@ def _attempts_of_last(res, s) -> int:
 # ------------------------------------------------------------------------------ the task
 def unseen_table_task(task: dict) -> dict:
     """The task of the sweep: table ``task["table"]`` generated into ``task["dir"]``, the
-    explore phase run on it, every object scored (module docstring) → the table's row."""
+    explore phase run on it, every object scored (module docstring) → the table's row. A table
+    that raises is a row with its ``error`` (and traceback), not the end of the sweep."""
+    from oac_drake.object_sets import table_split
+
+    seed = int(task["table"])
+    try:
+        return _table_row(seed, task)
+    except Exception as e:  # noqa: BLE001 - one broken table is reported, the sweep goes on
+        import traceback
+
+        return dict(table=seed, split=table_split(seed), objects=[], births=[], false_births=0,
+                    caught_false_successes=0, error=f"{type(e).__name__}: {e}",
+                    traceback=traceback.format_exc()[-2000:])
+
+
+def _table_row(seed: int, task: dict) -> dict:
     import warnings
 
     from oac_drake.object_sets import table_split, unseen_table
@@ -213,7 +227,6 @@ def unseen_table_task(task: dict) -> dict:
     from oac_drake.station.graspable import graspability
     from oac_drake.station.ik import RobotIk
 
-    seed = int(task["table"])
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -223,7 +236,7 @@ def unseen_table_task(task: dict) -> dict:
     warned = sorted({f"{w.category.__name__}: {w.message}" for w in caught
                      if w.category.__name__ in ("MeshMaterialWarning", "MeshUnitsWarning",
                                                 "PlacementWarning")})
-    rec, settled, births, _ = episode_records(run, sc, cfg, float(task["t_max"]))
+    rec, settled, births = episode_records(run, sc, cfg, float(task["t_max"]))
     gt = run.oac.ground_truth()
     ik = RobotIk(seed=seed + 11)
     q_home = np.deg2rad(np.asarray(sc.arm_home_deg, float))
@@ -274,6 +287,7 @@ def summarise(tables: list[dict]) -> dict:
         caught_false_successes=sum(t["caught_false_successes"] for t in tables),
         stages=stages, stages_graspable=stages_g,
         unattributed=sum(not o["stage"] for o in not_born),
+        table_errors=[dict(table=t["table"], error=t["error"]) for t in tables if t.get("error")],
         goals=dict(lost_at_placement=0, born_of_graspable=0.8, false_success_rate=0.02))
 
 
@@ -351,6 +365,8 @@ def main(argv: list[str]) -> int:
         print("  not born, per stage (graspable ones in brackets):")
         for k, v in s["stages"].items():
             print(f"    {k:44s} {v:4d}  ({s['stages_graspable'].get(k, 0)})")
+        for e in s["table_errors"]:
+            print(f"  table {e['table']} could not run: {e['error']}")
         print("  (the papers report no figure on these objects: no paper column)")
     if args.png:
         p = Path(args.png)
@@ -362,7 +378,7 @@ def main(argv: list[str]) -> int:
                               "SeedSequence([t, 999983]); t < 1000 development, >= 1000 "
                               "evaluation"),
                seeds=[args.seed + k for k in range(args.tables)])
-    return EXIT_OK if tables else EXIT_NOT_ACHIEVED
+    return EXIT_OK if tables and not s["table_errors"] else EXIT_NOT_ACHIEVED
 
 
 def markdown(result: dict, part: str | None = None) -> str:

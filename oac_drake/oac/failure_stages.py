@@ -20,8 +20,8 @@ stage                                     meaning
 ``no EGA after reduction: <X>``           its EGAs were all removed, the last ones by
                                           reduction X (``co-colority``, ``to region of
                                           interest``, ``collision free (table/floor)``,
-                                          ``to reachable configurations`` or ``IK budget /
-                                          collinear groups``)
+                                          ``to reachable configurations`` or ``IK budget,
+                                          collinear groups or self-collision``)
 ``motion failed``                         an attempt on it could not be executed (IK)
 ``closed on nothing``                     the jaws closed fully / too wide / on air
 ``false success``                         the jaws said "holding" but it did not move with
@@ -50,7 +50,7 @@ STAGES = ("placement", "no primitives on it", "no EGA generated", "no EGA after 
           "slipped while turning", "model too small", "budget")
 #: the reductions, in the order the proposer runs them that are replayed per object
 REDUCTIONS = ("co-colority", "to region of interest", "collision free (table/floor)",
-              "to reachable configurations", "IK budget / collinear groups")
+              "to reachable configurations", "IK budget, collinear groups or self-collision")
 #: an attempt whose grasp centre lies this close (m) to an object's true surface aims at it
 AIM_DISTANCE = 0.03
 
