@@ -94,8 +94,15 @@ class PlacementIssue:
 
 
 def rpy_matrix(rpy_deg) -> np.ndarray:
-    """R = Rz(yaw) · Ry(pitch) · Rx(roll) of (roll, pitch, yaw) in degrees (Drake's
-    ``RollPitchYaw`` convention)."""
+    """R = Rz(yaw) · Ry(pitch) · Rx(roll) of (roll, pitch, yaw) in degrees, computed by Drake's
+    ``RollPitchYaw`` (bit for bit the rotation the station used before placement from
+    geometry; numpy when pydrake is absent)."""
+    try:
+        from pydrake.math import RollPitchYaw
+
+        return RollPitchYaw(np.deg2rad(np.asarray(rpy_deg, float))).ToRotationMatrix().matrix()
+    except ImportError:  # pragma: no cover - pydrake is a dependency
+        pass
     r, p, y = np.deg2rad(np.asarray(rpy_deg, float))
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
     Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
