@@ -111,43 +111,6 @@ def test_grasp_transfer_through_a_known_pose_lands_on_the_object():
     assert z[-1] - z[0] > 0.08 and abs(run.logger.width[-1] - 0.05) < 0.003
 
 
-def test_pddl_is_plain_strips_and_the_planner_finds_a_plan(tmp_path):
-    """The domain uses only :strips and :typing; pyperplan parses domain and problem and finds
-    the pick/place plan putting every object in the bin (or one object on the left)."""
-    from oac_drake.cognition import pddl
-
-    assert re.findall(r":requirements([^)]*)\)", pddl.DOMAIN)[0].split() == [":strips",
-                                                                             ":typing"]
-    problem = pddl.problem_pddl({"object_1": 3, "object_2": 1}, "all-in:bin")
-    steps = pddl.solve(pddl.DOMAIN, problem)
-    assert [s.action for s in steps] == ["pick", "place", "pick", "place"]
-    assert {s.object_id for s in steps} == {"object_1", "object_2"}
-    assert all(s.location == "bin" for s in steps if s.action == "place")
-    assert all(s.grasp_index == 0 for s in steps if s.action == "pick")   # the best grasp
-    one = pddl.solve(pddl.DOMAIN, pddl.problem_pddl({"object_1": 1, "object_2": 1},
-                                                    "on:object_2:left"))
-    assert [str(s) for s in one] == ["(pick object_2 table object_2-g0)",
-                                     "(place object_2 left)"]
-    with pytest.raises(Exception, match="unknown location"):
-        pddl.problem_pddl({"object_1": 1}, "all-in:kitchen")
-
-
-def test_plan_is_the_same_in_every_process():
-    """pyperplan's tie-breaking follows Python's string hashing; the plan solve() returns must
-    not: three processes with different PYTHONHASHSEED give the same plan (canonical order)."""
-    import os
-    import subprocess
-    import sys
-
-    code = ("from oac_drake.cognition import pddl; p = pddl.problem_pddl({'object_1': 5, 'object_2': 5, "
-            "'object_3': 3}, 'all-in:bin'); print([str(x) for x in pddl.solve(pddl.DOMAIN, p)])")
-    plans = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            check=True, env=dict(os.environ, PYTHONHASHSEED=str(h))).stdout
-             for h in (1, 2, 4)}
-    assert len(plans) == 1, plans
-    assert plans.pop().startswith("['(pick object_1 table object_1-g0)'")
-
-
 def test_recognise_and_regrasp_on_a_small_scene(explored):
     """A new scene: the known block re-placed at random plus a duck never seen. The robot
     recognises the block and calls the duck unknown, localises the block within 1 cm, plans
@@ -167,7 +130,8 @@ def test_recognise_and_regrasp_on_a_small_scene(explored):
     log = run.oac.logger()
     true = log.poses_at(s.observations[0].time)["block"]
     assert np.linalg.norm(X[:2, 3] - true[:2, 3]) < 0.01
-    assert [str(x) for x in s.plan_steps][0].startswith("(pick object_1")
+    assert str(s.plan_steps[0]).startswith("pick object_1") and s.plans[0]["validated"]
+    assert s.checks and all(c["ok"] for c in s.checks)        # it looked: the block is there
     assert s.step_results[0][1] and s.step_results[0][2] == 1   # picked, first attempt
     g = run.oac.knowledge(run.context).get("object_1").grasps[0]
     assert (g.tries, g.successes) == (2, 2)
@@ -290,21 +254,3 @@ def test_transfer_grasp_meets_a_symmetric_object_from_the_side_that_worked():
     assert np.allclose(none, plain)
 
 
-def test_planning_installs_no_root_log_handler():
-    """pyperplan logs through logging's module functions, which would install a stderr handler
-    on a handler-less root logger (and so print every library's INFO records): solve() must
-    leave the root logger as it found it."""
-    import logging
-
-    from oac_drake.cognition import pddl
-
-    root = logging.getLogger()
-    saved = root.handlers[:]
-    for h in saved:
-        root.removeHandler(h)
-    try:
-        pddl.solve(pddl.DOMAIN, pddl.problem_pddl({"object_1": 1}, "all-in:bin"))
-        assert root.handlers == []
-    finally:
-        for h in saved:
-            root.addHandler(h)
