@@ -451,7 +451,7 @@ def test_attribution_of_every_stage():
     """Constructed records: each object lands at the stage its records say (placement, no
     primitives, no EGA generated, no EGA after the reduction that removed the last ones,
     motion failed, closed on nothing, false success, lost at lift, slipped while turning,
-    model too small, budget) and a born object is born."""
+    model too small, attempt budget) and a born object is born."""
     from oac_drake.oac.failure_stages import (AttemptTruth, ObjectTruth, attribute_failure,
                                               count_stages)
 
@@ -483,7 +483,8 @@ def test_attribution_of_every_stage():
     rec = _rec(objs, atts, born=("born",), budget="the attempt budget (6) was used up")
     got = {o.name: attribute_failure(o.name, rec) for o in objs}
     want = {"fell": "placement", "unseen": "no primitives on it", "flat": "no EGA generated",
-            "far": "no EGA after reduction: to reachable configurations", "waiting": "budget",
+            "far": "no EGA after reduction: to reachable configurations",
+            "waiting": "attempt budget",
             "ik": "motion failed", "air": "closed on nothing", "fake": "false success",
             "lift": "lost at lift", "turn": "slipped while turning", "small": "model too small",
             "born": "born"}
@@ -508,6 +509,15 @@ def test_attribution_uses_the_last_attempt_and_aim():
     atts2 = [AttemptTruth(0, 0, True, "holding", aimed_at="x",
                           accumulation=dict(stop_reason="completed", born=True))]
     assert attribute_failure("x", _rec([o], atts2)).stage == "false success"
+    # the sequencers' structured stage wins over the wording of the reason
+    atts3 = [AttemptTruth(0, 0, False, "halted too wide for a pinch (52.0 mm)", aimed_at="x",
+                          stage="halted too wide")]
+    assert attribute_failure("x", _rec([o], atts3)).stage == "halted too wide"
+    from oac_drake.oac.failure_stages import REDUCTIONS
+
+    kept = ObjectTruth("x", None, (5,), (3,), ({r: 2 for r in REDUCTIONS},))
+    rec = _rec([kept], [], budget="the time budget ran out (no object born (300 s))")
+    assert attribute_failure("x", rec).stage == "time budget"
 
 
 def test_bench_summary_and_figure():

@@ -138,6 +138,7 @@ def episode_records(run, scenario, cfg, t_max: float):
                                              spec_of_entry)
     from oac_drake.station.planning import IkFeasibility
     from oac_drake.station.ik import RobotIk
+    from oac_drake.systems.sequencing import TERMINAL
 
     oac, res = run.oac, run.result
     log, gt = oac.logger(), oac.ground_truth()
@@ -149,8 +150,8 @@ def episode_records(run, scenario, cfg, t_max: float):
               if i.kind != "moved"}
     surf = _Surfaces(gt, log, names)
     q_home = np.deg2rad(np.asarray(scenario.arm_home_deg, float))
-    feas = IkFeasibility(RobotIk(seed=scenario.seed + 7), q_home, cfg.pregrasp_distance,
-                         cfg.side_pregrasp_distance)
+    feas = IkFeasibility(RobotIk(seed=scenario.seed + 7), q_home, cfg.executor.pregrasp_distance,
+                         cfg.executor.side_pregrasp_distance)
     per = {n: dict(primitives=[], egas=[], funnel=[]) for n in names}
     for obs in res.observations:
         d = surf.distances(obs.primitives.X, obs.time)
@@ -177,7 +178,7 @@ def episode_records(run, scenario, cfg, t_max: float):
         aimed = surf.nearest(np.asarray(a.params[:3], float), a.t_start, AIM_DISTANCE)
         attempts.append(AttemptTruth(a.index, a.observation, bool(a.success), a.reason,
                                      bool(a.false_success), tuple(a.touched), aimed,
-                                     acc_of.get(a.index)))
+                                     acc_of.get(a.index), str(getattr(a, "stage", "") or "")))
     s = oac.episode(run.context)
     born, births = [], []
     for oid, k in s.births:
@@ -186,17 +187,11 @@ def episode_records(run, scenario, cfg, t_max: float):
         births.append(dict(object_id=oid, attempt=int(k), held=held))
         if held is not None:
             born.append(held)
-    budget = budget_of(res.outcome, res.mode, _attempts_of_last(res, s), cfg.max_attempts,
-                       len(res.observations) - s.observations_base, cfg.max_observations,
-                       res.mode not in ("explored", "failed", "born", "done", "grasped"),
-                       int(res.objects_born), cfg.max_objects)
+    budget = budget_of(res.outcome, res.stage, t_max_reached=res.mode not in TERMINAL,
+                       objects_born=int(res.objects_born), max_objects=cfg.explore.max_objects)
     rec = EpisodeRecords(objects=objects, attempts=attempts, born=tuple(born),
                          outcome=res.outcome, mode=res.mode, budget=budget)
     return rec, X1, births
-
-
-def _attempts_of_last(res, s) -> int:
-    return len(res.attempts) - int(getattr(s, "attempts_base", 0))
 
 
 # ------------------------------------------------------------------------------ the task

@@ -3,9 +3,10 @@ records (no Drake, no simulation; evaluation only).
 
 An explore episode (:func:`oac_drake.oac.lifecycle.explore_config`) leaves records: its
 observations (the 3D primitives and the EGAs of each, paper E §2–§3), its attempts (the EGA
-tried, the reason it failed or "holding", whether it was a false success), the accumulation
-records (B2: why it stopped, whether an object was born) and, from the ground-truth logger,
-which objects each attempt moved (``touched``). :func:`episode_records` turns those, plus the
+tried, the reason it failed or "holding", the structured failure stage the sequencers set —
+:class:`oac_drake.cognition.records.Stage` — and whether it was a false success), the
+accumulation records (B2: why it stopped, whether an object was born) and, from the
+ground-truth logger, which objects each attempt moved (``touched``). :func:`episode_records` turns those, plus the
 ground truth of which primitives and EGAs lay on which object, into plain dataclasses
 (:class:`EpisodeRecords`); :func:`attribute_failure` then names, for one object, the first stage
 of the grasp-and-birth pipeline it did not pass:
@@ -23,16 +24,18 @@ stage                                     meaning
                                           ``to reachable configurations`` or ``IK budget,
                                           collinear groups or self-collision``)
 ``motion failed``                         an attempt on it could not be executed (IK)
-``closed on nothing``                     the jaws closed fully / too wide / on air
+``closed on nothing``                     the jaws closed fully (EGA2: opened fully)
+``halted too wide``                       a pinch halted too wide
+``jaws still moving``                     the jaws had not halted when judged
 ``false success``                         the jaws said "holding" but it did not move with
                                           the hand
 ``lost at lift``                          held, then lost while lifting
 ``slipped while turning``                 held and lifted, lost while being turned (B2)
 ``model too small``                       turned in front of the cameras, but too few
                                           features were confirmed: nothing born
-``budget``                                EGAs on it survived every reduction, but the
-                                          attempts, observations, objects or time ran out
-                                          before one on it was tried
+``attempt budget`` / ``time budget``      EGAs on it survived every reduction, but the
+                                          attempts, observations, objects or (simulated)
+                                          time ran out before one on it was tried
 ========================================  ================================================
 
 The attempts on an object are those that moved it (``touched``) or were aimed at it (the grasp
@@ -46,8 +49,12 @@ from dataclasses import dataclass, field
 
 #: the stages, in pipeline order (``no EGA after reduction: X`` stands for every X)
 STAGES = ("placement", "no primitives on it", "no EGA generated", "no EGA after reduction",
-          "motion failed", "closed on nothing", "false success", "lost at lift",
-          "slipped while turning", "model too small", "budget")
+          "motion failed", "closed on nothing", "halted too wide", "jaws still moving",
+          "false success", "lost at lift", "slipped while turning", "model too small",
+          "attempt budget", "time budget")
+#: the attempt stages the sequencers record (``Stage`` values) that are stages here as they are
+ATTEMPT_STAGES = ("motion failed", "closed on nothing", "halted too wide", "jaws still moving",
+                  "false success", "lost at lift", "slipped while turning", "model too small")
 #: the reductions, in the order the proposer runs them that are replayed per object
 REDUCTIONS = ("co-colority", "to region of interest", "collision free (table/floor)",
               "to reachable configurations", "IK budget, collinear groups or self-collision")
@@ -74,6 +81,7 @@ class AttemptTruth:
     touched: tuple = ()
     aimed_at: str | None = None
     accumulation: dict | None = None
+    stage: str = ""            # the sequencers' Stage value ("" = none recorded / success)
 
 
 @dataclass(frozen=True)
@@ -121,7 +129,10 @@ class Attribution:
 
 
 def attempt_stage(att: AttemptTruth) -> tuple[str, str]:
-    """The stage a failed (or born-less) attempt ends at, from its recorded reason."""
+    """The stage a failed (or born-less) attempt ends at: the structured stage the sequencers
+    recorded when there is one, else read from its reason."""
+    if att.stage in ATTEMPT_STAGES:
+        return att.stage, att.reason
     r = (att.reason or "").lower()
     if att.false_success or r.startswith("false success"):
         return "false success", att.reason
@@ -187,8 +198,9 @@ def attribute_failure(name: str, rec: EpisodeRecords) -> Attribution:
         return Attribution(name, f"no EGA after reduction: {st}",
                            f"its last {before} EGA(s) removed by '{st}'", idx)
     why = rec.budget or rec.outcome or "the episode ended"
-    return Attribution(name, "budget", f"EGAs on it survived every reduction, none was tried: "
-                                       f"{why}", idx)
+    stage = "time budget" if "time budget" in why or "t_max" in why else "attempt budget"
+    return Attribution(name, stage, f"EGAs on it survived every reduction, none was tried: "
+                                    f"{why}", idx)
 
 
 def stage_key(stage: str) -> str:
@@ -211,17 +223,18 @@ def _order(stage: str) -> tuple:
     return (i, j, stage)
 
 
-def budget_of(outcome: str, mode: str, n_attempts: int, max_attempts: int,
-              n_observations: int, max_observations: int, t_max_reached: bool,
-              objects_born: int, max_objects: int) -> str:
-    """Which budget ended an episode, as a sentence ("" when the robot stopped for another
-    reason: every EGA it had failed, nothing to propose)."""
+def budget_of(outcome: str, stage: str, t_max_reached: bool, objects_born: int,
+              max_objects: int) -> str:
+    """Which budget ended an explore episode, as a sentence ("" when the robot stopped for
+    another reason, e.g. nothing left to try): the episode's ``t_max``, the object budget
+    (``max_objects`` births), or the budget the sequencer recorded as the episode's ``stage``
+    (``attempt budget``: attempts or observations; ``time budget``: simulated seconds)."""
     if t_max_reached:
-        return "the time budget (t_max) ran out"
+        return "the time budget (t_max of the episode) ran out"
     if objects_born >= max_objects:
         return f"the object budget ({max_objects} births) was reached"
-    if n_attempts >= max_attempts:
-        return f"the attempt budget ({max_attempts}) was used up"
-    if n_observations >= max_observations:
-        return f"the observation budget ({max_observations}) was used up"
+    if stage == "time budget":
+        return f"the time budget ran out ({outcome})"
+    if stage == "attempt budget":
+        return f"the attempt budget was used up ({outcome})"
     return ""
