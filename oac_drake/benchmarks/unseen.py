@@ -27,6 +27,7 @@ Figures: objects lost at placement, births among the graspable objects, false su
 
     oac-drake bench unseen [--tables N] [--seed S] [--workers W | --address ADDR]
                            [--max-objects 6] [--t-max 900] [--png FILE] [--json OUT]
+    oac-drake bench unseen --settle-only --tables N --seed S     # placement only, no robot
 """
 
 from __future__ import annotations
@@ -212,6 +213,26 @@ def unseen_table_task(task: dict) -> dict:
                     traceback=traceback.format_exc()[-2000:])
 
 
+def settle_table_task(task: dict) -> dict:
+    """``--settle-only``: table ``task["table"]`` generated and its objects settled alone on
+    the table for ``task["seconds"]`` (no robot; :func:`oac_drake.station.placement.
+    settle_scenario`) → per object how far it moved and the placement issues."""
+    import warnings
+
+    from oac_drake.object_sets import table_split, unseen_table
+    from oac_drake.station.placement import settle_scenario
+
+    seed = int(task["table"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sc, meshes = unseen_table(seed, task["dir"])
+        r = settle_scenario(sc, float(task["seconds"]))
+    return dict(table=seed, split=table_split(seed),
+                objects=[dict(name=m.name, shape=m.shape, file=Path(m.path).name,
+                              moved_mm=round(1000 * r.moved_m(m.name), 2)) for m in meshes],
+                issues=[i.as_dict() for i in r.issues])
+
+
 def _table_row(seed: int, task: dict) -> dict:
     import warnings
 
@@ -331,6 +352,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--dir", default=None,
                     help="where the tables' mesh files are written (default: the cache, "
                          "$OAC_DRAKE_CACHE/unseen_tables)")
+    ap.add_argument("--settle-only", action="store_true",
+                    help="only generate the tables and let their objects settle alone on the "
+                         "table (no robot): placement issues and how far each object moved")
     ap.add_argument("--png", default="out/bench_unseen/unseen_stages.png",
                     help="the figure: objects per stage (PNG)")
     add_bench_arguments(ap, quick=False)
@@ -338,6 +362,8 @@ def main(argv: list[str]) -> int:
     split = check_table_seeds(args.seed, args.tables)
     run = Run("unseen", argv, args)
     d = Path(args.dir) if args.dir else cache_dir() / "unseen_tables"
+    if args.settle_only:
+        return _settle_main(args, run, d)
     tasks = [dict(table=args.seed + k, dir=str(d), max_objects=args.max_objects,
                   t_max=args.t_max) for k in range(args.tables)]
     tables = run_tasks(unseen_table_task, tasks, desc="unseen tables", **sweep_options(args))
@@ -374,6 +400,32 @@ def main(argv: list[str]) -> int:
                               "evaluation"),
                seeds=[args.seed + k for k in range(args.tables)])
     return EXIT_OK if tables and not s["table_errors"] else EXIT_NOT_ACHIEVED
+
+
+def _settle_main(args, run, d: Path) -> int:
+    from oac_drake.commands._common import EXIT_NOT_ACHIEVED, EXIT_OK
+    from oac_drake.sweep import run_tasks, sweep_options
+
+    tasks = [dict(table=args.seed + k, dir=str(d), seconds=1.5) for k in range(args.tables)]
+    rows = run_tasks(settle_table_task, tasks, desc="settling tables", **sweep_options(args))
+    run.record_sweep("tables")
+    objs = [o for r in rows for o in r["objects"]]
+    issues = [i for r in rows for i in r["issues"]]
+    moved = [o["moved_mm"] for o in objs]
+    summ = dict(tables=len(rows), objects=len(objs), issues=len(issues),
+                left=sum(i["kind"] != "moved" for i in issues),
+                max_moved_mm=max(moved) if moved else None,
+                median_moved_mm=float(np.median(moved)) if moved else None)
+    print(f"settling {len(rows)} tables ({args.seed}..{args.seed + args.tables - 1}), "
+          f"{len(objs)} objects, 1.5 s alone on the table: {summ['left']} left the table or "
+          f"the view, {summ['issues'] - summ['left']} moved > 2 cm / turned > 25°; moved "
+          f"median {summ['median_moved_mm']} mm, max {summ['max_moved_mm']} mm "
+          f"(the 0.5 mm settling drop included)")
+    for i in issues:
+        print(f"  {i['reason']}")
+    run.finish(dict(summary=summ, tables=rows, settle_only=True),
+               seeds=[args.seed + k for k in range(args.tables)])
+    return EXIT_OK if not issues else EXIT_NOT_ACHIEVED
 
 
 def markdown(result: dict, part: str | None = None) -> str:
