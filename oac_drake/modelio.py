@@ -219,7 +219,10 @@ def save_view_memory(path, mem, command: str | None = None) -> Path:
     if mem.cch.centers_ is not None:
         arrays.update(mem.cch.to_arrays())
     meta = {"gng": mem.gng.get_params(), "prune_empty": bool(mem.prune_empty),
-            "objects": list(mem.object_names)}
+            "objects": list(mem.object_names),
+            "unknown_threshold": (None if mem.unknown_threshold is None
+                                  else float(mem.unknown_threshold)),
+            "unknown_rule": mem.unknown_rule}
     return save_model(path, "view_memory", arrays, meta,
                       units={"nodes": "CCH feature units (each channel block sums to "
                                       "feature_scale)", "counts": "views"},
@@ -247,7 +250,15 @@ def load_view_memory(path):
                          bool(meta.get("prune_empty", True)))
     except (TypeError, KeyError) as e:
         raise DataError(f"{p}: view_memory meta/CCH arrays not understood ({e})") from None
-    return mem._restore_graph(d, str(p))
+    mem._restore_graph(d, str(p))
+    thr = meta.get("unknown_threshold")       # absent in files written before the open set
+    if thr is not None:
+        if not isinstance(thr, (int, float)) or not thr >= 0:
+            raise DataError(f"{p}: view_memory meta 'unknown_threshold' must be a number >= 0, "
+                            f"got {thr!r}")
+        mem.unknown_threshold = float(thr)
+        mem.unknown_rule = meta.get("unknown_rule")
+    return mem
 
 
 # ------------------------------------------------------------------------------------------------
@@ -306,7 +317,9 @@ def save_nim_memory(path, memory, feature_params, class_names=None, s: int | Non
             "rule": memory.rule, "inhibition_radius": float(memory.inhibition_radius),
             "min_spatial_distance": float(memory.min_spatial_distance),
             "feature_params": asdict(feature_params), "class_names": names,
-            "s": None if s is None else int(s)}
+            "s": None if s is None else int(s),
+            "unknown_threshold": (None if memory.unknown_threshold is None
+                                  else float(memory.unknown_threshold))}
     return save_model(path, "nim_memory", arrays, meta,
                       units={"xy": "pixels (u, v)", "contours_xy": "pixels (u, v)"},
                       frames={"xy": "image"}, command=command)
@@ -332,8 +345,10 @@ def load_nim_memory(path) -> NimModel:
                         contours=contours, n_classes=int(meta["n_classes"]),
                         sigma=float(meta["sigma"]), rule=str(meta["rule"]),
                         inhibition_radius=float(meta["inhibition_radius"]),
-                        min_spatial_distance=float(meta["min_spatial_distance"]))
-    except (KeyError, TypeError, InputError) as e:
+                        min_spatial_distance=float(meta["min_spatial_distance"]),
+                        unknown_threshold=(None if meta.get("unknown_threshold") is None
+                                           else float(meta["unknown_threshold"])))
+    except (KeyError, TypeError, ValueError, InputError) as e:
         raise DataError(f"{p}: nim_memory meta not understood ({type(e).__name__}: {e})") \
             from None
     if len(contours) != mem.n_classes:

@@ -86,7 +86,7 @@ def gng_task(task: dict) -> dict:
     F_te = cch.transform(vs.images[te])
     t1 = time.perf_counter()
     mem = ViewMemory(cch, GrowingNeuralGas(random_state=rs)).fit_features(
-        F_tr, vs.labels[tr], vs.objects)
+        F_tr, vs.labels[tr], vs.objects, calibrate=False)   # the paper's steps (timed) only
     t2 = time.perf_counter()
     st = mem.statistics(F_tr, vs.labels[tr])
     ho = mem.statistics(F_te, vs.labels[te])
@@ -218,7 +218,7 @@ def _plot(path: str, runs, out: str) -> None:
     cch = CCHExtractor(seed=r0["random_state"])
     F = cch.fit_transform(vs.images[tr])
     mem = ViewMemory(cch, GrowingNeuralGas(random_state=r0["random_state"])).fit_features(
-        F, vs.labels[tr], vs.objects)
+        F, vs.labels[tr], vs.objects, calibrate=False)
     rep = {"candidates_histogram": r0["candidates_histogram"],
            "mean_labels_per_view": r0["mean_labels_per_view"]}
     for p in plot_report(rep, {"memory": mem, "features": F, "labels": vs.labels[tr]}, out):

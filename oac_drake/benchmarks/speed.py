@@ -234,7 +234,7 @@ def row_cch_gng(ctx: SpeedContext) -> dict:
         cch = CCHExtractor(seed=ctx.seed)
         F = cch.fit_transform(vs.images)
         mem = ViewMemory(cch, GrowingNeuralGas(random_state=ctx.seed))
-        mem.fit_features(F, vs.labels, vs.objects)
+        mem.fit_features(F, vs.labels, vs.objects, calibrate=False)   # the paper's steps only
         return mem, F
 
     t_o, _, c_o, (mem, F), _ = timed_pair(run, None, ctx.repeats)
@@ -245,7 +245,7 @@ def row_cch_gng(ctx: SpeedContext) -> dict:
     Ftr = cch.fit_transform(vs.images[tr])
     Fte = cch.transform(vs.images[te])
     mh = ViewMemory(cch, GrowingNeuralGas(random_state=ctx.seed)).fit_features(
-        Ftr, vs.labels[tr], vs.objects)
+        Ftr, vs.labels[tr], vs.objects, calibrate=False)
     acc = float(mh.statistics(Fte, vs.labels[te])["accuracy"])
     st = mem.statistics(F, vs.labels)
     return make_row(f"CCH + GNG, {len(set(vs.labels.tolist()))} objects x "

@@ -268,38 +268,40 @@ def horizontal_extent(X: np.ndarray) -> float:
 
 # ------------------------------------------------------------------------------ learning
 def learn_memories(objects, *, nim_feature_params=None, nim_s: int = 60,
-                   seed: int = 0) -> KnowledgeBase:
+                   seed: int = 0, nim_calibration_views: int = 2) -> KnowledgeBase:
     """Learn the shared memories over ``objects``: the view memory of paper D (CCH quantiser,
-    GNG keyframes, labels) on every object's views, with the "unknown" threshold, and — with two
-    or more objects — the NIM-CLASS memory (paper B) of their study images."""
+    GNG keyframes, labels) on every object's views, with its "unknown" threshold from held-out
+    views (:meth:`~oac_drake.memory.view_memory.ViewMemory.calibrate_unknown`), and — with two
+    or more objects — the NIM-CLASS memory (paper B) of their study images, with its threshold
+    from ``nim_calibration_views`` perturbed copies of each study image
+    (:func:`~oac_drake.memory.nim_class.calibrate_unknown`)."""
+    objects = tuple(objects)
+    vm, thr = learn_view_memory(objects, seed)
+    nim, ids, params = None, (), None
+    if sum(1 for o in objects if o.study_images) >= 2:
+        params = nim_feature_params or default_nim_feature_params()
+        nim, ids = _nim_memory(objects, params, nim_s, seed, nim_calibration_views)
+    return KnowledgeBase(objects, vm, nim, ids, params if nim is not None else None, thr)
+
+
+def learn_view_memory(objects, seed: int = 0):
+    """(ViewMemory, unknown threshold) of paper D over the objects' view images (None, inf
+    without any view)."""
     from oac_drake.memory.cch import CCHExtractor
     from oac_drake.memory.gng import GrowingNeuralGas
     from oac_drake.memory.view_memory import ViewMemory
 
-    objects = tuple(objects)
     imgs = [o.view_images for o in objects if len(o.view_images)]
-    vm, thr = None, float("inf")
-    if imgs:
-        images = list(np.concatenate(imgs))
-        y = np.concatenate([np.full(len(o.view_images), k) for k, o in enumerate(objects)
-                            if len(o.view_images)])
-        names = [o.id for o in objects]
-        vm = ViewMemory(CCHExtractor(seed=seed), GrowingNeuralGas(random_state=seed))
-        F = vm.cch.fit_transform(images)
-        vm.fit_features(F, y, names)
-        thr = view_threshold(vm, F)
-    nim, ids, params = None, (), None
-    if sum(1 for o in objects if o.study_images) >= 2:
-        params = nim_feature_params or default_nim_feature_params()
-        nim, ids = _nim_memory(objects, params, nim_s, seed)
-    return KnowledgeBase(objects, vm, nim, ids, params if nim is not None else None, thr)
-
-
-def view_threshold(vm, F: np.ndarray, factor: float = 2.0) -> float:
-    """Squared distance to the nearest keyframe beyond which a view is not of a known object:
-    ``factor`` × the 95th percentile over the training views (a rule fixed before any test)."""
-    d2 = np.array([vm.classify_features(f).sq_distance for f in F])
-    return float(factor * np.percentile(d2, 95)) if len(d2) else float("inf")
+    if not imgs:
+        return None, float("inf")
+    images = list(np.concatenate(imgs))
+    y = np.concatenate([np.full(len(o.view_images), k) for k, o in enumerate(objects)
+                        if len(o.view_images)])
+    names = [o.id for o in objects]
+    vm = ViewMemory(CCHExtractor(seed=seed), GrowingNeuralGas(random_state=seed))
+    F = vm.cch.fit_transform(images)
+    vm.fit_features(F, y, names)
+    return vm, float(vm.unknown_threshold)
 
 
 def default_nim_feature_params():
@@ -309,23 +311,27 @@ def default_nim_feature_params():
     return FeatureParams(patch_size=32, n_scales=3, color_weight=0.5)
 
 
-def _nim_memory(objects, params, s, seed):
-    from oac_drake.memory.nim_class import store
+def _nim_memory(objects, params, s, seed, calibration_views: int = 2):
+    from oac_drake.memory.nim_class import calibrate_unknown, store
     from oac_drake.memory.nim_features import extract_image_features
 
-    study, labels = [], []
+    study, labels, images = [], [], []
     for k, o in enumerate(objects):
         for img in o.study_images:
             f = extract_image_features(np.asarray(img), params)
             if len(f) >= 4:
                 study.append(f)
                 labels.append(k)
+                images.append(np.asarray(img))
     if len(set(labels)) < 2:
         return None, ()
     s_eff = int(min(s, min(len(f) for f in study)))
     used = sorted(set(labels))
     remap = {c: i for i, c in enumerate(used)}
-    mem = store(study, [remap[c] for c in labels], s_eff, rng=seed)
+    lab = [remap[c] for c in labels]
+    mem = store(study, lab, s_eff, rng=seed)
+    if calibration_views > 0:
+        mem = calibrate_unknown(mem, images, lab, params, n_aug=calibration_views, seed=seed)
     return mem, tuple(objects[c].id for c in used)
 
 

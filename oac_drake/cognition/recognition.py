@@ -9,24 +9,50 @@
    cylinder's two silhouettes are a diameter apart with nothing between, so clustering them
    splits or merges objects.)
 2. The view memory (paper D, GNG keyframes of CCH features) and the saccadic classifier
-   (paper B, NIM-CLASS^TD) each look at the masked region; :func:`fuse` ranks the known objects
-   by their summed appearance score (GNG activation a_{i,x} at the nearest keyframe + NIM class
-   probability) and takes the best one whose learned shape is compatible with the hypothesis
-   (:func:`shape_compatible`: its height above the table and its horizontal extent, from the
-   born model as it stood when grasped); none compatible: **unknown**. Appearance alone cannot
-   say "unknown": the CCH quantiser and the NIM classes are learned on the known objects only,
-   so a new object is always nearest to some known one (measured: a 5 cm block's own table view
-   was farther from its 35 in-hand views than a cone's or a duck's; docs/lifecycle.md).
+   (paper B, NIM-CLASS^TD) each look at the masked region, and :func:`decide` (through
+   :func:`fuse` from a knowledge base) turns their evidence and the hypothesis's size into a
+   known object or **unknown**, by one of three rules (``mode``), so that a benchmark can report
+   each on the same hypotheses:
+
+   * ``"shape"`` — size alone: the known objects whose learned shape is compatible with the
+     hypothesis (:func:`shape_compatible`: its height above the table within 20 % of the
+     object's, at least 1.5 cm, and its horizontal extent at most the object's + 2 cm — one view
+     sees part of an object, never more); the one of nearest height, ties in memory order;
+     none compatible: unknown. Two known objects of one size cannot be told apart, and a
+     look-alike of a known object's size is taken for it.
+   * ``"appearance"`` — appearance alone, open set. Each channel c with a calibrated "unknown"
+     threshold T_c gives every known object k a *normalised distance* r_c(k) = d_c(k) / T_c:
+     GNG: d = the squared distance of the region's CCH to the nearest keyframe labelled k
+     (:attr:`~oac_drake.memory.view_memory.Candidates.object_sq_distances`, threshold from held-out
+     views: :meth:`~oac_drake.memory.view_memory.ViewMemory.calibrate_unknown`); NIM-CLASS^TD:
+     d = the mean over the fixations of the squared distance to k's nearest stored sample
+     (:class:`~oac_drake.memory.nim_class.NimEvidence`, threshold from perturbed study views:
+     :func:`~oac_drake.memory.nim_class.calibrate_unknown`). k is *accepted* when r_c(k) <= 1
+     in every channel that has a sample of k; the answer is the accepted object of least
+     weighted mean r (ties: larger GNG activation + NIM vote share, then memory order); none
+     accepted: unknown. A channel without a threshold does not reject; with no calibrated
+     channel at all the answer is the largest GNG activation + NIM vote share (paper D's and
+     paper B's own outputs, no open set).
+   * ``"fused"`` (default) — both: the appearance rule over the shape-compatible objects only.
+     Size settles what appearance confuses across sizes, appearance what size cannot
+     (equal-size objects, look-alikes), and the open-set test rejects what is far from every
+     learned view.
+
+   ``Recognition.scores`` is higher-is-better: exp(−mean r) for the appearance rules (1 at a
+   perfect match, e^-1 at the threshold), exp(−|Δh| / tolerance) for shape alone, the summed
+   activations and votes without thresholds. The tolerances were fixed beforehand, the
+   thresholds' margins on the development seed of ``oac-drake bench recognition``.
 3. The pose estimator (paper A) then recovers X_WO from the group's primitives with the object's
    learned model (:mod:`oac_drake.systems.pose_estimator`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from oac_drake.errors import InputError
 from oac_drake.perception.types import Primitives3D
 
 
@@ -45,23 +71,228 @@ class Hypothesis:
         return self
 
 
+MODES = ("shape", "appearance", "fused")
+
+
 @dataclass(frozen=True)
 class Recognition:
-    """What the robot concluded about one hypothesis."""
+    """What the robot concluded about one hypothesis (module docstring)."""
 
     hypothesis: int
     object_id: str | None        # None: unknown
-    scores: dict                 # object id → fused score
+    scores: dict                 # object id → score of the mode's rule (higher is better)
     gng_object: str | None
     gng_sq_distance: float
     nim_object: str | None
     fixations: int
+    mode: str = "fused"
+    shape_ok: tuple = ()         # ids compatible with the hypothesis's size
+    accepted: tuple = ()         # ids the mode's rule accepted (before taking the best)
+    distances: dict = field(default_factory=dict)   # id → {"gng": r, "nim": r} normalised
+    reason: str = ""             # why unknown / how decided
 
     def as_dict(self) -> dict:
+        def num(v):
+            return round(float(v), 4) if np.isfinite(v) else None
+
         return dict(hypothesis=self.hypothesis, object_id=self.object_id,
                     scores={k: round(float(v), 4) for k, v in self.scores.items()},
-                    gng_object=self.gng_object, gng_sq_distance=float(self.gng_sq_distance),
-                    nim_object=self.nim_object, fixations=int(self.fixations))
+                    gng_object=self.gng_object,
+                    gng_sq_distance=num(self.gng_sq_distance),
+                    nim_object=self.nim_object, fixations=int(self.fixations), mode=self.mode,
+                    shape_ok=list(self.shape_ok), accepted=list(self.accepted),
+                    distances={k: {c: num(v) for c, v in d.items()}
+                               for k, d in self.distances.items()},
+                    reason=self.reason)
+
+
+@dataclass(frozen=True)
+class FusionParams:
+    """Tolerances and weights of the rules (module docstring). Shape tolerances as
+    :func:`shape_compatible`; ``gng_weight`` and ``nim_weight`` weigh the channels' normalised
+    distances in the mean."""
+
+    height_tol: float = 0.2
+    min_height_tol: float = 0.015
+    footprint_margin: float = 0.02
+    gng_weight: float = 1.0
+    nim_weight: float = 1.0
+
+    def __post_init__(self):
+        for name in ("height_tol", "min_height_tol", "footprint_margin", "gng_weight",
+                     "nim_weight"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+                raise InputError(f"FusionParams.{name}: expected a finite number >= 0, got {v!r}")
+        if self.gng_weight + self.nim_weight <= 0:
+            raise InputError("FusionParams: gng_weight + nim_weight must be > 0")
+
+
+@dataclass(frozen=True)
+class Appearance:
+    """The appearance evidence of one hypothesis, aligned with the known ids of :func:`decide`
+    (build it with :func:`appearance_evidence`). Each array is (K,); ``inf`` distance where a
+    channel has no sample of that object; a channel is absent (None) when it did not look.
+
+    Attributes:
+        gng_sq_distances: GNG squared distance to each object's nearest labelled keyframe.
+        gng_threshold: the view memory's unknown threshold (None: not calibrated).
+        gng_activations: a_{i,k} of each object at the nearest keyframe (0 if not a label).
+        nim_sq_distances: NIM mean squared fixation distance to each object's stored samples.
+        nim_threshold: the NIM memory's unknown threshold (None: not calibrated).
+        nim_probabilities: NIM-CLASS^TD vote shares (0 for objects not in the NIM memory).
+        nim_fixations: fixations made.
+    """
+
+    gng_sq_distances: np.ndarray | None = None
+    gng_threshold: float | None = None
+    gng_activations: np.ndarray | None = None
+    nim_sq_distances: np.ndarray | None = None
+    nim_threshold: float | None = None
+    nim_probabilities: np.ndarray | None = None
+    nim_fixations: int = 0
+    gng_nearest_sq_distance: float = float("inf")
+
+    def __deepcopy__(self, memo):
+        return self
+
+
+def appearance_evidence(ids, gng=None, nim_evidence=None, nim_class_ids=(),
+                        nim_probabilities=None, nim_fixations: int | None = None) -> Appearance:
+    """:class:`Appearance` over the known ``ids`` from what the memories said: ``gng`` a
+    :class:`~oac_drake.memory.view_memory.Candidates` (its object names are object ids),
+    ``nim_evidence`` a :class:`~oac_drake.memory.nim_class.NimEvidence` and/or
+    ``nim_probabilities`` over ``nim_class_ids`` (class index → object id)."""
+    ids = [str(i) for i in ids]
+    K = len(ids)
+    pos = {k: j for j, k in enumerate(ids)}
+    g_d = g_a = None
+    g_thr, g_near = None, float("inf")
+    if gng is not None and len(getattr(gng, "objects", ())):
+        g_a = np.zeros(K)
+        for name, a in zip(gng.objects, gng.activations):
+            if str(name) in pos:
+                g_a[pos[str(name)]] += float(a)
+        g_near = float(gng.sq_distance)
+        if getattr(gng, "object_sq_distances", None) is not None:
+            g_d = np.array([gng.object_sq_distance(k) for k in ids], float)
+            g_thr = gng.threshold
+    n_d = n_p = None
+    n_thr, n_fix = None, 0
+    cls = [str(c) for c in nim_class_ids]
+    if nim_evidence is not None:
+        ev = np.asarray(nim_evidence.class_mean_sq_distance, float).reshape(-1)
+        if ev.size != len(cls):
+            raise InputError(f"nim_evidence: {ev.size} classes, expected {len(cls)} "
+                             "(nim_class_ids)")
+        n_d = np.full(K, np.inf)
+        for c, v in zip(cls, ev):
+            if c in pos:
+                n_d[pos[c]] = float(v)
+        n_thr, n_fix = nim_evidence.threshold, int(nim_evidence.fixations)
+    p = np.asarray([] if nim_probabilities is None else nim_probabilities, float).reshape(-1)
+    if p.size and p.size == len(cls) and np.isfinite(p).all() and p.sum() > 0:
+        n_p = np.zeros(K)
+        for c, v in zip(cls, p / p.sum()):
+            if c in pos:
+                n_p[pos[c]] = float(v)
+    if nim_fixations is not None:
+        n_fix = int(nim_fixations)
+    return Appearance(g_d, g_thr, g_a, n_d, n_thr, n_p, n_fix, g_near)
+
+
+def _shape_distance(rec, hyp: Hypothesis, params: FusionParams) -> float:
+    tol = max(params.min_height_tol, params.height_tol * rec.height)
+    return abs(hyp.height - rec.height) / tol if tol > 0 else float("inf")
+
+
+def decide(ids, shapes, hypothesis: Hypothesis | None, appearance: Appearance | None,
+           mode: str = "fused", params: FusionParams = FusionParams()) -> Recognition:
+    """The recognition rule of ``mode`` (module docstring) for one hypothesis: ``ids`` the known
+    object ids in memory order, ``shapes`` their learned shapes (anything with ``height`` and
+    ``footprint``, e.g. :class:`~oac_drake.cognition.knowledge.ObjectRecord`; same order),
+    ``hypothesis`` its size (None: no size, every object compatible), ``appearance`` over
+    ``ids``. A pure function of its arguments."""
+    if mode not in MODES:
+        raise InputError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    ids = [str(i) for i in ids]
+    shapes = list(shapes)
+    if len(shapes) != len(ids):
+        raise InputError(f"shapes: {len(shapes)} shapes for {len(ids)} ids")
+    K = len(ids)
+    app = appearance if appearance is not None else Appearance()
+    hyp_index = -1 if hypothesis is None else int(hypothesis.index)
+    gng_obj = ids[int(np.argmax(app.gng_activations))] if (
+        app.gng_activations is not None and K and app.gng_activations.max() > 0) else None
+    nim_obj = ids[int(np.argmax(app.nim_probabilities))] if (
+        app.nim_probabilities is not None and K and app.nim_probabilities.max() > 0) else None
+    if nim_obj is None and app.nim_sq_distances is not None and K and \
+            np.isfinite(app.nim_sq_distances).any():
+        nim_obj = ids[int(np.argmin(app.nim_sq_distances))]
+    common = dict(gng_object=gng_obj, gng_sq_distance=float(app.gng_nearest_sq_distance),
+                  nim_object=nim_obj, fixations=int(app.nim_fixations), mode=mode)
+    shape_ok = tuple(k for k, rec in zip(ids, shapes)
+                     if hypothesis is None or shape_compatible(
+                         rec, hypothesis, params.height_tol, params.min_height_tol,
+                         params.footprint_margin))
+    if mode == "shape":
+        if not shape_ok:
+            return Recognition(hyp_index, None, {}, shape_ok=shape_ok,
+                               reason="no known object of this size", **common)
+        dist = {k: (0.0 if hypothesis is None else _shape_distance(rec, hypothesis, params))
+                for k, rec in zip(ids, shapes) if k in shape_ok}
+        best = min(shape_ok, key=lambda k: (dist[k], ids.index(k)))
+        return Recognition(hyp_index, best, {k: float(np.exp(-d)) for k, d in dist.items()},
+                           shape_ok=shape_ok, accepted=shape_ok,
+                           reason="nearest height among the compatible objects", **common)
+    pool = list(ids) if mode == "appearance" else [k for k in ids if k in shape_ok]
+    votes = np.zeros(K)
+    if app.gng_activations is not None:
+        votes = votes + app.gng_activations
+    if app.nim_probabilities is not None:
+        votes = votes + app.nim_probabilities
+    channels = []                              # (name, distances, threshold, weight)
+    if app.gng_sq_distances is not None and app.gng_threshold is not None \
+            and app.gng_threshold > 0 and params.gng_weight > 0:
+        channels.append(("gng", np.asarray(app.gng_sq_distances, float) / app.gng_threshold,
+                         params.gng_weight))
+    if app.nim_sq_distances is not None and app.nim_threshold is not None \
+            and app.nim_threshold > 0 and params.nim_weight > 0:
+        channels.append(("nim", np.asarray(app.nim_sq_distances, float) / app.nim_threshold,
+                         params.nim_weight))
+    if not channels:                           # no calibrated channel: the memories' votes
+        scores = {k: float(votes[ids.index(k)]) for k in pool}
+        best = max(pool, key=lambda k: (scores[k], -ids.index(k))) if pool else None
+        if best is not None and scores[best] <= 0 and (app.gng_activations is not None
+                                                       or app.nim_probabilities is not None):
+            best = None
+        return Recognition(hyp_index, best, scores, shape_ok=shape_ok,
+                           accepted=tuple(pool), reason="no calibrated appearance channel: "
+                           "largest activation + vote share (no open set)" if best else
+                           "no compatible object with appearance support", **common)
+    distances, key, accepted = {}, {}, []
+    for k in pool:
+        j = ids.index(k)
+        d = {name: float(r[j]) for name, r, _ in channels if np.isfinite(r[j])}
+        distances[k] = d
+        w = [wt for name, _, wt in channels if name in d]
+        if not d:
+            continue                           # no channel has seen this object
+        m = float(sum(wt * d[name] for name, _, wt in channels if name in d) / sum(w))
+        key[k] = m
+        if all(v <= 1.0 for v in d.values()):
+            accepted.append(k)
+    scores = {k: float(np.exp(-m)) for k, m in key.items()}
+    if not accepted:
+        why = ("no known object of this size" if not pool else
+               "farther than the unknown threshold from every "
+               + ("compatible " if mode == "fused" else "") + "known object")
+        return Recognition(hyp_index, None, scores, shape_ok=shape_ok, accepted=(),
+                           distances=distances, reason=why, **common)
+    best = min(accepted, key=lambda k: (key[k], -votes[ids.index(k)], ids.index(k)))
+    return Recognition(hyp_index, best, scores, shape_ok=shape_ok, accepted=tuple(accepted),
+                       distances=distances, reason="least normalised appearance distance among "
+                       "the accepted objects", **common)
 
 
 def segment_objects(P: Primitives3D, cloud_W: np.ndarray | None = None, *, table_z: float = 0.0,
@@ -128,27 +359,14 @@ def shape_compatible(rec, hyp: Hypothesis, height_tol: float = 0.2, min_height_t
                 and hyp.footprint <= rec.footprint + footprint_margin)
 
 
-def fuse(kb, gng, nim_probabilities, nim_fixations: int = 0, hypothesis: Hypothesis | None = None
-         ) -> Recognition:
-    """Combine the GNG candidates (:class:`~oac_drake.memory.view_memory.Candidates`) and the
-    NIM-CLASS^TD class probabilities (over ``kb.nim_class_ids``) into appearance scores, and take
-    the best-scoring known object whose shape fits ``hypothesis`` (module docstring)."""
-    scores = {oid: 0.0 for oid in kb.ids}
-    gng_obj, d2 = None, float("inf")
-    if gng is not None and len(gng.objects):
-        gng_obj, d2 = str(gng.objects[0]), float(gng.sq_distance)
-        for name, a in zip(gng.objects, gng.activations):
-            scores[str(name)] = scores.get(str(name), 0.0) + float(a)
-    nim_obj = None
-    p = np.asarray(nim_probabilities, float).reshape(-1)
-    if p.size and p.size == len(kb.nim_class_ids) and np.isfinite(p).all() and p.sum() > 0:
-        nim_obj = kb.nim_class_ids[int(np.argmax(p))]
-        for oid, pk in zip(kb.nim_class_ids, p / p.sum()):
-            scores[oid] = scores.get(oid, 0.0) + float(pk)
-    best = None
-    for oid in sorted(scores, key=lambda k: -scores[k]):
-        if hypothesis is None or shape_compatible(kb.get(oid), hypothesis):
-            best = oid
-            break
-    return Recognition(-1 if hypothesis is None else hypothesis.index, best, scores, gng_obj, d2,
-                       nim_obj, int(nim_fixations))
+def fuse(kb, gng, nim_probabilities=(), nim_fixations: int = 0,
+         hypothesis: Hypothesis | None = None, *, nim_evidence=None, mode: str = "fused",
+         params: FusionParams = FusionParams()) -> Recognition:
+    """:func:`decide` over the known objects of the knowledge base ``kb`` (ids and learned
+    shapes from its records; NIM classes from ``kb.nim_class_ids``): ``gng`` the view memory's
+    :class:`~oac_drake.memory.view_memory.Candidates` for the region, ``nim_probabilities`` /
+    ``nim_evidence`` (:func:`oac_drake.memory.nim_class.fixation_evidence` of the gaze's
+    fixations) NIM-CLASS^TD's, ``hypothesis`` the region's size."""
+    app = appearance_evidence(kb.ids, gng, nim_evidence, kb.nim_class_ids, nim_probabilities,
+                              nim_fixations)
+    return decide(kb.ids, [kb.get(k) for k in kb.ids], hypothesis, app, mode, params)

@@ -4,6 +4,11 @@ and classify new images with a saved memory.
     oac-drake gng --views DIR [--e-max 25000] [--plot P.png]     # train; saves OUT/view_memory.npz
     oac-drake gng classify IMAGE [IMAGE ...] --memory M.npz      # candidates of each image
 
+Training also calibrates the memory's "unknown" threshold (held-out views, the rule of
+:mod:`oac_drake.memory.view_memory`); ``gng classify`` answers **unknown** for an image whose
+nearest keyframe is farther than it (with the distance and the threshold), and warns when the
+memory was saved without one.
+
 ``--views DIR`` is a view set written by ``oac-drake views`` (``DIR/index.json``) or a folder of
 your own images, one sub-folder per object (``DIR/cup/*.png``, ``DIR/box/*.png``; objects on a
 black background, as paper D's ALOI protocol). The memory is an oac-drake model file
@@ -154,8 +159,9 @@ def train_and_report(vs, e_max=None, r=None, seed=0, holdout=False, sweep=False,
     F = cch.fit_transform(vs.images)
     t2 = time.perf_counter()
     mem = ViewMemory(cch, _gng(e_max, r, seed))
-    mem.fit_features(F, vs.labels, vs.objects)
+    mem.fit_features(F, vs.labels, vs.objects, calibrate=False)
     t3 = time.perf_counter()
+    mem.calibrate_unknown(F, vs.labels)
     st = mem.statistics(F, vs.labels)
     g = mem.gng
     report = {
@@ -166,6 +172,7 @@ def train_and_report(vs, e_max=None, r=None, seed=0, holdout=False, sweep=False,
         "gng_nodes_before_pruning": int(g.n_nodes_),
         "iterations": int(g.n_iter_), "converged": bool(g.converged_),
         "e_max": float(g.e_max), "r": float(g.r), "feature_scale": float(cch.feature_scale),
+        "unknown_threshold": mem.unknown_threshold, "unknown_rule": mem.unknown_rule,
         "seconds": t3 - t0, "seconds_cch": t2 - t0, "seconds_gng": t3 - t2,
     }
     art = {"memory": mem, "features": F, "labels": vs.labels}
@@ -180,17 +187,20 @@ def train_and_report(vs, e_max=None, r=None, seed=0, holdout=False, sweep=False,
         mh = ViewMemory(cch_h, _gng(e_max, r, seed)).fit_features(Fh[tr], vs.labels[tr],
                                                                   vs.objects)
         sh = mh.statistics(Fh[te], vs.labels[te])
+        d_te = np.array([c.sq_distance for c in mh.classify_many(Fh[te])])
         report["holdout"] = {"train_views": int(tr.sum()), "test_views": int(te.sum()),
                              "nodes": sh["nodes"], "accuracy": sh["accuracy"],
                              "mean_candidates": sh["mean_labels_per_view"],
-                             "unique_fraction": sh["unique_fraction"]}
+                             "unique_fraction": sh["unique_fraction"],
+                             "unknown_threshold": mh.unknown_threshold,
+                             "accepted_as_known": float(np.mean(d_te <= mh.unknown_threshold))}
     if sweep:
         rows = []
         for em in SWEEP_E_MAX:
             per = []
             for s in sweep_seeds:
                 m = ViewMemory(cch, _gng(em, None if r is None else r * em / g.e_max, s))
-                m.fit_features(F, vs.labels, vs.objects)
+                m.fit_features(F, vs.labels, vs.objects, calibrate=False)
                 q = m.statistics(F, vs.labels)
                 per.append((q["nodes"], q["mean_labels_per_node"], q["mean_nodes_per_object"],
                             q["mean_labels_per_view"]))
@@ -291,10 +301,13 @@ def print_report(report: dict) -> None:
           f"2-3 candidates {100 * report['fraction_2_3']:.0f}%, {report['iterations']} "
           f"iterations, {report['seconds']:.2f} s (CCH {report['seconds_cch']:.2f} s, GNG + labels "
           f"{report['seconds_gng']:.2f} s)")
+    print(f"unknown threshold: squared distance {report['unknown_threshold']:.1f} to the nearest "
+          f"keyframe (held-out rule, docs/gng.md)")
     if "holdout" in report:
         h = report["holdout"]
         print(f"held-out views: {h['test_views']} classified, true object among candidates "
-              f"{100 * h['accuracy']:.1f}%, mean candidates {h['mean_candidates']:.2f}")
+              f"{100 * h['accuracy']:.1f}%, mean candidates {h['mean_candidates']:.2f}, "
+              f"accepted as known {100 * h['accepted_as_known']:.1f}%")
     for row in report.get("sweep", []):
         print(f"  e_max {row['e_max']:>7.0f}: nodes {row['nodes']:5.1f}  L̄ "
               f"{row['mean_labels_per_node']:.2f}  Ī {row['mean_nodes_per_object']:.2f}")
@@ -334,20 +347,38 @@ def classify_handler(args) -> int:
 
     mem = load_view_memory(args.memory)
     results, empty = [], []
+    thr = mem.unknown_threshold
+    if thr is None:
+        import sys
+
+        print(f"warning: {args.memory} has no 'unknown' threshold (saved by an older oac-drake); "
+              "its labels below are the nearest keyframe's, however far the image is from "
+              "every view it learned. Train it again with `oac-drake gng --views DIR` to get "
+              "one.", file=sys.stderr)
     for f in args.images:
         img = read_image_rgb(f)
         c = mem.classify(img)
         fg = bool(np.any(img.max(axis=2) > mem.cch.background_threshold))
         if not fg:
             empty.append(str(f))
-        results.append({"image": str(f), "best": c.best, "unique": bool(c.unique),
+        known = c.known
+        cands = " / ".join(f"{o} {a:.2f}" for o, a in zip(c.objects, c.activations))
+        results.append({"image": str(f), "verdict": "unknown" if known is False else c.best,
+                        "known": known, "best": c.best, "unique": bool(c.unique),
                         "candidates": list(c.objects),
                         "activations": [float(a) for a in c.activations],
                         "keyframe": int(c.node), "sq_distance": float(c.sq_distance),
-                        "foreground": fg})
-        say(args, f"{f}: {' / '.join(f'{o} {a:.2f}' for o, a in zip(c.objects, c.activations))}"
-                  + ("" if fg else "   (no foreground pixel: nothing to recognise)"))
-    report = {"memory": str(args.memory), "objects": list(mem.object_names), "results": results}
+                        "threshold": thr, "foreground": fg})
+        if known is False:
+            line = (f"{f}: unknown (squared distance {c.sq_distance:.1f} to the nearest keyframe "
+                    f"> threshold {thr:.1f}; nearest: {cands})")
+        elif known is None:
+            line = f"{f}: {cands}   (d² {c.sq_distance:.1f}; no threshold: see the warning)"
+        else:
+            line = f"{f}: {cands}   (d² {c.sq_distance:.1f} <= threshold {thr:.1f})"
+        say(args, line + ("" if fg else "   (no foreground pixel: nothing to recognise)"))
+    report = {"memory": str(args.memory), "objects": list(mem.object_names),
+              "unknown_threshold": thr, "results": results}
     return finish(args, report, ok=not empty,
                   reason=f"no foreground pixel (all at or below the background threshold "
                          f"{mem.cch.background_threshold}) in {', '.join(empty)}")

@@ -9,7 +9,11 @@ condition and the PNG path; view 1 is studied, views 2..13 are classified; see
 and a PNG.
 
 ``oac-drake nim classify IMAGE [IMAGE ...] --memory M`` classifies your own images with a saved
-memory (the same front-end parameters are stored in the memory).
+memory (the same front-end parameters are stored in the memory). The saved memory carries an
+"unknown" threshold calibrated on perturbed copies of its study views
+(:func:`oac_drake.memory.nim_class.calibrate_unknown`); ``nim classify`` answers **unknown** for an
+image whose fixations stay farther than it from every class (with the evidence and the
+threshold), and warns for a memory saved without one.
 """
 
 from __future__ import annotations
@@ -157,7 +161,7 @@ def handler(args) -> int:
 
     from oac_drake.errors import InputError
     from oac_drake.memory.ar13 import load_ar13
-    from oac_drake.memory.nim_class import evaluate, store
+    from oac_drake.memory.nim_class import calibrate_unknown, evaluate, store
     from oac_drake.modelio import save_nim_memory
 
     if not args.dataset:
@@ -177,6 +181,8 @@ def handler(args) -> int:
     per_view = {int(v): float(final[[tv.view == v for tv in tviews]].mean())
                 for v in sorted({tv.view for tv in tviews})}
     mem = store(study, sl, args.s, picks=None, rng=args.seed, params=npar)
+    mem = calibrate_unknown(mem, [ds.image(v) for v in ds.study], sl, fp,
+                            top_down=args.top_down, seed=args.seed)
     save = Path(args.save) if args.save else Path(args.out) / "nim_memory.npz"
     mpath = save_nim_memory(save, mem, fp, list(ds.objects), args.s)
     result = {
@@ -188,6 +194,7 @@ def handler(args) -> int:
         "accuracy_per_view": per_view,
         "accuracy_vs_t": correct.mean(axis=0).round(4).tolist(),
         "seconds": seconds, "memory": str(mpath),
+        "unknown_threshold": mem.unknown_threshold,
     }
     say(args, f"{name}  s={args.s} t={args.t} seed={args.seed}  on {ds.n_classes} classes, "
               f"{final.size} test views")
@@ -195,7 +202,8 @@ def handler(args) -> int:
               f"{100 * (result['accuracy_occluded'] or 0):.1f}%   unoccluded "
               f"{100 * (result['accuracy_unoccluded'] or 0):.1f}%   ({seconds:.1f} s)")
     say(args, "  per view: " + "  ".join(f"{v}:{100 * a:.0f}%" for v, a in per_view.items()))
-    say(args, f"memory -> {mpath}")
+    say(args, f"memory -> {mpath} (unknown threshold: mean squared fixation distance "
+              f"{mem.unknown_threshold:.3g})")
     if args.plot:
         fig = result_figure(ds, tviews, test, correct, occ, mem, args, name)
         Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
@@ -212,6 +220,14 @@ def classify_handler(args) -> int:
     from oac_drake.perception.stereo_files import read_image_rgb
 
     model = load_nim_memory(args.memory)
+    thr = model.memory.unknown_threshold
+    if thr is None:
+        import sys
+
+        print(f"warning: {args.memory} has no 'unknown' threshold (saved by an older oac-drake); "
+              "the classes below are NIM's votes, however unlike every study image the image "
+              "is. Store it again with `oac-drake nim --dataset DIR` to get one.",
+              file=sys.stderr)
     results = []
     for f in args.images:
         feats = extract_image_features(read_image_rgb(f), model.feature_params)
@@ -227,12 +243,27 @@ def classify_handler(args) -> int:
             prob = z / z.sum()
         else:                                      # label histogram → its fractions
             prob = c.beliefs / c.beliefs.sum()
-        results.append({"image": str(f), "label": int(c.label),
-                        "class": model.class_names[c.label], "fixations": t,
+        ev = c.evidence
+        name = model.class_names[c.label]
+        results.append({"image": str(f), "verdict": "unknown" if c.known is False else name,
+                        "known": c.known, "label": int(c.label),
+                        "class": name, "fixations": t,
                         "beliefs": [float(b) for b in c.beliefs],
                         "probabilities": [float(v) for v in prob],
+                        "evidence": [float(v) for v in ev.class_mean_sq_distance],
+                        "min_evidence": ev.min_sq_distance, "threshold": thr,
                         "fixations_xy": np.round(c.fixations_xy, 2).tolist()})
-        say(args, f"{f}: {model.class_names[c.label]} ({t} fixations)")
+        if c.known is False:
+            say(args, f"{f}: unknown (mean squared fixation distance {ev.min_sq_distance:.3g} "
+                      f"to the closest class, {model.class_names[ev.best_class]}, > threshold "
+                      f"{thr:.3g}; NIM's vote: {name}; {t} fixations)")
+        elif c.known is None:
+            say(args, f"{f}: {name} ({t} fixations; evidence {ev.min_sq_distance:.3g}, no "
+                      "threshold: see the warning)")
+        else:
+            say(args, f"{f}: {name} ({t} fixations; evidence {ev.min_sq_distance:.3g} <= "
+                      f"threshold {thr:.3g})")
     report = {"memory": str(args.memory), "classes": list(model.class_names),
-              "top_down": bool(args.top_down), "seed": args.seed, "results": results}
+              "top_down": bool(args.top_down), "seed": args.seed, "unknown_threshold": thr,
+              "results": results}
     return finish(args, report, ok=True)

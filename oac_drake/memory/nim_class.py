@@ -34,9 +34,23 @@ stored gists and the bins of the two nearest are incremented. Then, for each sac
 The fixated vector then votes as in NIM-CLASS. Ties between equal bins (in the decision and in
 (i)) are broken by a per-image random class priority (seeded), so no class is favoured.
 
+**Open set (not in the paper).** The vote histogram always names a class, however unlike the
+image is to every study image. The *evidence* of a classification (:class:`NimEvidence`,
+:func:`fixation_evidence`) is, per class c, the mean over the t fixations of the squared
+distance of the fixated vector to c's nearest stored vector (−2σ²/t × the Bayes variant's
+log-likelihood). :func:`calibrate_unknown` sets the memory's ``unknown_threshold`` from the study
+images alone, by this rule: every study image is perturbed ``n_aug`` times (rotated by
+U(±10°), scaled by U(0.9, 1.1), shifted by U(±5 %) of its size, brightness × U(0.8, 1.2);
+seeded) — a held-out view of a known object, which the stored samples never saw — and
+classified like a test image (t fixations, NIM-CLASS^TD by default); the threshold is
+``margin`` × the ``quantile`` of the evidence of each perturbed image's own class (defaults 0.95
+and × 1.5, set on the development seed of ``oac-drake bench recognition``). An image whose best
+class has evidence above the threshold is **unknown** (:attr:`NimEvidence.known`).
+
 Public API: :func:`store` → :class:`NimMemory`; :class:`NimSession` (one test image, one
 fixation per :meth:`NimSession.step`); :func:`classify`; :func:`evaluate` (the s × t sweep with
-features computed once per image).
+features computed once per image); :func:`fixation_evidence`, :func:`calibrate_unknown` (open
+set).
 """
 
 from __future__ import annotations
@@ -118,6 +132,7 @@ class NimMemory:
     rule: str = "histogram"
     inhibition_radius: float = 0.0
     min_spatial_distance: float = 0.0
+    unknown_threshold: float | None = None   # evidence above which an image is unknown
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -154,9 +169,14 @@ class NimMemory:
 
     def class_log_likelihoods(self, X: np.ndarray) -> np.ndarray:
         """(t, n) :meth:`class_log_likelihood` of the rows of ``X``."""
+        return -self.class_sq_distances(X) / (2.0 * self.sigma ** 2)
+
+    def class_sq_distances(self, X: np.ndarray) -> np.ndarray:
+        """(t, n): squared distance of each row of ``X`` (t, d) to each class's nearest stored
+        vector."""
+        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
         d2 = self._sq_dists(X)
-        dmin = np.minimum.reduceat(d2, self._cache["starts"], axis=1)
-        return -dmin / (2.0 * self.sigma ** 2)
+        return np.minimum.reduceat(d2, self._cache["starts"], axis=1)
 
     def _sq_dists(self, X: np.ndarray) -> np.ndarray:
         self._sq_dist(X[0])  # fills the cache
@@ -713,20 +733,132 @@ def check_t(t: int, n_locations: int) -> None:
 
 
 @dataclass(frozen=True)
+class NimEvidence:
+    """How close an image's fixations came to each class's stored samples (module docstring,
+    open set).
+
+    Attributes:
+        class_mean_sq_distance: (n,) per class, the mean over the fixations of the squared
+            distance of the fixated vector to the class's nearest stored vector.
+        fixations: number of fixations it is taken over.
+        threshold: the memory's unknown threshold (None: not calibrated).
+    """
+
+    class_mean_sq_distance: np.ndarray
+    fixations: int
+    threshold: float | None = None
+
+    @property
+    def best_class(self) -> int:
+        """The class the fixations came closest to."""
+        return int(np.argmin(self.class_mean_sq_distance))
+
+    @property
+    def min_sq_distance(self) -> float:
+        return float(np.min(self.class_mean_sq_distance))
+
+    @property
+    def known(self) -> bool | None:
+        """False when even the closest class is farther than the threshold (unknown); None
+        without a calibrated threshold."""
+        if self.threshold is None:
+            return None
+        return bool(self.min_sq_distance <= self.threshold)
+
+
+def fixation_evidence(memory: NimMemory, test: ImageFeatures, fixations) -> NimEvidence:
+    """:class:`NimEvidence` of the fixations ``fixations`` (indices into the contour locations
+    of ``test``, e.g. a session's :attr:`NimSession.fixations`)."""
+    idx = np.asarray(fixations, np.intp).reshape(-1)
+    if idx.size == 0:
+        raise InputError("fixations: no fixation given; the evidence needs at least one")
+    if idx.min() < 0 or idx.max() >= len(test):
+        raise InputError(f"fixations: indices must lie in 0..{len(test) - 1}")
+    X = memory.project(test.raw[idx])
+    d = memory.class_sq_distances(X).mean(axis=0)
+    return NimEvidence(d, int(idx.size), memory.unknown_threshold)
+
+
+@dataclass(frozen=True)
 class Classification:
     label: int
     beliefs: np.ndarray          # final bins / log-posteriors
     fixations_xy: np.ndarray     # (t, 2)
     decisions: np.ndarray        # (t,) decision after each fixation
+    evidence: NimEvidence | None = None   # open set: distances of the fixations to each class
+
+    @property
+    def known(self) -> bool | None:
+        """The evidence's verdict (None without a calibrated memory)."""
+        return None if self.evidence is None else self.evidence.known
 
 
 def classify(memory: NimMemory, test: ImageFeatures, t: int, top_down: bool = False,
              rng: np.random.Generator | int | None = 0) -> Classification:
-    """Classify one test image from ``t`` fixations (NIM-CLASS, or NIM-CLASS^TD if top_down)."""
+    """Classify one test image from ``t`` fixations (NIM-CLASS, or NIM-CLASS^TD if top_down),
+    with the evidence of those fixations (:func:`fixation_evidence`)."""
     sess = NimSession(memory, test, top_down, rng)
     dec = sess.run(t)
     return Classification(label=int(dec[-1]), beliefs=sess.beliefs.copy(),
-                          fixations_xy=sess.fixation_xy, decisions=dec)
+                          fixations_xy=sess.fixation_xy, decisions=dec,
+                          evidence=fixation_evidence(memory, test, sess.fixations))
+
+
+#: defaults of the unknown rule (module docstring)
+UNKNOWN_QUANTILE, UNKNOWN_MARGIN, UNKNOWN_AUGMENTATIONS = 0.95, 1.5, 4
+
+
+def perturbed_views(image: np.ndarray, n: int, rng: np.random.Generator | int) -> list:
+    """``n`` perturbed copies of ``image`` (module docstring: rotation U(±10°), scale
+    U(0.9, 1.1), shift U(±5 %), brightness × U(0.8, 1.2); black outside), seeded."""
+    import cv2
+
+    rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
+    img = np.asarray(image)
+    h, w = img.shape[:2]
+    out = []
+    for _ in range(int(n)):
+        ang = float(rng.uniform(-10.0, 10.0))
+        sc = float(rng.uniform(0.9, 1.1))
+        dx, dy = (float(v) for v in rng.uniform(-0.05, 0.05, 2) * (w, h))
+        gain = float(rng.uniform(0.8, 1.2))
+        M = cv2.getRotationMatrix2D((w / 2.0, h / 2.0), ang, sc)
+        M[:, 2] += (dx, dy)
+        warped = cv2.warpAffine(img, M, (w, h), flags=cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        out.append(np.clip(warped.astype(np.float64) * gain, 0, 255).astype(np.uint8))
+    return out
+
+
+def calibrate_unknown(memory: NimMemory, study_images, study_labels, feature_params,
+                      t: int = 30, top_down: bool = True,
+                      n_aug: int = UNKNOWN_AUGMENTATIONS, quantile: float = UNKNOWN_QUANTILE,
+                      margin: float = UNKNOWN_MARGIN, seed: int = 0) -> NimMemory:
+    """``memory`` with its ``unknown_threshold`` set by the rule of the module docstring from
+    its own study images (``study_images`` RGB, ``study_labels`` their classes, the front end
+    ``feature_params`` the memory was stored with). Perturbed copies with fewer contour
+    locations than ``t`` use all of theirs; copies with none are skipped."""
+    from dataclasses import replace
+
+    from oac_drake.memory.nim_features import extract_image_features
+
+    lab = _check_labels(study_labels, len(study_images), "study_labels")
+    if not 0.0 < quantile <= 1.0 or not margin > 0 or int(n_aug) < 1 or int(t) < 1:
+        raise InputError(f"calibrate_unknown: expected 0 < quantile <= 1, margin > 0, n_aug "
+                         f">= 1, t >= 1; got {quantile}, {margin}, {n_aug}, {t}")
+    ev = []
+    for i, img in enumerate(study_images):
+        for k, view in enumerate(perturbed_views(img, n_aug, np.random.default_rng(
+                [int(seed), 7, i]))):
+            f = extract_image_features(view, feature_params)
+            if len(f) == 0:
+                continue
+            c = classify(memory, f, min(int(t), len(f)), top_down=top_down,
+                         rng=np.random.default_rng([int(seed), 8, i, k]))
+            ev.append(float(c.evidence.class_mean_sq_distance[lab[i]]))
+    if not ev:
+        raise InputError("calibrate_unknown: no perturbed study image has a contour location")
+    return replace(memory, unknown_threshold=float(margin * np.quantile(ev, quantile)))
 
 
 def evaluate(study: Sequence[ImageFeatures], study_labels: Sequence[int],

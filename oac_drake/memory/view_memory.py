@@ -9,6 +9,21 @@
   has activations summing to 1.
 * Classification (§II-E). A perceived view f goes to its nearest keyframe i (Eq. 8); the
   candidates are L_i with their activations A_i (one label: the object is identified uniquely).
+* **Open set (not in the paper).** Eq. 8 always names some object, however far the view is from
+  every keyframe (a whole table scene was "duck 1.00" at a squared distance of 13738 where real
+  views lie at ~5). :meth:`ViewMemory.calibrate_unknown` sets ``unknown_threshold`` from the
+  memory's own training views, by this rule: the views of every object, in their given order
+  (for a turning object: by angle), are cut into ``folds`` contiguous runs; for fold j a GNG with
+  the same parameters is trained and labelled on the other runs, and each held-out view's
+  squared distance to the nearest keyframe carrying *its own* object's label is measured
+  (a held-out view has no copy of itself in the network); the threshold is ``margin`` × the
+  ``quantile`` of these distances (defaults: 5 folds, 0.95, × 1.5: set on the development
+  seed of ``oac-drake bench recognition``). A view farther than the threshold from every
+  keyframe is **unknown** (:attr:`Candidates.known` is False). Objects with a single view give
+  no held-out distance; with no held-out distance at all, the training views' own distances
+  are used. :meth:`fit` and :meth:`fit_features` calibrate unless told not to.
+  :attr:`Candidates.object_sq_distances` holds, per object, the squared distance to its nearest
+  labelled keyframe (what :func:`oac_drake.cognition.recognition.decide` weighs).
 
 The memory is saved as an oac-drake model file (:mod:`oac_drake.modelio`, kind ``view_memory``:
 ``.npz`` of plain arrays + a JSON header, loaded with ``allow_pickle=False``).
@@ -38,10 +53,29 @@ class Candidates:
     objects: tuple            # (k,) object names
     activations: np.ndarray   # (k,) a_{i,x}, summing to 1
     sq_distance: float        # ‖w_i − f‖²
+    #: (s,) per object of the memory: squared distance to its nearest labelled keyframe
+    object_sq_distances: np.ndarray | None = None
+    object_names: tuple = ()  # (s,) the memory's objects, aligned with object_sq_distances
+    threshold: float | None = None   # the memory's unknown threshold (None: not calibrated)
 
     @property
     def unique(self) -> bool:
         return len(self.labels) == 1
+
+    @property
+    def known(self) -> bool | None:
+        """True when the view lies within the memory's unknown threshold of a keyframe, False
+        when it is farther (unknown), None when the memory has no calibrated threshold."""
+        if self.threshold is None or not np.isfinite(self.sq_distance):
+            return None if self.threshold is None else False
+        return bool(self.sq_distance <= self.threshold)
+
+    def object_sq_distance(self, name: str) -> float:
+        """Squared distance of the view to the nearest keyframe labelled ``name`` (inf if the
+        memory has no such object or no per-object distances)."""
+        if self.object_sq_distances is None or name not in self.object_names:
+            return float("inf")
+        return float(self.object_sq_distances[self.object_names.index(name)])
 
     @property
     def best(self) -> str:
@@ -57,6 +91,9 @@ class ViewMemory:
         prune_empty: drop nodes that are nearest to no training view.
     """
 
+    #: defaults of the unknown rule (module docstring)
+    UNKNOWN_FOLDS, UNKNOWN_QUANTILE, UNKNOWN_MARGIN = 5, 0.95, 1.5
+
     def __init__(self, cch: CCHExtractor | None = None, gng: GrowingNeuralGas | None = None,
                  prune_empty: bool = True):
         self.cch = cch if cch is not None else CCHExtractor()
@@ -66,6 +103,8 @@ class ViewMemory:
         self.edges: np.ndarray | None = None     # (m, 2)
         self.counts: np.ndarray | None = None    # (r, s) b_{i,x}
         self.object_names: list[str] = []
+        self.unknown_threshold: float | None = None   # squared distance (module docstring)
+        self.unknown_rule: dict | None = None         # how it was set
 
     # -- training -----------------------------------------------------------------------------
     @staticmethod
@@ -95,13 +134,16 @@ class ViewMemory:
             raise InputError(f"labels: class indices must lie in 0..{len(names) - 1}")
         return y, names
 
-    def fit(self, images, labels, object_names=None) -> "ViewMemory":
-        """Learn the CCH quantisation, train the GNG on the CCHs and label its nodes."""
+    def fit(self, images, labels, object_names=None, calibrate: bool = True) -> "ViewMemory":
+        """Learn the CCH quantisation, train the GNG on the CCHs and label its nodes; with
+        ``calibrate`` also set the unknown threshold (:meth:`calibrate_unknown`)."""
         F = self.cch.fit_transform(images)
-        return self.fit_features(F, labels, object_names)
+        return self.fit_features(F, labels, object_names, calibrate=calibrate)
 
-    def fit_features(self, features, labels, object_names=None) -> "ViewMemory":
-        """Train the GNG on given feature vectors (rows) and label the nodes (Eqs. 3–7)."""
+    def fit_features(self, features, labels, object_names=None,
+                     calibrate: bool = True) -> "ViewMemory":
+        """Train the GNG on given feature vectors (rows) and label the nodes (Eqs. 3–7); with
+        ``calibrate`` also set the unknown threshold (:meth:`calibrate_unknown`, defaults)."""
         F = np.asarray(features, float)
         if F.ndim != 2 or F.shape[0] == 0:
             raise InputError(f"features: expected a non-empty (n_views, n_features) array, got "
@@ -112,7 +154,58 @@ class ViewMemory:
         self.edges = self.gng.edges_.copy()
         self.object_names = names
         self.label(F, y)
+        self.unknown_threshold, self.unknown_rule = None, None
+        if calibrate:
+            self.calibrate_unknown(F, y)
         return self
+
+    def calibrate_unknown(self, features, labels, folds: int | None = None,
+                          quantile: float | None = None, margin: float | None = None) -> float:
+        """Set (and return) ``unknown_threshold`` from held-out views of the training set (the
+        rule of the module docstring: ``folds`` contiguous runs per object, a GNG trained on
+        the other runs, ``margin`` × the ``quantile`` of the held-out squared distances to
+        the nearest keyframe of the view's own object)."""
+        self._require()
+        folds = self.UNKNOWN_FOLDS if folds is None else int(folds)
+        quantile = self.UNKNOWN_QUANTILE if quantile is None else float(quantile)
+        margin = self.UNKNOWN_MARGIN if margin is None else float(margin)
+        if folds < 2:
+            raise InputError(f"folds: expected >= 2, got {folds}")
+        if not 0.0 < quantile <= 1.0:
+            raise InputError(f"quantile: expected in (0, 1], got {quantile}")
+        if not margin > 0:
+            raise InputError(f"margin: expected > 0, got {margin}")
+        F = np.asarray(features, float)
+        y, _ = self._check_labels(labels, F.shape[0], self.object_names)
+        fold_of = np.full(len(y), -1)
+        for c in np.unique(y):
+            idx = np.flatnonzero(y == c)
+            if len(idx) < 2:
+                continue                          # one view: nothing to hold out
+            for j, part in enumerate(np.array_split(idx, min(folds, len(idx)))):
+                fold_of[part] = j
+        held = []
+        for j in range(folds):
+            te = fold_of == j
+            if not te.any() or te.all():
+                continue
+            m = ViewMemory(self.cch, GrowingNeuralGas(**self.gng.get_params()), True)
+            try:
+                m.fit_features(F[~te], y[~te], self.object_names, calibrate=False)
+            except InputError:
+                continue                          # too few training views in this fold
+            d = m.object_sq_distances(F[te])
+            held.append(d[np.arange(te.sum()), y[te]])
+        d_held = np.concatenate(held) if held else np.zeros(0)
+        d_held = d_held[np.isfinite(d_held)]
+        source = "held-out"
+        if d_held.size == 0:                      # no held-out view: the training views' own
+            d_held = self.object_sq_distances(F)[np.arange(len(y)), y]
+            source = "training"
+        self.unknown_threshold = float(margin * np.quantile(d_held, quantile))
+        self.unknown_rule = {"folds": folds, "quantile": quantile, "margin": margin,
+                             "distances": source, "n": int(d_held.size)}
+        return self.unknown_threshold
 
     def label(self, features, y) -> None:
         """Eq. 3: b_{i,x} counts; prunes unlabelled nodes if ``prune_empty``."""
@@ -148,6 +241,20 @@ class ViewMemory:
         i = np.argmin(d2, 1)
         return i, d2[np.arange(len(i)), i]
 
+    def object_sq_distances(self, features) -> np.ndarray:
+        """(n, s): for each feature row and each object x, the squared distance to the nearest
+        keyframe carrying x's label (b_{i,x} > 0); inf for an object with no keyframe."""
+        self._require()
+        F = np.atleast_2d(np.asarray(features, float))
+        if F.shape[1] != self.nodes.shape[1]:
+            raise InputError(f"features: expected {self.nodes.shape[1]} dimensions, got "
+                             f"{F.shape[1]}")
+        d2 = (np.einsum("ij,ij->i", F, F)[:, None] - 2 * F @ self.nodes.T
+              + np.einsum("ij,ij->i", self.nodes, self.nodes)[None, :]).clip(min=0)
+        has = (self.counts > 0).T                                  # (s, r)
+        out = np.where(has[None, :, :], d2[:, None, :], np.inf).min(axis=2)
+        return out
+
     @property
     def n_nodes(self) -> int:
         self._require()
@@ -170,18 +277,20 @@ class ViewMemory:
         a = self.activations[i]
         return a[a > 0]
 
-    def _candidates(self, i: int, d2: float) -> Candidates:
+    def _candidates(self, i: int, d2: float, per_object: np.ndarray | None = None
+                    ) -> Candidates:
         a = self.activations[i]
         lab = np.flatnonzero(a > 0)
         lab = lab[np.argsort(-a[lab], kind="stable")]
         return Candidates(int(i), lab, tuple(self.object_names[x] for x in lab), a[lab],
-                          float(d2))
+                          float(d2), per_object, tuple(self.object_names),
+                          self.unknown_threshold)
 
     def classify_features(self, f) -> Candidates:
-        """Eq. 8 for one feature vector."""
+        """Eq. 8 for one feature vector (with the per-object distances and the threshold)."""
         self._require()
         i, d2 = self._nearest(f)
-        return self._candidates(int(i[0]), float(d2[0]))
+        return self._candidates(int(i[0]), float(d2[0]), self.object_sq_distances(f)[0])
 
     def classify(self, image) -> Candidates:
         """Candidates for one RGB view (CCH → nearest keyframe)."""
@@ -191,7 +300,8 @@ class ViewMemory:
     def classify_many(self, features) -> list[Candidates]:
         self._require()
         i, d2 = self._nearest(features)
-        return [self._candidates(int(a), float(b)) for a, b in zip(i, d2)]
+        per = self.object_sq_distances(features)
+        return [self._candidates(int(a), float(b), p) for a, b, p in zip(i, d2, per)]
 
     def statistics(self, features, labels) -> dict:
         """The paper's measures over a set of views (usually the training views).
