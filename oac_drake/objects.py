@@ -164,12 +164,68 @@ def _builtin() -> dict[str, ObjectSpec]:
             Part("cylinder", (0.05, 0.008), (0, 0, 0.004), color=(0.35, 0.35, 0.38)),
         ), 0.25, "flat white board (160 x 120 x 8 mm) on a stem: paper E's simple plane"),
     ]
+    objs += _lookalikes(O, dict(red=red, blue=blue, yellow=yellow, green=green, white=white,
+                                silver=silver))
     return {o.name: o for o in objs}
+
+
+def _lookalikes(O: Path, c: dict) -> list[ObjectSpec]:
+    """Objects of the size of ``block``, ``can`` or ``box`` (every extent within 10 %) that look
+    different: another colour, a texture of stripes or a label band, a handle (issue 21: shape
+    alone cannot tell them apart). Stripes, labels and the handle are visual parts only (a
+    millimetre proud of the body), so each collides exactly as its twin."""
+    red, blue, yellow, green = c["red"], c["blue"], c["yellow"], c["green"]
+    white, silver = c["white"], c["silver"]
+    purple_blue = (0.25, 0.15, 0.70)
+    can_parts = lambda body: (            # noqa: E731 - the can's geometry, another colour
+        Part("mesh", (1.0,), mesh=str(O / "can_body.obj"), color=body),
+        Part("mesh", (1.0,), mesh=str(O / "can_rim.obj"), color=silver, collision=False),
+        Part("cylinder", (0.0257, 0.006), (0, 0, 0.003), color=silver, collision=False))
+    return [
+        ObjectSpec("block_blue", (
+            Part("box", (0.05, 0.05, 0.05), (0, 0, 0.025), color=blue),
+        ), 0.10, "5 cm wooden block, blue (the block's size, another colour)"),
+        ObjectSpec("block_striped", (
+            Part("box", (0.05, 0.05, 0.05), (0, 0, 0.025), color=yellow),
+            Part("box", (0.052, 0.052, 0.009), (0, 0, 0.014), color=green, collision=False),
+            Part("box", (0.052, 0.052, 0.009), (0, 0, 0.036), color=green, collision=False),
+        ), 0.10, "5 cm block, yellow with two green stripes (the block's size and colour, "
+                 "a texture)"),
+        ObjectSpec("can_red", can_parts(red), 0.12,
+                   "opened tin can (50 mm), red with silver rims (the can's size, another "
+                   "colour)"),
+        ObjectSpec("can_label", can_parts(blue) + (
+            Part("cylinder", (0.0254, 0.05), (0, 0, 0.05), color=white, collision=False),
+            Part("cylinder", (0.0256, 0.01), (0, 0, 0.05), color=yellow, collision=False),
+        ), 0.12, "opened tin can (50 mm), blue with a white and yellow label (the can's size "
+                 "and colour, a label)"),
+        ObjectSpec("box_blue", (
+            Part("box", (0.05, 0.12, 0.14), (0, 0, 0.07), color=purple_blue),
+            Part("box", (0.052, 0.122, 0.03), (0, 0, 0.12), color=yellow, collision=False),
+        ), 0.30, "carton, blue with a yellow band (the box's size, another colour)"),
+        ObjectSpec("box_handle", (
+            Part("box", (0.05, 0.12, 0.14), (0, 0, 0.07), color=red),
+            Part("box", (0.052, 0.122, 0.03), (0, 0, 0.12), color=white, collision=False),
+            Part("box", (0.006, 0.006, 0.012), (0, -0.035, 0.146), color=silver,
+                 collision=False),
+            Part("box", (0.006, 0.006, 0.012), (0, 0.035, 0.146), color=silver,
+                 collision=False),
+            Part("box", (0.006, 0.076, 0.004), (0, 0, 0.150), color=silver, collision=False),
+        ), 0.30, "the red carton with a white band and a carry handle on top (the box's size "
+                 "+ 9 % height, a handle)"),
+    ]
 
 
 BUILTIN_OBJECTS: dict[str, ObjectSpec] = _builtin()
 #: the ten everyday objects (view sets, MVBB tables); ``plate`` is the simple-plane prop
 EVERYDAY_OBJECTS: tuple[str, ...] = tuple(list(BUILTIN_OBJECTS)[:10])
+#: built-in → the built-ins of its size (every extent within ±10 %) that look different
+#: (colour, texture, label, handle): the look-alikes of the recognise phase (issue 21)
+LOOKALIKES: dict[str, tuple[str, ...]] = {
+    "block": ("block_blue", "block_striped"),
+    "can": ("can_red", "can_label"),
+    "box": ("box_blue", "box_handle"),
+}
 
 
 def get_object(name: str) -> ObjectSpec:

@@ -95,9 +95,9 @@ def test_view_memory_threshold_rule_from_held_out_views():
                                                                  ["a", "b", "c"],
                                                                  calibrate=False)
         held.append(m.object_sq_distances(X[te])[np.arange(te.sum()), y[te]])
-    expect = 1.5 * np.quantile(np.concatenate(held), 0.95)
+    expect = ViewMemory.UNKNOWN_MARGIN * np.quantile(np.concatenate(held), 0.95)
     assert mem.unknown_threshold == pytest.approx(expect)
-    assert mem.unknown_rule == {"folds": 5, "quantile": 0.95, "margin": 1.5,
+    assert mem.unknown_rule == {"folds": 5, "quantile": 0.95, "margin": 4.5,
                                 "distances": "held-out", "n": len(y)}
     assert np.mean([c.known for c in mem.classify_many(X)]) >= 0.97   # the tail may not
     far = mem.classify_features([30.0, 30.0])
@@ -179,7 +179,7 @@ def test_nim_threshold_rule_and_round_trip(nim_dataset, tmp_path):
             per = model.memory.class_sq_distances(X)
             np.testing.assert_allclose(per.mean(0), c.evidence.class_mean_sq_distance)
             ev.append(per.mean(0)[lab[i]])
-    assert mem.unknown_threshold == pytest.approx(1.5 * np.quantile(ev, 0.95))
+    assert mem.unknown_threshold == pytest.approx(nc.UNKNOWN_MARGIN * np.quantile(ev, 0.95))
     back = modelio.load_nim_memory(modelio.save_nim_memory(tmp_path / "n.npz", mem, fp))
     assert back.memory.unknown_threshold == pytest.approx(mem.unknown_threshold)
     with pytest.raises(InputError, match="quantile"):

@@ -52,8 +52,13 @@ def test_shipped_scenarios_match_the_paper_scenes():
 def test_objects_rest_stably_on_the_table():
     from stationkit import settled
 
+    def spot(i):      # 11 in a zig-zag row across the table, the rest in a row behind it
+        if i < 11:
+            return -0.5 + 0.095 * i, 0.1 if i % 2 else -0.1
+        return -0.5 + 0.19 * (i - 11), 0.3
+
     y = "objects:\n" + "".join(
-        f"  - {{name: {n}, model: {n}, position: [{-0.5 + 0.095 * i:.3f}, {0.1 if i % 2 else -0.1}, 0.0]}}\n"
+        f"  - {{name: {n}, model: {n}, position: [{spot(i)[0]:.3f}, {spot(i)[1]}, 0.0]}}\n"
         for i, n in enumerate(BUILTIN_OBJECTS))
     run = settled(scenario_from_string(y), t=0.0, cameras=False)
     X0 = {n: run.X_WO(n) for n in run.info.object_names}

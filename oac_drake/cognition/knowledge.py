@@ -15,7 +15,11 @@ id ``object_1``, ``object_2``, …) keeps
 * **NIM study samples** of paper B: a few masked, resized image regions (study images);
 * the **boxes** of paper C (fit-and-split MVBB tree of the model's points, in O) and box grasps;
 * **grasps** ``X_OG`` with their EGA type, opening, tries and successes (the reflex grasp that
-  worked, then box grasps as alternatives).
+  worked, then box grasps as alternatives);
+* a **grasp density** over X_OG (:class:`~oac_drake.cognition.grasp_density.GraspDensity`,
+  Detry et al. 2011), seeded from the grasps tried at its birth and updated after every later
+  grasp (:meth:`KnowledgeBase.with_grasp_try`); a memory saved before densities gets one from
+  its grasps' tries and successes (:func:`~oac_drake.cognition.grasp_density.density_from_record`).
 
 :class:`KnowledgeBase` holds the records plus the memories learned over all of them
 (:class:`~oac_drake.memory.view_memory.ViewMemory`, :class:`~oac_drake.memory.nim_class.NimMemory`)
@@ -82,6 +86,15 @@ class ObjectRecord:
     pose_model: object = None                 # HierarchicalModel | None
     boxes: dict = field(default_factory=dict)  # centers/rotations/extents (in O) of leaf boxes
     born_at: float = 0.0                      # simulated time of the birth
+    grasp_density: object = None              # GraspDensity | None (None: from the grasps)
+
+    def density(self):
+        """The object's :class:`~oac_drake.cognition.grasp_density.GraspDensity`: the stored
+        one, or one seeded from its grasps' tries and successes."""
+        from oac_drake.cognition.grasp_density import density_from_record
+
+        return self.grasp_density if self.grasp_density is not None else \
+            density_from_record(self)
 
     def __deepcopy__(self, memo):
         return self
@@ -194,11 +207,14 @@ class ObjectRecord:
                                                   g.source != "reflex", -g.quality))
 
     def summary(self) -> dict:
+        d = self.grasp_density
         return dict(id=self.id, model_primitives=len(self.model_O),
                     views=int(len(self.view_images)), study_images=len(self.study_images),
                     boxes=int(len(self.boxes.get("extents", []))), pose_model=self.pose_model
                     is not None, grasps=[g.as_dict() for g in self.grasps],
-                    X_WO_ref=np.asarray(self.X_WO_ref, float).tolist(), born_at=self.born_at)
+                    X_WO_ref=np.asarray(self.X_WO_ref, float).tolist(), born_at=self.born_at,
+                    grasp_density=None if d is None else dict(tries=len(d),
+                                                              successes=d.n_successes))
 
 
 @dataclass(frozen=True)
@@ -250,6 +266,19 @@ class KnowledgeBase:
                      for o in self.objects)
         return replace(self, objects=objs)
 
+    def with_grasp_try(self, object_id: str, X_OG: np.ndarray, success: bool,
+                       log_q: float | None = None, ega_type: int = 0,
+                       opening: float = 0.0) -> "KnowledgeBase":
+        """One more try of a grasp X_OG (in the object's frame) added to ``object_id``'s grasp
+        density (``log_q`` from the :class:`~oac_drake.cognition.grasp_density.GraspChoice` it
+        was drawn as; None if it was not drawn from the density). The shared memories are not
+        learned again."""
+        rec = self.get(object_id)
+        d = rec.density().with_try(X_OG, success, log_q, ega_type, opening)
+        objs = tuple(replace(o, grasp_density=d) if o.id == object_id else o
+                     for o in self.objects)
+        return replace(self, objects=objs)
+
 
 def horizontal_extent(X: np.ndarray) -> float:
     """Largest distance between two points' (x, y) projections, via their convex hull (m)."""
@@ -268,19 +297,23 @@ def horizontal_extent(X: np.ndarray) -> float:
 
 # ------------------------------------------------------------------------------ learning
 def learn_memories(objects, *, nim_feature_params=None, nim_s: int = 60,
-                   seed: int = 0, nim_calibration_views: int = 2) -> KnowledgeBase:
+                   seed: int = 0, nim_calibration_views: int = 2,
+                   nim_calibration_t: int = 12) -> KnowledgeBase:
     """Learn the shared memories over ``objects``: the view memory of paper D (CCH quantiser,
     GNG keyframes, labels) on every object's views, with its "unknown" threshold from held-out
     views (:meth:`~oac_drake.memory.view_memory.ViewMemory.calibrate_unknown`), and — with two
     or more objects — the NIM-CLASS memory (paper B) of their study images, with its threshold
-    from ``nim_calibration_views`` perturbed copies of each study image
-    (:func:`~oac_drake.memory.nim_class.calibrate_unknown`)."""
+    from ``nim_calibration_views`` perturbed copies of each study image, classified from
+    ``nim_calibration_t`` fixations like the recognise phase's 12 saccades
+    (:func:`~oac_drake.memory.nim_class.calibrate_unknown`). ``objects`` are
+    :class:`ObjectRecord` (or anything with ``id``, ``view_images`` and ``study_images``)."""
     objects = tuple(objects)
     vm, thr = learn_view_memory(objects, seed)
     nim, ids, params = None, (), None
     if sum(1 for o in objects if o.study_images) >= 2:
         params = nim_feature_params or default_nim_feature_params()
-        nim, ids = _nim_memory(objects, params, nim_s, seed, nim_calibration_views)
+        nim, ids = _nim_memory(objects, params, nim_s, seed, nim_calibration_views,
+                               nim_calibration_t)
     return KnowledgeBase(objects, vm, nim, ids, params if nim is not None else None, thr)
 
 
@@ -311,7 +344,7 @@ def default_nim_feature_params():
     return FeatureParams(patch_size=32, n_scales=3, color_weight=0.5)
 
 
-def _nim_memory(objects, params, s, seed, calibration_views: int = 2):
+def _nim_memory(objects, params, s, seed, calibration_views: int = 2, calibration_t: int = 12):
     from oac_drake.memory.nim_class import calibrate_unknown, store
     from oac_drake.memory.nim_features import extract_image_features
 
@@ -331,7 +364,8 @@ def _nim_memory(objects, params, s, seed, calibration_views: int = 2):
     lab = [remap[c] for c in labels]
     mem = store(study, lab, s_eff, rng=seed)
     if calibration_views > 0:
-        mem = calibrate_unknown(mem, images, lab, params, n_aug=calibration_views, seed=seed)
+        mem = calibrate_unknown(mem, images, lab, params, t=calibration_t,
+                                n_aug=calibration_views, seed=seed)
     return mem, tuple(objects[c].id for c in used)
 
 
@@ -394,8 +428,9 @@ def gripper_polygons(cam, X_WG: np.ndarray, opening: float, margin: float = 0.00
 def save_knowledge(kb: KnowledgeBase, directory, command: str | None = None) -> Path:
     """Write ``kb`` to ``directory``: ``index.json`` (objects, grasps with tries/successes,
     reference poses, the unknown-view threshold) and per object ``<id>/model_O.npz``,
-    ``<id>/pose_model.npz``, ``<id>/views.npz`` (view images, study images, boxes); the shared
-    ``view_memory.npz`` (and ``nim_memory.npz`` with two or more objects)."""
+    ``<id>/pose_model.npz``, ``<id>/views.npz`` (view images, study images, boxes),
+    ``<id>/grasp_density.npz`` (if it has one); the shared ``view_memory.npz`` (and
+    ``nim_memory.npz`` with two or more objects)."""
     from oac_drake import modelio
 
     d = Path(directory)
@@ -416,6 +451,11 @@ def save_knowledge(kb: KnowledgeBase, directory, command: str | None = None) -> 
                            dict(view_images=np.asarray(o.view_images, np.uint8),
                                 study_images=study, **boxes),
                            meta={"object": o.id}, command=command)
+        if o.grasp_density is not None:
+            modelio.save_grasp_density(od / "grasp_density.npz", o.grasp_density,
+                                       command=command)
+        elif (od / "grasp_density.npz").exists():
+            (od / "grasp_density.npz").unlink()      # a stale one from an earlier save
         objs.append(o.summary())
     if kb.view_memory is not None:
         modelio.save_view_memory(d / "view_memory.npz", kb.view_memory, command=command)
@@ -456,11 +496,14 @@ def load_knowledge(directory, relearn: bool = True) -> KnowledgeBase:
         _, arr = modelio.read_model(od / "views.npz", "object_views",
                                     required=("view_images", "study_images"))
         boxes = {k[4:]: np.asarray(v) for k, v in arr.items() if k.startswith("box_")}
+        density = None                    # absent in memories saved before grasp densities
+        if (od / "grasp_density.npz").is_file():
+            density = modelio.load_grasp_density(od / "grasp_density.npz")
         recs.append(ObjectRecord(
             oid, model, np.asarray(item["X_WO_ref"], float), np.asarray(arr["view_images"]),
             tuple(np.asarray(a) for a in arr["study_images"]),
             tuple(GraspRecord.from_dict(g) for g in item.get("grasps", [])), pose, boxes,
-            float(item.get("born_at", 0.0))))
+            float(item.get("born_at", 0.0)), density))
     if not relearn:
         return KnowledgeBase(tuple(recs))
     return learn_memories(recs)

@@ -117,8 +117,12 @@ class FusionParams:
     footprint_margin: float = 0.02
     gng_weight: float = 1.0
     nim_weight: float = 1.0
+    accept: str = "every"       # "every" channel's r <= 1, or their weighted "mean" <= 1
 
     def __post_init__(self):
+        if self.accept not in ("every", "mean"):
+            raise InputError(f"FusionParams.accept: expected 'every' or 'mean', got "
+                             f"{self.accept!r}")
         for name in ("height_tol", "min_height_tol", "footprint_margin", "gng_weight",
                      "nim_weight"):
             v = getattr(self, name)
@@ -280,7 +284,7 @@ def decide(ids, shapes, hypothesis: Hypothesis | None, appearance: Appearance | 
             continue                           # no channel has seen this object
         m = float(sum(wt * d[name] for name, _, wt in channels if name in d) / sum(w))
         key[k] = m
-        if all(v <= 1.0 for v in d.values()):
+        if (m <= 1.0) if params.accept == "mean" else all(v <= 1.0 for v in d.values()):
             accepted.append(k)
     scores = {k: float(np.exp(-m)) for k, m in key.items()}
     if not accepted:

@@ -44,7 +44,7 @@ U(±10°), scaled by U(0.9, 1.1), shifted by U(±5 %) of its size, brightness ×
 seeded) — a held-out view of a known object, which the stored samples never saw — and
 classified like a test image (t fixations, NIM-CLASS^TD by default); the threshold is
 ``margin`` × the ``quantile`` of the evidence of each perturbed image's own class (defaults 0.95
-and × 1.5, set on the development seed of ``oac-drake bench recognition``). An image whose best
+and × 1.0, the margin set on the development seed of ``oac-drake bench recognition``). An image whose best
 class has evidence above the threshold is **unknown** (:attr:`NimEvidence.known`).
 
 Public API: :func:`store` → :class:`NimMemory`; :class:`NimSession` (one test image, one
@@ -805,7 +805,7 @@ def classify(memory: NimMemory, test: ImageFeatures, t: int, top_down: bool = Fa
 
 
 #: defaults of the unknown rule (module docstring)
-UNKNOWN_QUANTILE, UNKNOWN_MARGIN, UNKNOWN_AUGMENTATIONS = 0.95, 1.5, 4
+UNKNOWN_QUANTILE, UNKNOWN_MARGIN, UNKNOWN_AUGMENTATIONS = 0.95, 1.0, 4
 
 
 def perturbed_views(image: np.ndarray, n: int, rng: np.random.Generator | int) -> list:

@@ -17,8 +17,12 @@
   the same parameters is trained and labelled on the other runs, and each held-out view's
   squared distance to the nearest keyframe carrying *its own* object's label is measured
   (a held-out view has no copy of itself in the network); the threshold is ``margin`` × the
-  ``quantile`` of these distances (defaults: 5 folds, 0.95, × 1.5: set on the development
-  seed of ``oac-drake bench recognition``). A view farther than the threshold from every
+  ``quantile`` of these distances (defaults: 5 folds, 0.95, × 4.5: the margin set on the
+  development seed of ``oac-drake bench recognition``, where a rendered table view of a known
+  object lies up to ~3 × farther from its in-hand keyframes than a held-out in-hand view, since
+  the CCH of a flat-shaded face changes abruptly with the viewpoint; so the GNG rejects what is
+  far from everything — a whole scene, another colour — and NIM-CLASS^TD the finer
+  differences). A view farther than the threshold from every
   keyframe is **unknown** (:attr:`Candidates.known` is False). Objects with a single view give
   no held-out distance; with no held-out distance at all, the training views' own distances
   are used. :meth:`fit` and :meth:`fit_features` calibrate unless told not to.
@@ -92,7 +96,7 @@ class ViewMemory:
     """
 
     #: defaults of the unknown rule (module docstring)
-    UNKNOWN_FOLDS, UNKNOWN_QUANTILE, UNKNOWN_MARGIN = 5, 0.95, 1.5
+    UNKNOWN_FOLDS, UNKNOWN_QUANTILE, UNKNOWN_MARGIN = 5, 0.95, 4.5
 
     def __init__(self, cch: CCHExtractor | None = None, gng: GrowingNeuralGas | None = None,
                  prune_empty: bool = True):

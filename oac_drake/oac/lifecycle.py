@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from oac_drake.errors import InputError
 from oac_drake.grasping.ega import ProposalParams
 from oac_drake.scenario import ObjectEntry, RecognisePart, Scenario
 from oac_drake.systems.supervisor import PARKING, SupervisorConfig
@@ -66,6 +67,41 @@ def recognise_scene(scenario: Scenario, seed: int | None = None) -> Scenario:
                         mass=o.mass) for o in list(scenario.objects) + list(part.objects)]
     return replace(scenario, objects=objs, seed=seed, recognise=part,
                    source=f"{scenario.source} (recognise scene, seed {seed})")
+
+
+def lookalike_scene(scenario: Scenario, seed: int | None = None, per_object: int = 1
+                    ) -> Scenario:
+    """A recognise-phase scene with look-alikes (issue 21): :func:`recognise_scene` (every
+    object of ``scenario`` at a free spot with a random yaw, plus the ``recognise.objects``)
+    and, for every built-in object of ``scenario`` that has look-alikes
+    (:data:`oac_drake.objects.LOOKALIKES`: the built-ins of its size, every extent within
+    ±10 %, that look different), ``per_object`` of them as distractors — drawn (seeded) from
+    those not already in the scene, so that a look-alike which is itself a known object (an
+    equal-size known pair such as ``block`` and ``block_blue``) is not added twice. The
+    distractors are named ``<model>`` (``<model>_2``, … if taken). Pure: the same arguments
+    give the same scene."""
+    from oac_drake.objects import LOOKALIKES
+
+    if int(per_object) < 0:
+        raise InputError(f"per_object: expected >= 0 look-alikes per object, got {per_object}")
+    base = recognise_scene(scenario, seed)
+    rng = np.random.default_rng([int(base.seed), 21])
+    present = {o.model for o in base.objects if o.model}
+    names = {o.name for o in base.objects}
+    extra = []
+    for o in scenario.objects:
+        pool = [m for m in LOOKALIKES.get(o.model or "", ()) if m not in present]
+        k = min(int(per_object), len(pool))
+        for m in (rng.choice(pool, size=k, replace=False).tolist() if k else []):
+            name, n = m, 2
+            while name in names:
+                name, n = f"{m}_{n}", n + 1
+            names.add(name)
+            present.add(m)
+            extra.append(ObjectEntry(name=name, model=m, position=None,
+                                     rpy_deg=[0.0, 0.0, float(rng.uniform(0, 360))]))
+    return replace(base, objects=list(base.objects) + extra,
+                   source=f"{scenario.source} (look-alike recognise scene, seed {base.seed})")
 
 
 # ------------------------------------------------------------------------------ evaluation
