@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 #: the benchmarks this repository publishes results for (speed and lifecycle: other owners)
 PUBLISHED = ("reflex", "birth", "station", "primitives", "mvbb", "gng", "nim", "pose",
-             "sweep_speedup")
+             "sweep_speedup", "recognition")
 
 
 def _args(argv):
