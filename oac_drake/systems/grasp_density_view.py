@@ -17,8 +17,8 @@ N_BINS = 5
 
 
 def gripper_segments_G(opening: float, palm: float = 0.03, stem: float = 0.03):
-    """(start, end) arrays (3, 3) of the palm and finger segments and (3,) stem of one
-    gripper in G, as (6, 3) starts and ends."""
+    """The four segments of one gripper drawing in G — the palm across the opening, the two
+    fingers up to the pads' centre, the stem — as (4, 3) starts and (4, 3) ends."""
     h = max(float(opening), 0.01) / 2
     s = np.array([[0, -h, -palm], [0, -h, -palm], [0, h, -palm], [0, 0, -palm]], float)
     e = np.array([[0, h, -palm], [0, -h, 0.0], [0, h, 0.0], [0, 0, -palm - stem]], float)
