@@ -67,7 +67,7 @@ def recognition_figure(episode, cam, kb=None):
     said = {r.hypothesis: r.object_id for r in episode.recognitions}
     colors = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:cyan",
               "tab:pink", "tab:olive"]
-    P = episode.scene
+    P = obs.primitives           # the scene's 3D primitives the hypotheses index
     for h in episode.hypotheses:
         uv, z = cam.project(P.X[h.primitives])
         c = colors[h.index % len(colors)]
@@ -116,8 +116,14 @@ def write_report(path, metrics: dict, *, kb=None, explore=None, recognise=None, 
         parts.append("<h2 id='recognition'>Recognise and localise in a new scene</h2>"
                      "<img src='data:image/png;base64," + _png(recognition_figure(ep, cam, kb))
                      + "'>")
-    parts.append("<h2 id='plan'>Plan</h2><pre>" + html.escape("\n".join(plan) or "(none)")
-                 + "</pre>")
+    parts.append("<h2 id='plan'>Plans (every planner call, why it was made, its steps)</h2><pre>"
+                 + html.escape("\n\n".join(plan) or "(none)") + "</pre>")
+    if recognise is not None:
+        checks = recognise.oac.episode(recognise.context).checks
+        rows = "".join(f"<tr><td>{html.escape(c['step'])}</td><td>{'yes' if c['ok'] else 'NO'}"
+                       f"</td><td>{c['seen']}</td></tr>" for c in checks)
+        parts.append("<h2 id='checks'>Effects checked by looking</h2><table><tr><th>action</th>"
+                     "<th>seen where it was put</th><th>seen at</th></tr>" + rows + "</table>")
     parts.append("<h2 id='json'>lifecycle.json</h2><pre>" + html.escape(dumps(metrics))
                  + "</pre></body></html>")
     p = Path(path)

@@ -1,7 +1,7 @@
 """The OAC life cycle, run and measured: explore → remember → recognise → localise → re-grasp → plan.
 
 Two simulations of the OAC diagram, each one ``Simulator.AdvanceTo`` to a terminal mode of its
-supervisor (the time between them is the experimenter's: a new scene is set up):
+task sequencer (the time between them is the experimenter's: a new scene is set up):
 
 1. **explore** the scenario (``task="explore"``): every object the reflex can pick up is born,
    learned into the object memory and put down in the known-objects area;
@@ -29,31 +29,36 @@ from pathlib import Path
 
 import numpy as np
 
+from oac_drake.cognition.task_state import BIN_REGIONS, TABLE_REGIONS, TRAY_REGIONS, in_regions
 from oac_drake.errors import InputError
 from oac_drake.grasping.ega import ProposalParams
+from oac_drake.oac.config import OacConfig
 from oac_drake.scenario import ObjectEntry, RecognisePart, Scenario
-from oac_drake.systems.supervisor import PARKING, SupervisorConfig
 
 #: the exploration's region of interest: the workspace, not the known-objects area (x > 0.25)
 EXPLORE_ROI_HI = (0.25, 0.35, 0.30)
 #: recognition looks at the whole workspace, where the experiment may put objects (their
 #: centres at |x| <= 0.25, so their sides reach 0.30)
 RECOGNISE_ROI_HI = (0.30, 0.35, 0.30)
-#: where the "bin" (the known-objects area) is, for the goal check (ground truth)
-BIN_LO, BIN_HI = (0.22, -0.36), (0.48, 0.16)
+#: where the destinations are, for the goal check (ground truth): the "bin" (the known-objects
+#: area) is two rectangles clear of the area objects start in (the old single rectangle from
+#: x = 0.22 overlapped it, so objects that started there counted as put in the bin); see
+#: oac_drake.cognition.task_state.check_destinations
+GOAL_REGIONS = {"bin": BIN_REGIONS, "tray": TRAY_REGIONS, "table": TABLE_REGIONS}
 
 
-def explore_config(max_objects: int = 6, **kw) -> SupervisorConfig:
-    """The supervisor of the explore phase (birth after birth, ROI off the known-objects area)."""
-    return SupervisorConfig(task="explore", max_objects=max_objects,
-                            proposal=ProposalParams(roi_hi=EXPLORE_ROI_HI), **kw)
+def explore_config(max_objects: int = 6, **kw) -> OacConfig:
+    """The explore phase (birth after birth, ROI off the known-objects area); ``kw``: changes
+    as for :meth:`OacConfig.with_`."""
+    return OacConfig(task="explore", proposal=ProposalParams(roi_hi=EXPLORE_ROI_HI)).with_(
+        explore__max_objects=max_objects, **kw)
 
 
-def recognise_config(goal: str = "all-in:bin", **kw) -> SupervisorConfig:
-    """The supervisor of the recognise phase (straight-line motions checked for IK jumps)."""
-    kw.setdefault("max_joint_step", 0.6)
-    return SupervisorConfig(task="recognise", goal=goal,
-                            proposal=ProposalParams(roi_hi=RECOGNISE_ROI_HI), **kw)
+def recognise_config(goal: str = "all-in:bin", **kw) -> OacConfig:
+    """The recognise phase (straight-line motions checked for IK jumps); ``kw``: changes as for
+    :meth:`OacConfig.with_`."""
+    return OacConfig(task="recognise", proposal=ProposalParams(roi_hi=RECOGNISE_ROI_HI)).with_(
+        recognise__goal=goal, **kw)
 
 
 def recognise_scene(scenario: Scenario, seed: int | None = None) -> Scenario:
@@ -167,7 +172,9 @@ class LifecycleResult:
     identities: dict = field(default_factory=dict)    # object id → true object name (evaluation)
     reference_poses: dict = field(default_factory=dict)  # object id → X_W(true)_ref (evaluation)
     metrics: dict = field(default_factory=dict)
-    plan: list = field(default_factory=list)
+    plan: list = field(default_factory=list)          # the executed steps, as text
+    plans: list = field(default_factory=list)         # every planner call (Plan.as_dict + text)
+    checks: list = field(default_factory=list)        # every check of an action's effect
     baseline: list = field(default_factory=list)      # the reflex's tries, one per object
     domain: str = ""
     problem: str = ""
@@ -199,6 +206,10 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
              pose_translation_error_m=None, pose_rotation_error_deg=None, poses=[],
              regrasp_first_attempt_success=None, reflex_first_attempt_success=None,
              plan_length=len(res.plan), plan_success=None, goal=None,
+             planner_calls=len(res.plans), replans=[p.get("reason", "") for p in res.plans[1:]],
+             plans_validated=all(p.get("validated") for p in res.plans) if res.plans else None,
+             effect_checks=len(res.checks), effect_checks_failed=sum(
+                 not c["ok"] for c in res.checks),
              phase_wall_seconds={k: round(v.wall_seconds, 2) for k, v in res.phases.items()})
     ex = res.phases.get("explore")
     if ex is not None:
@@ -223,8 +234,7 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
                                           true_id=truth, said=r.object_id, correct=bool(ok)))
         # a known object in the new scene that no hypothesis was taken for is a miss too
         seen = {x["true_object"] for x in m["recognitions"]}
-        lo, hi = rec.run.oac.supervisor.config.proposal.roi_lo, \
-            rec.run.oac.supervisor.config.proposal.roi_hi
+        lo, hi = rec.run.oac.config.proposal.roi_lo, rec.run.oac.config.proposal.roi_hi
         for name in known_names:
             p = true0.get(name)
             if p is None or name in seen or not (lo[0] <= p[0, 3] <= hi[0]
@@ -266,27 +276,61 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
         posed = [oid for oid, _, _ in s.poses]
         if res.plan or posed:
             end = gt.poses(ctx)
-            targets = [res.identities.get(o) for o in res.identities]
-            ok_all = []
-            parts = goal.split(":")
-            if parts[0] == "all-in":
-                targets = [res.identities[o] for o in res.identities if o in posed
-                           or res.identities[o] in end]
-            else:
-                targets = [res.identities.get(parts[1])]
-            for name in targets:
-                if name is None or name not in end:
-                    ok_all.append(False)
-                    continue
-                p = end[name][:3, 3]
-                ok_all.append(bool(BIN_LO[0] <= p[0] <= BIN_HI[0] and BIN_LO[1] <= p[1]
-                                   <= BIN_HI[1]) if parts[-1] == "bin" else False)
-            m["plan_success"] = bool(ok_all and all(ok_all))
+            m["plan_success"] = goal_reached_truth(goal, end, res.identities, posed,
+                                                   gt.object_mesh_O)
     if res.baseline:
         m["reflex_first_attempt_success"] = float(np.mean(
             [b["first_attempt_success"] for b in res.baseline]))
         m["reflex_baseline"] = res.baseline
     return m
+
+
+def goal_reached_truth(goal: str, end: dict, identities: dict, posed, mesh_of) -> bool:
+    """Whether ``goal`` holds at the end (ground truth; evaluation only). ``end``: true name →
+    X_WO; ``identities``: learned id → true name; ``posed``: the ids the robot localised;
+    ``mesh_of(name)``: the true mesh in O. Goals: ``all-in:LOC`` (every localised known object,
+    or every known one still on the table, in LOC), ``on:ID:LOC``, or a PDDL conjunction of
+    ``(in ID DEST)`` and ``(on ID ID)`` (an object is in a destination when the centre of its
+    bottom face (the origin of O) lies in the destination's regions, less than 6 cm above the
+    table (standing, or fallen on its side there); on
+    another when its bottom lies within 1.5 cm of that one's top, inside its outline)."""
+    def in_dest(name, loc):
+        p = end[name][:3, 3]
+        return loc in GOAL_REGIONS and in_regions(p, GOAL_REGIONS[loc]) and p[2] < 0.06
+
+    def on(a, b):
+        pa, Xb = end[a][:3, 3], end[b]
+        V = np.asarray(mesh_of(b).vertices, float) @ Xb[:3, :3].T + Xb[:3, 3]
+        lo, hi = V.min(0), V.max(0)
+        return bool(abs(pa[2] - hi[2]) <= 0.015 and np.all(pa[:2] >= lo[:2] - 0.005)
+                    and np.all(pa[:2] <= hi[:2] + 0.005))
+
+    goal = str(goal).strip()
+    if goal.startswith("("):
+        import re
+
+        atoms = re.findall(r"\(\s*(in|on)\s+([^\s()]+)\s+([^\s()]+)\s*\)", goal)
+        if not atoms:
+            return False
+        norm = {k.lower().replace("_", "-"): v for k, v in identities.items()}
+        ok = []
+        for pred, a, b in atoms:
+            na = norm.get(a.lower().replace("_", "-"))
+            if na is None or na not in end:
+                ok.append(False)
+            elif pred == "in":
+                ok.append(in_dest(na, b.lower()))
+            else:
+                nb = norm.get(b.lower().replace("_", "-"))
+                ok.append(nb is not None and nb in end and on(na, nb))
+        return bool(ok and all(ok))
+    parts = goal.split(":")
+    if parts[0] == "all-in":
+        targets = [identities[o] for o in identities if o in posed or identities[o] in end]
+    else:
+        targets = [identities.get(parts[1])]
+    ok = [name is not None and name in end and in_dest(name, parts[-1]) for name in targets]
+    return bool(ok and all(ok))
 
 
 def run_lifecycle(scenario: Scenario, *, knowledge=None, recognise_seed: int | None = None,
@@ -328,9 +372,10 @@ def run_lifecycle(scenario: Scenario, *, knowledge=None, recognise_seed: int | N
     res.knowledge = run.oac.knowledge(run.context)
     s = run.oac.episode(run.context)
     res.plan = [str(x) for x in s.plan_steps]
+    res.plans, res.checks = list(s.plans), list(s.checks)
     from oac_drake.cognition import pddl
 
-    res.domain, res.problem = pddl.DOMAIN, s.problem
+    res.domain, res.problem = pddl.TASK_DOMAIN, s.problem
     if baseline:
         say("life cycle, baseline: the grasp reflex from scratch on the same new scene, aimed "
             "at each localised object's region")
@@ -362,9 +407,10 @@ def _reflex_baseline(scene, episode, identities) -> list[dict]:
             continue
         pts = episode.hypotheses[h].points
         lo, hi = pts.min(axis=0) - 0.02, pts.max(axis=0) + 0.02
-        cfg = SupervisorConfig(until="grasped", max_attempts=3, proposal=ProposalParams(
+        cfg = OacConfig(proposal=ProposalParams(
             roi_lo=(float(lo[0]), float(lo[1]), -0.005), roi_hi=(float(hi[0]), float(hi[1]),
-                                                                  0.30)))
+                                                                  0.30))).with_(
+            explore__until="grasped", explore__max_attempts=3)
         run = run_episode(scene, cfg, t_max=240.0, evaluate=False)
         atts = run.result.attempts
         lifted = None
