@@ -37,7 +37,9 @@ Kinds (docs/formats.md lists every array):
     the grasp density of one object (:class:`~oac_drake.cognition.grasp_density.GraspDensity`,
     Detry et al. 2011): the tried grasps X_OG (``positions`` m, ``quaternions`` w x y z, in O),
     their ``successes``, importance ``weights``, ``ega_types``, ``openings`` (m), the hypothesis
-    particles (``hyp_*``); ``meta``: kernel bandwidths, prior, sampling parameters.
+    particles (``hyp_*``); ``meta``: kernel bandwidths, prior, sampling parameters. Written and
+    read by :func:`oac_drake.cognition.grasp_density.save_grasp_density` /
+    ``load_grasp_density`` (the cognition layer sits above this module).
 
 Reading checks the archive, the format name, the version (a newer file is refused with "upgrade
 oac-drake"), the kind and every array the kind needs; each error is a
@@ -62,7 +64,7 @@ from oac_drake.jsonio import dumps
 __all__ = ["FORMAT", "VERSION", "KINDS", "save_model", "read_model", "read_header",
            "save_primitives", "load_primitives", "save_view_memory", "load_view_memory",
            "save_nim_memory", "load_nim_memory", "NimModel", "save_pose_model",
-           "load_pose_model", "save_grasp_density", "load_grasp_density", "load_any"]
+           "load_pose_model", "load_any"]
 
 FORMAT = "oac-drake-model"
 VERSION = 1
@@ -364,32 +366,6 @@ def load_nim_memory(path) -> NimModel:
 
 
 # ------------------------------------------------------------------------------------------------
-# grasp density (Detry et al. 2011)
-# ------------------------------------------------------------------------------------------------
-
-def save_grasp_density(path, density, command: str | None = None) -> Path:
-    """Save a :class:`~oac_drake.cognition.grasp_density.GraspDensity` (``grasp_density``)."""
-    from oac_drake.cognition.grasp_density import GraspDensity
-
-    if not isinstance(density, GraspDensity):
-        raise InputError(f"save_grasp_density: expected a GraspDensity, got "
-                         f"{type(density).__name__}")
-    arrays, meta = density.to_arrays()
-    return save_model(path, "grasp_density", arrays, meta,
-                      units={"positions": "m", "hyp_positions": "m", "openings": "m",
-                             "quaternions": "unit quaternion (w, x, y, z)"},
-                      frames={"positions": "O", "quaternions": "O"}, command=command)
-
-
-def load_grasp_density(path):
-    """Load a ``grasp_density`` model file."""
-    from oac_drake.cognition.grasp_density import GraspDensity
-
-    header, d = read_model(path, "grasp_density")
-    return GraspDensity.from_arrays(d, header.get("meta", {}), str(path))
-
-
-# ------------------------------------------------------------------------------------------------
 # hierarchical pose model (paper A)
 # ------------------------------------------------------------------------------------------------
 
@@ -558,8 +534,7 @@ def load_any(path):
         return "primitives3d", load_primitives(p)
     kind = read_header(p).get("kind")
     loader = {"primitives3d": load_primitives, "view_memory": load_view_memory,
-              "nim_memory": load_nim_memory, "pose_model": load_pose_model,
-              "grasp_density": load_grasp_density}.get(kind)
+              "nim_memory": load_nim_memory, "pose_model": load_pose_model}.get(kind)
     if loader is None:
         raise DataError(f"{p}: unknown model kind {kind!r}; expected one of {', '.join(KINDS)}")
     return kind, loader(p)

@@ -171,9 +171,13 @@ def test_density_saved_in_the_object_memory_and_old_memories_load(tmp_path):
         np.testing.assert_array_equal(getattr(back, k), getattr(d, k))
     assert back.params == d.params
     from oac_drake import modelio
+    from oac_drake.cognition.grasp_density import load_grasp_density
 
-    kind, obj = modelio.load_any(tmp_path / "new" / "object_1" / "grasp_density.npz")
-    assert kind == "grasp_density" and len(obj) == 4
+    path = tmp_path / "new" / "object_1" / "grasp_density.npz"
+    assert modelio.read_header(path)["kind"] == "grasp_density"
+    assert len(load_grasp_density(path)) == 4
+    with pytest.raises(DataError, match="expected a 'grasp_density'"):
+        load_grasp_density(tmp_path / "new" / "object_1" / "views.npz")
     arrays, meta = d.to_arrays()
     with pytest.raises(DataError, match="shape"):
         GraspDensity.from_arrays({**arrays, "weights": np.ones(7)}, meta)

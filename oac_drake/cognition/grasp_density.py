@@ -298,7 +298,7 @@ class GraspDensity:
                "hyp_positions", "hyp_quaternions", "hyp_ega_types", "hyp_openings")
 
     def to_arrays(self) -> tuple[dict, dict]:
-        """(arrays, meta) for a model file (:func:`oac_drake.modelio.save_grasp_density`)."""
+        """(arrays, meta) for a model file (:func:`save_grasp_density`)."""
         p = self.params
         meta = {"format": FORMAT_VERSION, "sigma": p.sigma, "rotation_deg": p.rotation_deg,
                 "prior": list(p.prior), "n_samples": int(p.n_samples), "explore": p.explore,
@@ -334,6 +334,29 @@ class GraspDensity:
                             a["hyp_positions"].astype(float), a["hyp_quaternions"].astype(float),
                             a["hyp_ega_types"].astype(int), a["hyp_openings"].astype(float),
                             params)
+
+
+def save_grasp_density(path, density: GraspDensity, command: str | None = None):
+    """Save ``density`` as an oac-drake model file of kind ``grasp_density``
+    (:mod:`oac_drake.modelio`, docs/formats.md); returns its path."""
+    from oac_drake import modelio
+
+    if not isinstance(density, GraspDensity):
+        raise InputError(f"save_grasp_density: expected a GraspDensity, got "
+                         f"{type(density).__name__}")
+    arrays, meta = density.to_arrays()
+    return modelio.save_model(path, "grasp_density", arrays, meta,
+                              units={"positions": "m", "hyp_positions": "m", "openings": "m",
+                                     "quaternions": "unit quaternion (w, x, y, z)"},
+                              frames={"positions": "O", "quaternions": "O"}, command=command)
+
+
+def load_grasp_density(path) -> GraspDensity:
+    """Load a ``grasp_density`` model file (errors name the file)."""
+    from oac_drake import modelio
+
+    header, d = modelio.read_model(path, "grasp_density")
+    return GraspDensity.from_arrays(d, header.get("meta", {}), str(path))
 
 
 def density_from_record(rec, params: GraspDensityParams = GraspDensityParams()) -> GraspDensity:

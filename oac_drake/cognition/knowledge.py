@@ -452,8 +452,9 @@ def save_knowledge(kb: KnowledgeBase, directory, command: str | None = None) -> 
                                 study_images=study, **boxes),
                            meta={"object": o.id}, command=command)
         if o.grasp_density is not None:
-            modelio.save_grasp_density(od / "grasp_density.npz", o.grasp_density,
-                                       command=command)
+            from oac_drake.cognition.grasp_density import save_grasp_density
+
+            save_grasp_density(od / "grasp_density.npz", o.grasp_density, command=command)
         elif (od / "grasp_density.npz").exists():
             (od / "grasp_density.npz").unlink()      # a stale one from an earlier save
         objs.append(o.summary())
@@ -498,7 +499,9 @@ def load_knowledge(directory, relearn: bool = True) -> KnowledgeBase:
         boxes = {k[4:]: np.asarray(v) for k, v in arr.items() if k.startswith("box_")}
         density = None                    # absent in memories saved before grasp densities
         if (od / "grasp_density.npz").is_file():
-            density = modelio.load_grasp_density(od / "grasp_density.npz")
+            from oac_drake.cognition.grasp_density import load_grasp_density
+
+            density = load_grasp_density(od / "grasp_density.npz")
         recs.append(ObjectRecord(
             oid, model, np.asarray(item["X_WO_ref"], float), np.asarray(arr["view_images"]),
             tuple(np.asarray(a) for a in arr["study_images"]),
