@@ -30,10 +30,10 @@ from oac_drake import gripper as pg70
 from oac_drake.cognition.records import AttemptRecord, Stage, judged_stage
 from oac_drake.errors import IkError
 from oac_drake.grasping.ega import Egas, GraspOutcome
-from oac_drake.systems.messages import (Action, ExecutorResult, GraspRequest, MotionRequest,
-                                        MotionResult, Status)
 from oac_drake.station import planning as plan
 from oac_drake.station.ik import RobotIk
+from oac_drake.systems.messages import (Action, ExecutorResult, GraspRequest, MotionRequest,
+                                        MotionResult, Status)
 from oac_drake.systems.mode_machine import ModeMachine
 
 
@@ -118,9 +118,7 @@ class GraspExecutor(ModeMachine):
         self._cfg = config
         self._ik = RobotIk(seed=ik_seed)
         self._arm = plan.ArmMotions(self._ik, self._q_home, config.motion_settle_seconds)
-        w, h = frame_size
-        blank = CapturedFrame(0, 0.0, np.zeros((h, w, 4), np.uint8),
-                              np.zeros((h, w, 4), np.uint8), np.eye(4), 0.0, 0.0)
+        blank = CapturedFrame.blank(*frame_size)
         self._req = self.DeclareAbstractInputPort("grasp_request",
                                                   AbstractValue.Make(GraspRequest()))
         self._mreq = self.DeclareAbstractInputPort("motion_request",
@@ -148,10 +146,6 @@ class GraspExecutor(ModeMachine):
                                   lambda c: w_(c).request.candidates or Egas.empty())
 
     # ------------------------------------------------------------------ helpers
-    @property
-    def config(self) -> ExecutorConfig:
-        return self._cfg
-
     @staticmethod
     def _q(m: _Motion) -> np.ndarray:
         return plan.end_position(m.traj)
@@ -400,6 +394,5 @@ class GraspExecutor(ModeMachine):
 
 def scene_changed(a: np.ndarray, b: np.ndarray, fraction: float) -> bool:
     """More than ``fraction`` of the pixels changed by > 25 grey levels between two RGB images."""
-    ga = a.astype(np.int16).mean(axis=2)
-    gb = b.astype(np.int16).mean(axis=2)
-    return float(np.mean(np.abs(ga - gb) > 25)) > fraction
+    return float(np.mean(np.abs(a.astype(np.int16).mean(axis=2) - b.astype(np.int16).mean(
+        axis=2)) > 25)) > fraction
