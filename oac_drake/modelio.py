@@ -33,6 +33,13 @@ Kinds (docs/formats.md lists every array):
     views: ``view_images`` (its masked views, paper D), ``study_images`` (NIM study images, paper
     B), and its MVBB leaf boxes in O as ``box_centers``, ``box_rotations``, ``box_extents``
     (paper C).
+``grasp_density``
+    the grasp density of one object (:class:`~oac_drake.cognition.grasp_density.GraspDensity`,
+    Detry et al. 2011): the tried grasps X_OG (``positions`` m, ``quaternions`` w x y z, in O),
+    their ``successes``, importance ``weights``, ``ega_types``, ``openings`` (m), the hypothesis
+    particles (``hyp_*``); ``meta``: kernel bandwidths, prior, sampling parameters. Written and
+    read by :func:`oac_drake.cognition.grasp_density.save_grasp_density` /
+    ``load_grasp_density`` (the cognition layer sits above this module).
 
 Reading checks the archive, the format name, the version (a newer file is refused with "upgrade
 oac-drake"), the kind and every array the kind needs; each error is a
@@ -61,7 +68,8 @@ __all__ = ["FORMAT", "VERSION", "KINDS", "save_model", "read_model", "read_heade
 
 FORMAT = "oac-drake-model"
 VERSION = 1
-KINDS = ("primitives3d", "view_memory", "nim_memory", "pose_model", "object_views")
+KINDS = ("primitives3d", "view_memory", "nim_memory", "pose_model", "object_views",
+         "grasp_density")
 
 
 def _command_line() -> str:
@@ -219,7 +227,10 @@ def save_view_memory(path, mem, command: str | None = None) -> Path:
     if mem.cch.centers_ is not None:
         arrays.update(mem.cch.to_arrays())
     meta = {"gng": mem.gng.get_params(), "prune_empty": bool(mem.prune_empty),
-            "objects": list(mem.object_names)}
+            "objects": list(mem.object_names),
+            "unknown_threshold": (None if mem.unknown_threshold is None
+                                  else float(mem.unknown_threshold)),
+            "unknown_rule": mem.unknown_rule}
     return save_model(path, "view_memory", arrays, meta,
                       units={"nodes": "CCH feature units (each channel block sums to "
                                       "feature_scale)", "counts": "views"},
@@ -247,7 +258,15 @@ def load_view_memory(path):
                          bool(meta.get("prune_empty", True)))
     except (TypeError, KeyError) as e:
         raise DataError(f"{p}: view_memory meta/CCH arrays not understood ({e})") from None
-    return mem._restore_graph(d, str(p))
+    mem._restore_graph(d, str(p))
+    thr = meta.get("unknown_threshold")       # absent in files written before the open set
+    if thr is not None:
+        if not isinstance(thr, (int, float)) or not thr >= 0:
+            raise DataError(f"{p}: view_memory meta 'unknown_threshold' must be a number >= 0, "
+                            f"got {thr!r}")
+        mem.unknown_threshold = float(thr)
+        mem.unknown_rule = meta.get("unknown_rule")
+    return mem
 
 
 # ------------------------------------------------------------------------------------------------
@@ -306,7 +325,9 @@ def save_nim_memory(path, memory, feature_params, class_names=None, s: int | Non
             "rule": memory.rule, "inhibition_radius": float(memory.inhibition_radius),
             "min_spatial_distance": float(memory.min_spatial_distance),
             "feature_params": asdict(feature_params), "class_names": names,
-            "s": None if s is None else int(s)}
+            "s": None if s is None else int(s),
+            "unknown_threshold": (None if memory.unknown_threshold is None
+                                  else float(memory.unknown_threshold))}
     return save_model(path, "nim_memory", arrays, meta,
                       units={"xy": "pixels (u, v)", "contours_xy": "pixels (u, v)"},
                       frames={"xy": "image"}, command=command)
@@ -332,8 +353,10 @@ def load_nim_memory(path) -> NimModel:
                         contours=contours, n_classes=int(meta["n_classes"]),
                         sigma=float(meta["sigma"]), rule=str(meta["rule"]),
                         inhibition_radius=float(meta["inhibition_radius"]),
-                        min_spatial_distance=float(meta["min_spatial_distance"]))
-    except (KeyError, TypeError, InputError) as e:
+                        min_spatial_distance=float(meta["min_spatial_distance"]),
+                        unknown_threshold=(None if meta.get("unknown_threshold") is None
+                                           else float(meta["unknown_threshold"])))
+    except (KeyError, TypeError, ValueError, InputError) as e:
         raise DataError(f"{p}: nim_memory meta not understood ({type(e).__name__}: {e})") \
             from None
     if len(contours) != mem.n_classes:
