@@ -19,6 +19,7 @@ and what was expected.
 
 import dataclasses
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,9 +89,40 @@ class RecognisePart:
     goal: str = "all-in:bin"
 
 
+#: the plant's discrete contact approximations this station supports (all solved by SAP, which
+#: the PG 70's coupler constraint and the implicit PD actuators need; "tamsi" does not have them)
+CONTACT_APPROXIMATIONS = ("sap", "similar", "lagged")
+CONTACT_MODELS = ("point", "hydroelastic_with_fallback")
+FINGER_CONTACT_MODELS = ("point", "hydroelastic")
+
+
+@dataclass
+class FingerContact:
+    """How the PG 70's finger pads touch what they grasp (docs/station.md "Contact").
+
+    ``model: point`` (default): the pads are boxes with four 1 mm corner spheres, point contact
+    with the project's stiffness. ``model: hydroelastic``: the pads are compliant hydroelastic
+    boxes (``hydroelastic_modulus`` Pa, ``hunt_crossley_dissipation`` s/m, ``margin`` m, the
+    tessellation's ``resolution_hint`` m) without the corner spheres, and the objects' collision
+    shapes get rigid hydroelastic representations, so pad–object contact is a pressure patch;
+    every other pair (objects on the table, on each other, the arm) stays point contact. Needs
+    the plant's ``contact_model: hydroelastic_with_fallback``."""
+
+    model: str = "point"
+    hydroelastic_modulus: float = 1.0e7
+    hunt_crossley_dissipation: float = 50.0
+    margin: float = 1.0e-4
+    resolution_hint: float = 0.005
+
+
 @dataclass
 class Scenario:
-    """A whole station set-up. ``source`` (not in YAML) is the file it came from."""
+    """A whole station set-up. ``source`` (not in YAML) is the file it came from.
+
+    Physics (``MultibodyPlantConfig``): ``time_step`` (s), ``contact_model`` (``point`` or
+    ``hydroelastic_with_fallback``), ``discrete_contact_approximation`` (``sap``, ``similar`` or
+    ``lagged``), ``finger_contact`` (:class:`FingerContact`); see
+    :func:`oac_drake.station.contact.plant_config`."""
 
     objects: list[ObjectEntry] = field(default_factory=list)
     stereo: StereoConfig = field(default_factory=StereoConfig)
@@ -98,6 +130,8 @@ class Scenario:
     time_step: float = 0.002
     seed: int = 0
     contact_model: str = "point"
+    discrete_contact_approximation: str = "sap"
+    finger_contact: FingerContact = field(default_factory=FingerContact)
     arm_home_deg: list[float] = field(default_factory=lambda: [0.0, -20.0, 110.0, 0.0, 80.0, 0.0])
     recognise: Optional[RecognisePart] = None
     source: str = "<default>"
@@ -168,14 +202,39 @@ def _check_objects(objects, src: str, base_dir, field_name: str, taken=()) -> No
             raise ScenarioError(f"{_loc(src, where + '.mass')}: expected a positive number (kg), got {o.mass!r}")
 
 
+def _check_finger_contact(sc: Scenario) -> None:
+    src, fc = sc.source, sc.finger_contact
+    if fc.model not in FINGER_CONTACT_MODELS:
+        raise ScenarioError(f"{_loc(src, 'finger_contact.model')}: expected 'point' or "
+                            f"'hydroelastic', got {fc.model!r}")
+    for name, lo, hi in (("hydroelastic_modulus", 1e4, 1e10),
+                         ("hunt_crossley_dissipation", 0.0, 1e3), ("margin", 0.0, 0.005),
+                         ("resolution_hint", 1e-4, 0.05)):
+        v = getattr(fc, name)
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi) or (
+                name in ("hydroelastic_modulus", "resolution_hint") and v <= 0):
+            raise ScenarioError(f"{_loc(src, 'finger_contact.' + name)}: expected a number in "
+                                f"[{lo:g}, {hi:g}], got {v!r}")
+    if fc.model == "hydroelastic" and sc.contact_model != "hydroelastic_with_fallback":
+        raise ScenarioError(f"{_loc(src, 'finger_contact.model')}: 'hydroelastic' fingers need "
+                            f"contact_model: hydroelastic_with_fallback (point contact for every "
+                            f"other pair), got contact_model: {sc.contact_model!r}")
+
+
 def validate(sc: Scenario, base_dir: Path | None = None) -> Scenario:
     """Check every field; resolve mesh paths relative to ``base_dir``. Returns ``sc``."""
     src = sc.source
     if not (isinstance(sc.time_step, (int, float)) and 0 < sc.time_step <= 0.02):
         raise ScenarioError(f"{_loc(src, 'time_step')}: expected a number in (0, 0.02] s, got {sc.time_step!r}")
-    if sc.contact_model not in ("point", "hydroelastic_with_fallback"):
+    if sc.contact_model not in CONTACT_MODELS:
         raise ScenarioError(f"{_loc(src, 'contact_model')}: expected 'point' or "
                             f"'hydroelastic_with_fallback', got {sc.contact_model!r}")
+    if sc.discrete_contact_approximation not in CONTACT_APPROXIMATIONS:
+        raise ScenarioError(f"{_loc(src, 'discrete_contact_approximation')}: expected one of "
+                            f"{', '.join(CONTACT_APPROXIMATIONS)} (the gripper's coupler "
+                            f"constraint needs a SAP-solved approximation), got "
+                            f"{sc.discrete_contact_approximation!r}")
+    _check_finger_contact(sc)
     _check_vec(sc.arm_home_deg, 6, src, "arm_home_deg")
     _check_objects(sc.objects, src, base_dir, "objects")
     if sc.recognise is not None:
@@ -210,6 +269,9 @@ def _type_name(tp) -> str:
     return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
 
 
+_EXPONENT_NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
 def _typecheck(value, tp, source: str, path: str):
     """Check a raw YAML value against a dataclass field type; raise naming the field."""
     import typing
@@ -238,6 +300,8 @@ def _typecheck(value, tp, source: str, path: str):
             out[k] = _typecheck(v, hints[k], source, f"{path + '.' if path else ''}{k}")
         return out
     if tp is float:
+        if isinstance(value, str) and _EXPONENT_NUMBER.fullmatch(value.strip()):
+            return float(value)       # PyYAML (YAML 1.1) reads 1e7 or 2.0e6 as a string
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{source}: {path}: expected a number, got {value!r}")
         return float(value)

@@ -42,13 +42,13 @@ from pydrake.geometry import (ClippingRange, CollisionFilterDeclaration, ColorRe
                               RenderCameraCore, RenderEngineVtkParams, Role, SceneGraph)
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import PdControllerGains
 from pydrake.perception import BaseField, DepthImageToPointCloud
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.primitives import (ConstantValueSource, ConstantVectorSource, Demultiplexer,
-                                        MatrixGain)
+                                        MatrixGain, PassThrough)
 from pydrake.systems.sensors import CameraInfo, PixelType, RgbdSensor
 
 from oac_drake import arm as arm_model
@@ -57,6 +57,7 @@ from oac_drake.errors import ScenarioError
 from oac_drake.objects import ObjectSpec, get_object, mesh_object_spec, object_sdf
 from oac_drake.perception.types import CameraCalibration, StereoCalibration
 from oac_drake.scenario import CameraConfig, Scenario
+from oac_drake.station.contact import apply_finger_contact, plant_config
 from oac_drake.station.ik import RobotIk, X_W_ARMBASE, add_robot, filter_arm_collisions
 
 RESERVED_NAMES = {"table", "arm", "pg70", "stereo_head", "WorldModelInstance",
@@ -111,39 +112,44 @@ def stereo_poses(cfg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------------------------
 # Small LeafSystems of the station
 # --------------------------------------------------------------------------------------------
-class ArmCommand(LeafSystem):
-    """The arm's command input → the plant's PD desired state [q, v].
+class ArmCommand(Diagram):
+    """The arm's command input → the plant's PD desired state [q, v], in C++ systems only (it
+    is evaluated at every plant step).
 
-    ``mode="desired_state"``: input ``desired_state`` (12) is passed on; ``mode="position"``:
-    input ``position`` (6), velocity reference 0. Unconnected: hold ``q_hold`` (home)."""
+    ``mode="desired_state"``: input ``desired_state`` (12) is passed on (a ``PassThrough``);
+    ``mode="position"``: input ``position`` (6), velocity reference 0 (a ``PassThrough`` then
+    a ``MatrixGain`` [I; 0]). Unconnected: hold ``q_hold`` (home): the pass-through's default."""
 
     def __init__(self, q_hold: np.ndarray, mode: str = "desired_state"):
         super().__init__()
         if mode not in ("desired_state", "position"):
             raise ScenarioError(f"arm_command: expected 'desired_state' or 'position', got {mode!r}")
-        self._q = np.asarray(q_hold, float).copy()
-        self._mode = mode
-        n = self._q.size
-        self._in = self.DeclareVectorInputPort(mode, 2 * n if mode == "desired_state" else n)
-        self.DeclareVectorOutputPort("plant_desired_state", 2 * n, self._calc)
-
-    def _calc(self, context, output: BasicVector):
-        n = self._q.size
-        if not self._in.HasValue(context):
-            output.SetFromVector(np.r_[self._q, np.zeros(n)])
-            return
-        x = self._in.Eval(context)
-        output.SetFromVector(x if self._mode == "desired_state" else np.r_[x, np.zeros(n)])
+        q = np.asarray(q_hold, float).copy()
+        n = q.size
+        b = DiagramBuilder()
+        if mode == "desired_state":
+            hold = b.AddNamedSystem("hold", PassThrough(np.r_[q, np.zeros(n)]))
+            b.ExportInput(hold.get_input_port(), mode)
+            b.ExportOutput(hold.get_output_port(), "plant_desired_state")
+        else:
+            hold = b.AddNamedSystem("hold", PassThrough(q))
+            pad = b.AddNamedSystem("zero_velocity", MatrixGain(np.r_[np.eye(n),
+                                                                     np.zeros((n, n))]))
+            b.Connect(hold.get_output_port(), pad.get_input_port())
+            b.ExportInput(hold.get_input_port(), mode)
+            b.ExportOutput(pad.get_output_port(), "plant_desired_state")
+        b.BuildInto(self)
 
 
 class GripperWidthCommand(LeafSystem):
     """``width_command`` (m) → desired state of the two jaws [w/2, w/2, 0, 0] (w clipped to
-    0 … MAX_OPENING). Unconnected: fully open."""
+    0 … MAX_OPENING; not finite: open). Unconnected: fully open. The output depends on the input
+    alone, so it is recomputed only when the command changes, not at every plant step."""
 
     def __init__(self):
         super().__init__()
         self._in = self.DeclareVectorInputPort("width_command", 1)
-        self.DeclareVectorOutputPort("jaw_desired_state", 4, self._calc)
+        self.DeclareVectorOutputPort("jaw_desired_state", 4, self._calc, {self._in.ticket()})
 
     def _calc(self, context, output: BasicVector):
         w = float(self._in.Eval(context)[0]) if self._in.HasValue(context) else pg70.MAX_OPENING
@@ -283,19 +289,17 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras
             raise ScenarioError(f"{scenario.source}: object name '{o.name}' is reserved "
                                 f"({', '.join(sorted(RESERVED_NAMES))})")
     builder = DiagramBuilder()
-    config = MultibodyPlantConfig(time_step=scenario.time_step,
-                                  discrete_contact_approximation="sap",
-                                  contact_model=scenario.contact_model,
-                                  sap_near_rigid_threshold=0.0)
-    plant, scene_graph = AddMultibodyPlant(config, builder)
+    plant, scene_graph = AddMultibodyPlant(plant_config(scenario), builder)
     parser = Parser(plant)
     arm, grip = add_robot(plant, parser)
     q_home = np.deg2rad(np.asarray(scenario.arm_home_deg, float))
     poses = placements(scenario)
+    objects = []
     for o in scenario.objects:
         sdf = object_sdf(object_spec_of(o), model_name=o.name, scale=o.scale, color=o.color,
                          mass=o.mass)
         (inst,) = parser.AddModelsFromString(sdf, "sdf")
+        objects.append(inst)
         plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("body", inst), poses[o.name])
     for i, name in enumerate(arm_model.JOINT_NAMES):
         plant.GetJointActuatorByName(name, arm).set_controller_gains(
@@ -311,6 +315,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras
                                    plant.GetJointByName("right_jaw_joint", grip), 1.0, 0.0)
     plant.Finalize()
     filter_arm_collisions(plant, scene_graph, arm, grip)
+    apply_finger_contact(plant, scene_graph, grip, objects, scenario)
 
     # arm: command adapter, gravity feed-forward, measured state
     cmd = builder.AddNamedSystem("arm_command", ArmCommand(q_home, arm_command))

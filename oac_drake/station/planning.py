@@ -24,11 +24,16 @@ def hold(q: np.ndarray, t0: float = 0.0) -> PiecewisePolynomial:
     return PiecewisePolynomial.ZeroOrderHold([t0, t0 + 1.0], np.c_[q, q])
 
 
-def move_duration(q0, q1, speed_scale: float = 0.35) -> float:
+#: the shortest joint-space move (s) unless the caller asks for another (``min_seconds``)
+MIN_MOVE_SECONDS = 0.4
+
+
+def move_duration(q0, q1, speed_scale: float = 0.35,
+                  min_seconds: float = MIN_MOVE_SECONDS) -> float:
     """Duration (s) of a joint-space move: the slowest joint at ``speed_scale`` of the RX60's
-    velocity limits, ×1.5 for the cubic's peak, at least 0.4 s."""
+    velocity limits, ×1.5 for the cubic's peak, at least ``min_seconds``."""
     dq = np.abs(np.asarray(q1, float) - np.asarray(q0, float))
-    return float(max(0.4, np.max(dq / (arm_model.VELOCITY_LIMITS * speed_scale)) * 1.5))
+    return float(max(min_seconds, np.max(dq / (arm_model.VELOCITY_LIMITS * speed_scale)) * 1.5))
 
 
 def joint_path(qs, times, t0: float) -> PiecewisePolynomial:
@@ -39,18 +44,21 @@ def joint_path(qs, times, t0: float) -> PiecewisePolynomial:
     return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(T, Q, z, z)
 
 
-def joint_move(q0, q1, t0: float, duration: float | None = None) -> PiecewisePolynomial:
-    """A joint-space move from ``q0`` to ``q1`` starting at ``t0``."""
-    d = move_duration(q0, q1) if duration is None else float(duration)
+def joint_move(q0, q1, t0: float, duration: float | None = None,
+               min_seconds: float = MIN_MOVE_SECONDS) -> PiecewisePolynomial:
+    """A joint-space move from ``q0`` to ``q1`` starting at ``t0`` (``duration`` None:
+    :func:`move_duration` with ``min_seconds``)."""
+    d = move_duration(q0, q1, min_seconds=min_seconds) if duration is None else float(duration)
     return joint_path([q0, q1], [0.0, d], t0)
 
 
 def joint_move_to(ik, q0, X_WG, t0: float, *, q_home=None, jaw_opening: float,
-                  duration: float | None = None) -> PiecewisePolynomial:
+                  duration: float | None = None,
+                  min_seconds: float = MIN_MOVE_SECONDS) -> PiecewisePolynomial:
     """A joint-space move from ``q0`` to the IK solution (nearest ``q0``) for ``X_WG``; raises
     :class:`IkError` when there is none."""
     q = ik.solve(X_WG, q0, q_home, jaw_opening=jaw_opening)
-    return joint_move(q0, q, t0, duration)
+    return joint_move(q0, q, t0, duration, min_seconds)
 
 
 def linear_path(ik, q0, X_target, t0: float, *, speed: float = 0.08, q_home=None,
@@ -218,9 +226,10 @@ class ArmMotions:
     def fk(self, q) -> np.ndarray:
         return self.ik.fk(q).GetAsMatrix4()
 
-    def joint_to(self, q0, X_WG, t0: float, width: float, duration=None):
+    def joint_to(self, q0, X_WG, t0: float, width: float, duration=None,
+                 min_seconds: float = MIN_MOVE_SECONDS):
         return joint_move_to(self.ik, q0, X_WG, t0, q_home=self.q_home, jaw_opening=width,
-                             duration=duration)
+                             duration=duration, min_seconds=min_seconds)
 
     def linear_to(self, q0, X_WG, t0: float, width: float, speed: float, max_joint_step=None):
         return linear_path(self.ik, q0, X_WG, t0, speed=speed, q_home=self.q_home,

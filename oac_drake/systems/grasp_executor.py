@@ -61,6 +61,9 @@ class ExecutorConfig:
     lift_speed: float = 0.08
     open_seconds: float = 0.4
     motion_settle_seconds: float = 0.25
+    # the shortest move of a held object asked for without a duration (a motion_request: the
+    # accumulation's 5° turns; planning.move_duration's minimum otherwise)
+    min_turn_seconds: float = plan.MIN_MOVE_SECONDS
     close_timeout: float = 1.5
     scene_change_fraction: float = 0.002  # of pixels changed by > 25 grey levels
     place_clearance: float = 0.004        # G this much higher than at the grasp when placing
@@ -163,8 +166,8 @@ class GraspExecutor(ModeMachine):
         settle = self._cfg.motion_settle_seconds if settle is None else settle
         return replace(m, traj=traj, end=traj.end_time() + settle)
 
-    def _joint_to(self, m, t, X, duration=None):
-        return self._arm.joint_to(self._q(m), X, t, m.gripper_width, duration)
+    def _joint_to(self, m, t, X, duration=None, min_seconds=plan.MIN_MOVE_SECONDS):
+        return self._arm.joint_to(self._q(m), X, t, m.gripper_width, duration, min_seconds)
 
     def _linear_to(self, m, t, X, speed, max_joint_step=None):
         return self._arm.linear_to(self._q(m), X, t, m.gripper_width, speed, max_joint_step)
@@ -346,7 +349,7 @@ class GraspExecutor(ModeMachine):
     def _start_motion(self, m, w, mreq, t):
         w = replace(w, motion_serial=mreq.serial, motion_result=MotionResult(mreq.serial))
         try:
-            traj = self._joint_to(m, t, mreq.X_WG, mreq.duration)
+            traj = self._joint_to(m, t, mreq.X_WG, mreq.duration, self._cfg.min_turn_seconds)
         except IkError as e:
             return Mode.HOLDING, m, replace(w, motion_result=MotionResult(
                 mreq.serial, True, False, str(e)[:160]))
