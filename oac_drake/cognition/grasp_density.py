@@ -113,6 +113,11 @@ def _pq(X) -> tuple[np.ndarray, np.ndarray]:
     return X[:, :3, 3].copy(), qt.from_matrix(X[:, :3, :3]).reshape(-1, 4)
 
 
+def grasp_matrices(p, q) -> np.ndarray:
+    """(M, 4, 4) poses X_OG from positions (M, 3) and unit quaternions (M, 4) (w, x, y, z)."""
+    return _matrix(p, q)
+
+
 def _matrix(p, q) -> np.ndarray:
     p, q = np.atleast_2d(p), np.atleast_2d(q)
     X = np.tile(np.eye(4), (len(p), 1, 1))

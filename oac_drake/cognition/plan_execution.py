@@ -10,7 +10,7 @@ again, excluding what failed (:class:`~oac_drake.cognition.task_state.Failure`).
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -45,6 +45,117 @@ def grasp_order(rec, planned: int) -> list[int]:
     one, then the others by their record (:meth:`ObjectRecord.ranked_grasps`)."""
     ranked = [next(i for i, x in enumerate(rec.grasps) if x is g) for g in rec.ranked_grasps()]
     return ([planned] if planned in ranked else []) + [i for i in ranked if i != planned]
+
+
+#: how a pick chooses its grasps (:func:`pick_candidates`)
+GRASP_CHOICES = ("density", "record")
+
+
+@dataclass(frozen=True)
+class PickCandidates:
+    """The grasps a pick tries, best first: ``X_WG`` (N, 4, 4) in W, ``X_OG`` (N, 4, 4) the same
+    in the object's frame (after the symmetric turn of :meth:`ObjectRecord.transfer_grasp`),
+    ``ids`` (N,) the candidate ids the executor reports (the memory grasp index for
+    ``"record"``, ``DENSITY_ID0 + id_offset + k`` for the k-th density draw), ``log_q`` (N,)
+    the proposal's log density at each draw (nan: not drawn from the density), ``ega_types``,
+    ``openings``,
+    ``scores`` (the record's rank or the density's P̂)."""
+
+    X_WG: np.ndarray
+    X_OG: np.ndarray
+    ids: np.ndarray
+    log_q: np.ndarray
+    ega_types: np.ndarray
+    openings: np.ndarray
+    scores: np.ndarray
+
+    def __len__(self) -> int:
+        return int(len(self.ids))
+
+    def __deepcopy__(self, memo):
+        return self
+
+    def index_of(self, candidate_id: int) -> int | None:
+        hit = np.flatnonzero(self.ids == int(candidate_id))
+        return int(hit[0]) if hit.size else None
+
+    def feedback(self, object_id: str, candidate_id: int, success: bool) -> tuple:
+        """The object memory's feedback entry of one try: (object id, memory grasp index or
+        -1, success, X_OG, log q or None, EGA type, opening)."""
+        j = self.index_of(candidate_id)
+        if j is None:
+            return (object_id, int(candidate_id), bool(success))
+        lq = float(self.log_q[j])
+        return (object_id, int(candidate_id) if candidate_id < DENSITY_ID0 else -1,
+                bool(success), self.X_OG[j], lq if np.isfinite(lq) else None,
+                int(self.ega_types[j]), float(self.openings[j]))
+
+
+#: density draws are reported as candidate ids from here (memory grasp indices stay below)
+DENSITY_ID0 = 100000
+
+
+def pick_candidates(rec, X_WO: np.ndarray, planned: int, excluded=(), *,
+                    choice: str = "density", n_samples: int = 64, seed=0,
+                    base_xy=(0.0, 0.0), symmetry=None, id_offset: int = 0) -> PickCandidates:
+    """The grasps a pick of object ``rec`` at ``X_WO`` tries, best first.
+
+    ``choice="density"`` (Detry et al. 2011, :mod:`oac_drake.cognition.grasp_density`):
+    ``n_samples`` draws of the object's grasp density (seeded by ``seed``), ranked by its
+    success estimate P̂ — the density moves with every try the object memory adds, so what
+    failed becomes less likely and what worked more. ``choice="record"`` (the ablation): the
+    stored grasps in :func:`grasp_order` (the planned one first, then by their success
+    record), those in ``excluded`` (memory indices) left out. Either way each grasp is put at
+    X_WO by :meth:`ObjectRecord.transfer_grasp`; reachability is the proposer's filters'
+    job. ``id_offset`` keeps the density draws' ids of successive picks apart."""
+    from oac_drake.errors import InputError
+
+    if choice not in GRASP_CHOICES:
+        raise InputError(f"grasp_choice: expected one of {', '.join(GRASP_CHOICES)}, got "
+                         f"{choice!r}")
+    X_WO = np.asarray(X_WO, float)
+    if choice == "record":
+        idx = [i for i in grasp_order(rec, planned) if i not in set(excluded)]
+        X_OG = [np.asarray(rec.grasps[i].X_OG, float) for i in idx]
+        ega = [rec.grasps[i].ega_type for i in idx]
+        opening = [rec.grasps[i].opening for i in idx]
+        ids = list(idx)
+        log_q = [np.nan] * len(idx)
+        scores = [1.0 / (1 + k) for k in range(len(idx))]
+    else:
+        if not rec.grasps and rec.grasp_density is None:
+            X_OG, ega, opening, ids, log_q, scores = [], [], [], [], [], []
+        else:
+            from oac_drake.cognition.grasp_density import grasp_matrices
+
+            d = rec.density()
+            rng = np.random.default_rng(seed)
+            P, Q, ega, opening, log_q = d.sample(int(n_samples), rng)
+            score = d.success_probability(P, Q)
+            order = np.argsort(-score, kind="stable")
+            X_OG = list(grasp_matrices(P[order], Q[order]))
+            ega, opening, log_q = ega[order], opening[order], log_q[order]
+            scores = score[order]
+            ids = [DENSITY_ID0 + int(id_offset) + k for k in range(len(order))]
+    X_WG, X_OG_t = [], []
+    for Xo, et, op in zip(X_OG, ega, opening):
+        g = _GraspLike(Xo, int(et), float(op))
+        Xw = rec.transfer_grasp(g, X_WO, base_xy=base_xy, symmetry=symmetry)
+        X_WG.append(Xw)
+        X_OG_t.append(np.linalg.inv(X_WO) @ Xw)
+    n = len(X_WG)
+    return PickCandidates(np.asarray(X_WG, float).reshape(n, 4, 4),
+                          np.asarray(X_OG_t, float).reshape(n, 4, 4), np.asarray(ids, int),
+                          np.asarray(log_q, float).reshape(n),
+                          np.asarray([e if e in (1, 2, 3, 4) else 4 for e in ega], int),
+                          np.asarray(opening, float).reshape(n), np.asarray(scores, float))
+
+
+@dataclass(frozen=True)
+class _GraspLike:
+    X_OG: np.ndarray
+    ega_type: int
+    opening: float
 
 
 def put_down_poses(X_WO_target: np.ndarray, X_WO_picked: np.ndarray, X_WG_grasp: np.ndarray,
@@ -123,4 +234,6 @@ def failure_of(step):
                    note="not seen there")
 
 
-__all__ = ["pddl_goal", "known_points_W", "failure_of", "belief_from_scene", "grasp_order", "put_down_poses", "effect_seen"]
+__all__ = ["pddl_goal", "known_points_W", "failure_of", "belief_from_scene", "grasp_order",
+           "put_down_poses", "effect_seen", "pick_candidates", "PickCandidates", "GRASP_CHOICES",
+           "DENSITY_ID0"]

@@ -90,6 +90,9 @@ class Recognition:
     accepted: tuple = ()         # ids the mode's rule accepted (before taking the best)
     distances: dict = field(default_factory=dict)   # id → {"gng": r, "nim": r} normalised
     reason: str = ""             # why unknown / how decided
+    # the other rules' answers on the same evidence (mode → object id or None): the ablation
+    # of the live recognition (:func:`fuse` with ``alternatives=True``)
+    alternatives: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         def num(v):
@@ -103,7 +106,7 @@ class Recognition:
                     shape_ok=list(self.shape_ok), accepted=list(self.accepted),
                     distances={k: {c: num(v) for c, v in d.items()}
                                for k, d in self.distances.items()},
-                    reason=self.reason)
+                    reason=self.reason, alternatives=dict(self.alternatives))
 
 
 @dataclass(frozen=True)
@@ -365,12 +368,19 @@ def shape_compatible(rec, hyp: Hypothesis, height_tol: float = 0.2, min_height_t
 
 def fuse(kb, gng, nim_probabilities=(), nim_fixations: int = 0,
          hypothesis: Hypothesis | None = None, *, nim_evidence=None, mode: str = "fused",
-         params: FusionParams = FusionParams()) -> Recognition:
+         params: FusionParams = FusionParams(), alternatives: bool = False) -> Recognition:
     """:func:`decide` over the known objects of the knowledge base ``kb`` (ids and learned
     shapes from its records; NIM classes from ``kb.nim_class_ids``): ``gng`` the view memory's
     :class:`~oac_drake.memory.view_memory.Candidates` for the region, ``nim_probabilities`` /
     ``nim_evidence`` (:func:`oac_drake.memory.nim_class.fixation_evidence` of the gaze's
-    fixations) NIM-CLASS^TD's, ``hypothesis`` the region's size."""
+    fixations) NIM-CLASS^TD's, ``hypothesis`` the region's size. With ``alternatives`` the
+    answer also carries every rule's answer on the same evidence (``Recognition.alternatives``)."""
     app = appearance_evidence(kb.ids, gng, nim_evidence, kb.nim_class_ids, nim_probabilities,
                               nim_fixations)
-    return decide(kb.ids, [kb.get(k) for k in kb.ids], hypothesis, app, mode, params)
+    shapes = [kb.get(k) for k in kb.ids]
+    rec = decide(kb.ids, shapes, hypothesis, app, mode, params)
+    if not alternatives:
+        return rec
+    alt = {m: (rec.object_id if m == mode else
+               decide(kb.ids, shapes, hypothesis, app, m, params).object_id) for m in MODES}
+    return replace(rec, alternatives=alt)

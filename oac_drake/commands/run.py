@@ -10,8 +10,11 @@ plus the ``recognise:`` distractors), **recognise** the known objects (NIM-CLASS
 the OACs (re-grasp with the stored grasps, place in the bin); and the grasp reflex from scratch
 on the same new scene as the baseline. ``--until born`` runs the birth episode only (paper E);
 ``--pipeline station`` the station check (a grasp scripted from ground truth, then lift).
-``--memory DIR`` starts knowing the objects saved there (the explore phase is skipped) and
-writes the extended memory back. Exit code 0 when it did its job (an object born, the plan's
+``--memory DIR`` starts knowing the objects saved there (the explore phase is skipped),
+recognises, localises, plans and picks in the ``--scenario`` scene as given, and writes the
+extended memory back; the scene's objects that carry the names they were learned under are
+scored by ground truth (the memory's ``evaluation_identities.json``, never read by the robot);
+with none, only the robot's answers are reported and the exit code follows its own verdicts. Exit code 0 when it did its job (an object born, the plan's
 goal reached / lifted), 3 when it ran but did not, 1 on bad input.
 """
 
@@ -93,16 +96,22 @@ def run_cycle(args, sc, out: Path) -> int:
     from oac_drake.jsonio import write_json
     from oac_drake.progress import EpisodeProgress
     from oac_drake.cognition.knowledge import load_knowledge, save_knowledge
-    from oac_drake.oac.lifecycle import run_lifecycle
+    from oac_drake.oac.lifecycle import load_identities, run_lifecycle, save_identities
 
     if args.max_objects < 1:
         raise InputError(f"--max-objects: expected >= 1, got {args.max_objects}")
-    kb = None
+    kb, ids, X_ref = None, {}, {}
     if args.memory and (Path(args.memory) / "index.json").is_file():
         kb = load_knowledge(args.memory)
+        ids, X_ref = load_identities(args.memory)
+        scene_names = {o.name for o in sc.objects}
+        named = sorted(n for n in ids.values() if n in scene_names)
         if not args.quiet:
-            print(f"starting from the object memory {args.memory}: {', '.join(kb.ids)}",
-                  file=sys.stderr)
+            print(f"starting from the object memory {args.memory}: {', '.join(kb.ids)}; "
+                  f"recognising in {sc.source} as given; "
+                  + (f"scored by ground truth for {', '.join(named)} (names as when learned)"
+                     if named else "no ground-truth scoring (no object of the scene carries a "
+                     "name it was learned under): only the robot's answers"), file=sys.stderr)
     meshcats = []
 
     def new_meshcat():
@@ -118,18 +127,29 @@ def run_cycle(args, sc, out: Path) -> int:
     res = run_lifecycle(sc, knowledge=kb, recognise_seed=args.recognise_seed,
                         meshcat_factory=None if args.no_meshcat and not args.serve
                         else new_meshcat, progress=progress,
-                        baseline=not args.no_baseline, max_objects=args.max_objects)
+                        baseline=not args.no_baseline and (kb is None or bool(ids)),
+                        max_objects=args.max_objects, identities=ids, reference_poses=X_ref,
+                        scene_as_given=kb is not None)
     out.mkdir(parents=True, exist_ok=True)
     m = res.metrics
     m["scenario"] = sc.source
     files = write_cycle_files(res, out, args)
     mem_dir = save_knowledge(res.knowledge, out / "memory", command="oac-drake run")
+    save_identities(mem_dir, res.identities, res.reference_poses)
     if args.memory:
         save_knowledge(res.knowledge, args.memory, command="oac-drake run")
+        save_identities(args.memory, res.identities, res.reference_poses)
     m["files"] = sorted(files + ["memory/", "lifecycle.json"])
     write_json(out / "lifecycle.json", m)
     say(args, cycle_summary(m, out))
-    ok = bool(m["objects_born"] or kb is not None) and bool(m.get("plan_success"))
+    if kb is not None and not m.get("ground_truth_scoring", True):
+        # a user's own scene: no ground truth to judge the goal by; done when it planned and
+        # every planned pick held its object (the robot's own verdicts)
+        picks = m.get("regrasp_attempts", [])
+        m["plan_success"] = None
+        ok = bool(res.plans) and bool(picks) and all(p["picked"] for p in picks)
+    else:
+        ok = bool(m["objects_born"] or kb is not None) and bool(m.get("plan_success"))
     rc = finish(args, m, ok=ok, reason="the plan's goal was not reached in the simulator"
                 if m["objects_born"] or kb is not None else "no object was born")
     serve_meshcat(args, *meshcats)

@@ -223,6 +223,17 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
         t_obs = s.observations[0].time if s.observations else 0.0
         true0 = log.poses_at(t_obs)
         known_names = {v: k for k, v in res.identities.items()}
+        m["ground_truth_scoring"] = bool(set(known_names) & set(true0))
+        if not m["ground_truth_scoring"]:     # a user's scene of objects never named at learning
+            m["recognitions"] = [dict(hypothesis=r.hypothesis, said=r.object_id,
+                                      rules=dict(getattr(r, "alternatives", {})))
+                                 for r in s.recognitions]
+            m["poses"] = [dict(object_id=o, X_WO=np.asarray(X).round(5).tolist())
+                          for o, X, _ in s.poses]
+            m["regrasp_attempts"] = [dict(object_id=o, picked=bool(ok), attempts=int(n))
+                                     for o, ok, n in s.step_results]
+            m["goal"] = rec.scenario.recognise.goal if rec.scenario.recognise else "all-in:bin"
+            return m
         correct = []
         for r in s.recognitions:
             h = s.hypotheses[r.hypothesis]
@@ -230,8 +241,11 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
             truth = known_names.get(name)
             ok = (r.object_id == truth)
             correct.append(ok)
+            alt = {md: dict(said=o, correct=bool(o == truth))
+                   for md, o in getattr(r, "alternatives", {}).items()}
             m["recognitions"].append(dict(hypothesis=r.hypothesis, true_object=name,
-                                          true_id=truth, said=r.object_id, correct=bool(ok)))
+                                          true_id=truth, said=r.object_id, correct=bool(ok),
+                                          rules=alt))
         # a known object in the new scene that no hypothesis was taken for is a miss too
         seen = {x["true_object"] for x in m["recognitions"]}
         lo, hi = rec.run.oac.config.proposal.roi_lo, rec.run.oac.config.proposal.roi_hi
@@ -245,6 +259,7 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
                                           true_id=known_names[name], said=None, correct=False))
         if correct:
             m["recognition_accuracy"] = float(np.mean(correct))
+        m.update(recognition_rule_summary(m["recognitions"]))
         te, re_ = [], []
         for oid, X, spread in s.poses:
             name = res.identities.get(oid)
@@ -268,8 +283,15 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
         if first:
             m["regrasp_first_attempt_success"] = float(np.mean(
                 [ok and n == 1 for _, ok, n in first]))
-        m["regrasp_attempts"] = [dict(object_id=o, picked=bool(ok), attempts=int(n))
-                                 for o, ok, n in first]
+        firsts = pick_first_attempts(first, list(s.attempts))
+        m["regrasp_attempts"] = [
+            dict(object_id=o, picked=bool(ok), attempts=int(n), true_object=res.identities.get(o),
+                 first_attempt_lifted=bool(a is not None and attempt_lifted(
+                     log, a, res.identities.get(o))))
+            for (o, ok, n), (_, a) in zip(first, firsts)]
+        if m["regrasp_attempts"]:
+            m["regrasp_first_attempt_lifted"] = float(np.mean(
+                [r["first_attempt_lifted"] for r in m["regrasp_attempts"]]))
         # the goal in the simulator
         goal = rec.scenario.recognise.goal if rec.scenario.recognise else "all-in:bin"
         m["goal"] = goal
@@ -283,6 +305,52 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
             [b["first_attempt_success"] for b in res.baseline]))
         m["reflex_baseline"] = res.baseline
     return m
+
+
+def recognition_rule_summary(recognitions) -> dict:
+    """Accuracy of each recognition rule (shape, appearance, fused: the same hypotheses, the
+    rules' answers on the same evidence) and the open-set false-accept rate (hypotheses of an
+    object the robot never learned, answered with a known id). A known object no hypothesis
+    was taken for counts as wrong for every rule."""
+    out = {}
+    for md in ("shape", "appearance", "fused"):
+        ok = [(x["rules"][md]["correct"] if md in x.get("rules", {}) else x["correct"])
+              if x["hypothesis"] is not None else False for x in recognitions]
+        out[f"recognition_accuracy_{md}"] = float(np.mean(ok)) if ok else None
+        unk = [x["rules"][md]["said"] is not None if md in x.get("rules", {}) else
+               x["said"] is not None for x in recognitions
+               if x["hypothesis"] is not None and x["true_id"] is None]
+        out[f"unknown_false_accept_{md}"] = float(np.mean(unk)) if unk else None
+    out["unknown_hypotheses"] = sum(1 for x in recognitions
+                                    if x["hypothesis"] is not None and x["true_id"] is None)
+    return out
+
+
+#: how far the intended object must rise during an attempt to count as lifted (m; the
+#: executor lifts by 12 cm)
+LIFT_RISE = 0.05
+
+
+def attempt_lifted(log, attempt, true_name: str | None, min_rise: float = LIFT_RISE) -> bool:
+    """The one rule by which both arms of the re-grasp comparison are scored (ground truth,
+    evaluation only): the robot judged the attempt a success, and the intended true object
+    ``true_name`` rose at least ``min_rise`` between the attempt's start and its end (after the
+    lift), per the simulator's pose log ``log``."""
+    if true_name is None or not attempt.success or attempt.false_success:
+        return False
+    z0 = log.positions_at(attempt.t_start).get(true_name)
+    z1 = log.positions_at(attempt.t_end).get(true_name)
+    return bool(z0 is not None and z1 is not None and z1[2] - z0[2] >= min_rise)
+
+
+def pick_first_attempts(step_results, attempts) -> list[tuple[str, object]]:
+    """(object id, its first attempt or None) of every pick, in order: the episode's attempts
+    are the picks' attempts one after another (``step_results``: (object id, picked, n))."""
+    out, k = [], 0
+    for oid, _, n in step_results:
+        out.append((oid, attempts[k] if n > 0 and k < len(attempts) else None))
+        k += int(n)
+    return out
 
 
 def goal_reached_truth(goal: str, end: dict, identities: dict, posed, mesh_of) -> bool:
@@ -333,16 +401,59 @@ def goal_reached_truth(goal: str, end: dict, identities: dict, posed, mesh_of) -
     return bool(ok and all(ok))
 
 
+#: the evaluation-only file beside a saved object memory: which true object each id was learned
+#: from, and its true pose then (ground truth; the robot never reads it)
+IDENTITIES_FILE = "evaluation_identities.json"
+
+
+def save_identities(directory, identities: dict, reference_poses: dict) -> None:
+    """Write :data:`IDENTITIES_FILE` (strict JSON) into a memory directory."""
+    from pathlib import Path
+
+    from oac_drake.jsonio import write_json
+
+    write_json(Path(directory) / IDENTITIES_FILE, dict(
+        note="ground truth for evaluation only: the robot never reads this file",
+        identities=dict(identities), reference_poses={
+            k: np.asarray(v, float).round(9).tolist() for k, v in reference_poses.items()}))
+
+
+def load_identities(directory) -> tuple[dict, dict]:
+    """(identities, reference poses) from a memory directory's :data:`IDENTITIES_FILE`
+    (empty when there is none); a malformed file is a DataError naming it."""
+    import json
+    from pathlib import Path
+
+    from oac_drake.errors import DataError
+
+    p = Path(directory) / IDENTITIES_FILE
+    if not p.is_file():
+        return {}, {}
+    try:
+        d = json.loads(p.read_text())
+        ids = {str(k): str(v) for k, v in d["identities"].items()}
+        X = {str(k): np.asarray(v, float).reshape(4, 4) for k, v in d["reference_poses"].items()}
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
+        raise DataError(f"{p}: expected {{identities: {{id: name}}, reference_poses: {{id: "
+                        f"4x4}}}} ({e})") from None
+    return ids, X
+
+
 def run_lifecycle(scenario: Scenario, *, knowledge=None, recognise_seed: int | None = None,
                   meshcat_factory=None, progress=None, baseline: bool = True,
                   t_max_explore: float = 900.0, t_max_recognise: float = 600.0,
                   max_objects: int = 6, identities: dict | None = None,
-                  reference_poses: dict | None = None) -> LifecycleResult:
+                  reference_poses: dict | None = None, lookalikes: int = 0,
+                  recognise_changes: dict | None = None,
+                  scene_as_given: bool = False) -> LifecycleResult:
     """Run the life cycle on ``scenario`` (module docstring). With ``knowledge`` (a loaded
     memory holding objects) the explore phase is skipped: the robot starts knowing them; then
     ``identities`` / ``reference_poses`` (evaluation only: which true object each id is, and its
     true pose when it was learned) score the run. ``meshcat_factory``: a callable returning a
-    fresh ``Meshcat`` per phase (recordings)."""
+    fresh ``Meshcat`` per phase (recordings). ``lookalikes``: that many look-alikes per
+    built-in object join the new scene (:func:`lookalike_scene`); ``recognise_changes``:
+    changes of the recognise phase's config (:meth:`OacConfig.with_` keywords, e.g.
+    ``recogniser__fusion="shape"`` or ``recognise__grasp_choice="record"`` for the ablations)."""
     from oac_drake.oac.episode import run_episode
 
     res = LifecycleResult()
@@ -362,11 +473,16 @@ def run_lifecycle(scenario: Scenario, *, knowledge=None, recognise_seed: int | N
         res.identities = dict(identities or {})
         res.reference_poses = {k: np.asarray(v, float) for k, v in
                                (reference_poses or {}).items()}
-    scene = recognise_scene(scenario, recognise_seed)
+    if scene_as_given:
+        scene = replace(scenario, recognise=scenario.recognise or RecognisePart())
+    else:
+        scene = (lookalike_scene(scenario, recognise_seed, lookalikes) if lookalikes
+                 else recognise_scene(scenario, recognise_seed))
     goal = scene.recognise.goal
     say(f"life cycle, phase 2: recognise, localise, plan ({goal}) in a new scene")
     t0 = time.perf_counter()
-    run = run_episode(scene, recognise_config(goal), t_max=t_max_recognise, progress=progress,
+    run = run_episode(scene, recognise_config(goal, **(recognise_changes or {})),
+                      t_max=t_max_recognise, progress=progress,
                       knowledge=kb, meshcat=meshcat_factory() if meshcat_factory else None)
     res.phases["recognise"] = PhaseRun("recognise", run, scene, time.perf_counter() - t0)
     res.knowledge = run.oac.knowledge(run.context)
@@ -390,9 +506,8 @@ def _reflex_baseline(scene, episode, identities) -> list[dict]:
     """The grasp reflex from scratch (no memory) on the new scene, once per object the robot
     localised, its EGAs restricted to that object's perceived region (the hypothesis's points'
     horizontal extent + 2 cm): the same "pick this object" task as the re-grasp, without what
-    was learned. First attempt: judged a success and (ground truth, evaluation only) it lifted
-    that object."""
-    from oac_drake.oac.episode import lifted_object, run_episode
+    was learned. Its first attempt is scored by :func:`attempt_lifted`, the re-grasp's rule."""
+    from oac_drake.oac.episode import run_episode
 
     best = {}
     for r in episode.recognitions:
@@ -413,14 +528,8 @@ def _reflex_baseline(scene, episode, identities) -> list[dict]:
             explore__until="grasped", explore__max_attempts=3)
         run = run_episode(scene, cfg, t_max=240.0, evaluate=False)
         atts = run.result.attempts
-        lifted = None
-        if atts and atts[0].success:
-            z0 = {n: p[2] for n, p in run.oac.logger().positions_at(0.0).items()}
-            obj, up = lifted_object(run.oac, run.context, z0)
-            lifted = bool(up and obj == identities.get(oid))
+        lifted = bool(atts) and attempt_lifted(run.oac.logger(), atts[0], identities.get(oid))
         rows.append(dict(object_id=oid, true_object=identities.get(oid),
-                         attempts=len(atts), first_attempt_success=bool(
-                             atts and atts[0].success and not atts[0].false_success
-                             and lifted is not False and lifted is not None),
-                         outcome=run.result.outcome))
+                         attempts=len(atts), first_attempt_success=lifted,
+                         first_attempt_lifted=lifted, outcome=run.result.outcome))
     return rows

@@ -44,7 +44,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from oac_drake.errors import InputError
-from oac_drake.memory.nim_class import NimMemory, NimSession
+from oac_drake.memory.nim_class import NimEvidence, NimMemory, NimSession, fixation_evidence
 from oac_drake.memory.nim_features import FeatureParams, ImageFeatures, extract_image_features
 
 
@@ -63,6 +63,9 @@ class GazeState:
     # near-black view); no saccade is possible, the beliefs stay uniform, decision -1
     no_contours: bool = False
     hard_images: int = 0           # images without contour locations seen so far (counted)
+    # open set (paper B's memory with an "unknown" threshold): the fixations' mean squared
+    # distance to each class's stored samples (None before the first fixation)
+    evidence: NimEvidence | None = None
 
     @property
     def n_fixations(self) -> int:
@@ -182,7 +185,8 @@ class GazeController(LeafSystem):
         fix = np.asarray(sess.fixations, np.int64)
         new = GazeState(key, sess.beliefs.copy(), fix, feats.xy[fix].copy(),
                         sess.probabilities.copy(), sess.decision, serial,
-                        hard_images=prev.hard_images)
+                        hard_images=prev.hard_images,
+                        evidence=fixation_evidence(memory, feats, fix))
         state.get_mutable_abstract_state(self._state).set_value(new)
 
     # -- outputs -------------------------------------------------------------------------------

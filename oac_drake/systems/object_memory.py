@@ -22,8 +22,11 @@ task sequencer's command says:
   images (paper B); its model in O, X_WO_ref = X_WG at the grasp (O = G then), a hierarchical pose model (paper A)
   fitted on the model at X_WO_ref, the MVBB boxes and box grasps (paper C), the reflex grasp that
   worked (X_OG = I, its EGA type), and the memories over all objects are learned again;
-* ``feedback`` events (a serial number and ((object id, grasp index, success), ...)) count tries and
-  successes of the grasps.
+* ``feedback`` events (a serial number and ((object id, grasp index, success[, X_OG, log q,
+  EGA type, opening]), ...)) count tries and successes of the stored grasps (index >= 0) and
+  add each try with its X_OG to the object's grasp density (Detry et al. 2011,
+  :meth:`~oac_drake.cognition.knowledge.KnowledgeBase.with_grasp_try`; log q from the density
+  draw it was, None for a stored grasp).
 
 The initial knowledge base is a parameter (e.g. loaded with ``oac-drake run --memory DIR``).
 """
@@ -55,7 +58,7 @@ class LearnCommand:
     opening: float = 0.0
     born_at: float = 0.0
     feedback_serial: int = 0      # raised once per grasp result
-    feedback: tuple = ()          # ((object_id, grasp_index, success), ...) since the last serial
+    feedback: tuple = ()          # (object_id, grasp_index, success[, X_OG, log_q, ega, opening])
 
     def __deepcopy__(self, memo):
         return self
@@ -140,9 +143,8 @@ class ObjectMemory(LeafSystem):
             kb2 = self._commit(context, cmd, col, kb)
             col2 = _Collect(commit_serial=cmd.commit_serial, feedback_serial=col2.feedback_serial)
         if cmd.feedback_serial > col2.feedback_serial and cmd.feedback:
-            for oid, k, ok in cmd.feedback:
-                if oid in kb2.ids:
-                    kb2 = kb2.with_grasp_result(oid, int(k), bool(ok))
+            for entry in cmd.feedback:
+                kb2 = _with_feedback(kb2, *entry)
             col2 = replace(col2, feedback_serial=cmd.feedback_serial)
         if col2 is col and kb2 is kb:
             return EventStatus.DidNothing()
@@ -219,3 +221,23 @@ class ObjectMemory(LeafSystem):
         rec = ObjectRecord(cmd.object_id, model, X_ref, views, tuple(study), tuple(grasps),
                            pose, boxes, float(cmd.born_at))
         return kb.with_object(rec)
+
+
+def _with_feedback(kb, oid, k, ok, X_OG=None, log_q=None, ega_type=0, opening=0.0):
+    """One try of object ``oid``: the stored grasp ``k``'s record (k >= 0) and the grasp density
+    (the try at X_OG; a stored grasp without X_OG: at its own X_OG)."""
+    if oid not in kb.ids:
+        return kb
+    rec = kb.get(oid)
+    stored = 0 <= int(k) < len(rec.grasps)
+    if X_OG is None and stored:
+        g = rec.grasps[int(k)]
+        X_OG, ega_type, opening = g.X_OG, g.ega_type, g.opening
+    # the density first: made from the record (memories without one), it must not count this
+    # try twice
+    if X_OG is not None and (rec.grasps or rec.grasp_density is not None):
+        kb = kb.with_grasp_try(oid, np.asarray(X_OG, float), bool(ok), log_q, int(ega_type),
+                               float(opening))
+    if stored:
+        kb = kb.with_grasp_result(oid, int(k), bool(ok))
+    return kb

@@ -30,7 +30,7 @@ from pydrake.common.value import AbstractValue
 from oac_drake.cognition import plan_execution as X
 from oac_drake.cognition.records import Observation
 from oac_drake.cognition.task_planning import Plan, PlanningRequest, no_plan
-from oac_drake.cognition.task_state import Failure
+from oac_drake.cognition.task_state import Failure, default_destinations
 from oac_drake.grasping import ega as E
 from oac_drake.perception.types import Primitives3D
 from oac_drake.station.models import ARM_BASE_XY
@@ -54,6 +54,9 @@ class RecogniseConfig:
     planner: str = "planner"
     bin_capacity: int | None = None
     max_attempts: int = 6                 # transferred grasps tried per pick
+    grasp_choice: str = "density"         # or "record" (plan_execution.pick_candidates)
+    density_samples: int = 64
+    density_seed: int = 0
     max_replans: int = 6
     # a pick after other actions first localises the object again in a fresh frame, in the
     # hypothesis nearest (horizontally, within this radius) to where it was; 0: never
@@ -86,6 +89,7 @@ class _Work:
     picking: str = ""
     pick_attempts0: int = 0
     tried: tuple = ()                     # memory grasp indices tried in this pick
+    draws: object = None                  # plan_execution.PickCandidates of this pick
     holding: str = ""
     X_WG_held: np.ndarray | None = None
     X_WO_picked: np.ndarray | None = None
@@ -175,7 +179,7 @@ class RecogniseSequencer(SequencerBase):
         try:
             state = X.belief_from_scene(kb, b.poses, b.hypotheses, b.recognitions,
                                         excluded=wk.failures, holding=wk.holding,
-                                        destinations=self._destinations())
+                                        destinations=default_destinations(self._cfg.bin_capacity))
         except Exception as e:                # noqa: BLE001 — a belief the planner cannot use
             return self._done(ep, wk, t, f"no belief to plan from: {e}")
         if not state.objects:
@@ -184,11 +188,6 @@ class RecogniseSequencer(SequencerBase):
         req = PlanningRequest(self._serial(wk), state, X.pddl_goal(self._cfg.goal),
                               reason=wk.why, mode=self._cfg.planner)
         return Mode.PLAN, ep, replace(wk, planning_request=req)
-
-    def _destinations(self):
-        from oac_drake.cognition.task_state import default_destinations
-
-        return default_destinations(self._cfg.bin_capacity)
 
     @staticmethod
     def _serial(wk) -> int:
@@ -268,24 +267,24 @@ class RecogniseSequencer(SequencerBase):
         return self._start_pick(context, ep, wk, t, resume=wk.resume)
 
     def _start_pick(self, context, ep, wk, t, resume: bool = False):
-        """The pick OAC: the object's grasps transferred into W (the planned one first, then
-        the others by their record; those that failed before left out)."""
+        """The pick OAC: the object's grasps transferred into W (plan_execution.pick_candidates)."""
         step = wk.plan.steps[wk.step]
         rec = self._kbase(context).get(step.object_id)
         X_WO = self._pose(wk, step.object_id)
-        sym = rec.yaw_symmetry()
         bad = {f.grasp_index for f in wk.failures if f.kind == "grasp"
                and f.object_id == step.object_id} | (set(wk.tried) if resume else set())
-        idx = [i for i in X.grasp_order(rec, step.grasp_index) if i not in bad]
-        Xs = [rec.transfer_grasp(rec.grasps[i], X_WO, base_xy=ARM_BASE_XY, symmetry=sym)
-              for i in idx]
-        egas = E.Egas(np.array(Xs).reshape(-1, 4, 4), [rec.grasps[i].opening for i in idx],
-                      [rec.grasps[i].ega_type if rec.grasps[i].ega_type in (1, 2, 3, 4) else 4
-                       for i in idx], np.zeros((len(idx), 2), int), np.array(idx, int),
-                      np.ones(len(idx)))
-        wk = replace(wk, picking=step.object_id, transferred=egas, tried=wk.tried if resume
-                     else (), pick_attempts0=wk.pick_attempts0 if resume else len(ep.attempts))
-        ep = self.say(ep, t, f"pick {rec.id}: {len(egas)} grasps transferred (X_WG = X_WO · X_OG)")
+        c = X.pick_candidates(rec, X_WO, step.grasp_index, bad, choice=self._cfg.grasp_choice,
+                              n_samples=self._cfg.density_samples, seed=(
+                                  self._cfg.density_seed, len(ep.attempts), wk.step),
+                              base_xy=ARM_BASE_XY, symmetry=rec.yaw_symmetry(),
+                              id_offset=1000 * len(ep.attempts))
+        egas = E.Egas(c.X_WG, c.openings, c.ega_types, np.zeros((len(c), 2), int), c.ids,
+                      np.ones(len(c)))
+        wk = replace(wk, picking=step.object_id, transferred=egas, draws=c,
+                     tried=wk.tried if resume else (),
+                     pick_attempts0=wk.pick_attempts0 if resume else len(ep.attempts))
+        ep = self.say(ep, t, f"pick {rec.id}: {len(egas)} grasps ({self._cfg.grasp_choice}) "
+                             f"transferred (X_WG = X_WO · X_OG)")
         if not len(egas):
             return self._pick_failed(context, ep, wk, t)
         return Mode.FILTER, ep, wk
@@ -323,10 +322,11 @@ class RecogniseSequencer(SequencerBase):
             ep = self.say(ep, t, f"attempt {a.index}: EGA{a.ega_type} → "
                                  f"{'success' if a.success else 'failure'} ({a.reason})")
         ep = replace(ep, attempts=ep.attempts + tuple(res.attempts))
-        fb = tuple((wk.picking, int(a.candidate), bool(a.success)) for a in res.attempts)
-        wk = replace(wk, tried=wk.tried + tuple(int(a.candidate) for a in res.attempts),
-                     learning=replace(wk.learning, feedback_serial=wk.learning.feedback_serial
-                                      + 1, feedback=fb) if fb else wk.learning)
+        fb = tuple(wk.draws.feedback(wk.picking, int(a.candidate), bool(a.success))
+                   for a in res.attempts)
+        n_fb = wk.learning.feedback_serial + 1
+        wk = replace(wk, tried=wk.tried + tuple(int(a.candidate) for a in res.attempts), learning=(
+            replace(wk.learning, feedback_serial=n_fb, feedback=fb) if fb else wk.learning))
         if res.status == Status.HELD:
             n = len(ep.attempts) - wk.pick_attempts0
             ep = replace(ep, step_results=ep.step_results + ((wk.picking, True, n),))
@@ -389,8 +389,7 @@ class RecogniseSequencer(SequencerBase):
         ep = replace(ep, checks=ep.checks + (dict(step=str(step), ok=ok, t=round(t, 3),
                                                   seen=None if not seen else np.round(
                                                       seen[0][:3, 3], 4).tolist()),))
-        ep = self.say(ep, t, f"check: {step.object_id} {'is' if ok else 'is NOT'} where it was "
-                             f"put")
+        ep = self.say(ep, t, f"check: {step.object_id} {'is' if ok else 'is NOT'} where it was put")
         if seen:
             wk = replace(wk, poses=wk.poses + ((step.object_id, np.asarray(seen[0])),))
         if not ok:

@@ -23,7 +23,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 
-from oac_drake.cognition.recognition import fuse
+from oac_drake.errors import InputError
+from oac_drake.cognition.recognition import FusionParams, fuse
 from oac_drake.systems.attention import AttentionCommand
 from oac_drake.systems.messages import RecognitionRequest, SceneBelief, SceneHypotheses
 from oac_drake.systems.mode_machine import ModeMachine
@@ -41,6 +42,17 @@ class RecogniserConfig:
     saccades: int = 12                    # NIM-CLASS^TD fixations per hypothesis
     saccade_period: float = 0.05          # (the gaze controller's period)
     period: float = 0.02
+    # the recognition rule (cognition.recognition.decide): "fused" (size, then appearance with
+    # the open-set test), "appearance" or "shape" (the ablations of bench lifecycle)
+    fusion: str = "fused"
+    fusion_params: FusionParams = FusionParams()
+
+    def __post_init__(self):
+        from oac_drake.cognition.recognition import MODES
+
+        if self.fusion not in MODES:
+            raise InputError(f"recogniser.fusion: expected one of {', '.join(MODES)}, got "
+                             f"{self.fusion!r}")
 
 
 @dataclass(frozen=True)
@@ -134,7 +146,9 @@ class Recogniser(ModeMachine):
             return None                               # the eyes are still looking
         gng = self._opt(self._gng, context)
         probs = gaze.probabilities if (need_nim and fresh and fix) else []
-        rec = fuse(kb, gng, probs, fix, j.scene.hypotheses[j.k])
+        ev = getattr(gaze, "evidence", None) if (need_nim and fresh and fix) else None
+        rec = fuse(kb, gng, probs, fix, j.scene.hypotheses[j.k], nim_evidence=ev,
+                   mode=cfg.fusion, params=cfg.fusion_params, alternatives=True)
         h = j.scene.hypotheses[j.k]
         j = self._say(j, t, f"hypothesis {j.k} (centroid {np.round(h.centroid_W, 3).tolist()}): "
                             f"{rec.object_id or 'unknown'} (GNG {rec.gng_object}, d²="
