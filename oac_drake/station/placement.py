@@ -457,7 +457,7 @@ def settle_scenario(scenario, seconds: float = 1.0, *, cameras: bool = True) -> 
     X1 = {n: plant.EvalBodyPoseInWorld(pctx, bd).GetAsMatrix4() for n, bd in bodies.items()}
     cams = ()
     if cameras:
-        from oac_drake.station.builder import stereo_calibration
+        from oac_drake.station.cameras import stereo_calibration
 
         st = stereo_calibration(scenario)
         cams = (st.left, st.right)
