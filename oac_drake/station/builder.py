@@ -49,14 +49,14 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.primitives import (ConstantValueSource, ConstantVectorSource, Demultiplexer,
                                         MatrixGain, PassThrough)
-from pydrake.systems.sensors import CameraInfo, PixelType, RgbdSensor
+from pydrake.systems.sensors import PixelType, RgbdSensor
 
 from oac_drake import arm as arm_model
 from oac_drake import gripper as pg70
 from oac_drake.errors import ScenarioError
 from oac_drake.objects import ObjectSpec, get_object, mesh_object_spec, object_sdf
 from oac_drake.perception.types import CameraCalibration, StereoCalibration
-from oac_drake.scenario import CameraConfig, Scenario
+from oac_drake.scenario import Scenario
 from oac_drake.station.cameras import (calibration_from, camera_info, look_at,  # noqa: F401
                                       stereo_calibration, stereo_poses)
 from oac_drake.station.contact import apply_finger_contact, plant_config
