@@ -114,8 +114,9 @@ def test_grasp_transfer_through_a_known_pose_lands_on_the_object():
 def test_recognise_and_regrasp_on_a_small_scene(explored):
     """A new scene: the known block re-placed at random plus a duck never seen. The robot
     recognises the block and calls the duck unknown, localises the block within 1 cm, plans
-    "all in the bin" and picks the block with its stored grasp on the first attempt; the memory
-    counts the try. Ground truth for the checks only."""
+    "all in the bin" and picks the block on the first attempt with a grasp drawn from its grasp
+    density; the memory adds the try to the density (the stored grasp's own record is left
+    as it was). Ground truth for the checks only."""
     from oac_drake.oac.episode import run_episode
     from oac_drake.oac.lifecycle import recognise_config, recognise_scene
 
@@ -133,8 +134,11 @@ def test_recognise_and_regrasp_on_a_small_scene(explored):
     assert str(s.plan_steps[0]).startswith("pick object_1") and s.plans[0]["validated"]
     assert s.checks and all(c["ok"] for c in s.checks)        # it looked: the block is there
     assert s.step_results[0][1] and s.step_results[0][2] == 1   # picked, first attempt
-    g = run.oac.knowledge(run.context).get("object_1").grasps[0]
-    assert (g.tries, g.successes) == (2, 2)
+    before = kb.get("object_1").density()
+    after = run.oac.knowledge(run.context).get("object_1")
+    assert len(after.grasp_density) == len(before) + 1 and after.grasp_density.successes[-1]
+    assert (after.grasps[0].tries, after.grasps[0].successes) == (
+        kb.get("object_1").grasps[0].tries, kb.get("object_1").grasps[0].successes)
     end = run.oac.ground_truth().X_WO(run.context, "block")[:3, 3]
     assert end[0] > 0.25                                       # in the bin
 
