@@ -190,9 +190,11 @@ def main(argv: list[str]) -> int:
     sc = load_scenario(args.scenario)
     changes = dict(recognise__grasp_choice=args.grasp_choice)
     t0 = time.perf_counter()
+    say = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True)
+                                   if msg.startswith("life cycle") else None)
     first = run_lifecycle(sc, recognise_seed=episode_seed(args.seed, 0),
                           max_objects=args.max_objects, lookalikes=args.lookalikes,
-                          recognise_changes=changes)
+                          recognise_changes=changes, progress=say)
     cycle_wall = time.perf_counter() - t0
     rows = [dict(first.metrics, episode=0, scene_seed=episode_seed(args.seed, 0), chain=None)]
     with tempfile.TemporaryDirectory(prefix="oac_lifecycle_") as d:
