@@ -14,24 +14,7 @@ from oac_drake.cognition.knowledge import GraspRecord, KnowledgeBase, ObjectReco
 from oac_drake.cognition.plan_execution import DENSITY_ID0, pick_candidates
 from oac_drake.errors import DataError, InputError
 from oac_drake.perception.types import Primitives3D
-
-R = 0.05
-
-
-def side_grasp(theta_deg: float, z: float = 0.05) -> np.ndarray:
-    """X_OG approaching the object's axis horizontally from angle θ (as tests/test_grasp_density)."""
-    t = np.deg2rad(theta_deg)
-    zg = -np.array([np.cos(t), np.sin(t), 0.0])
-    yg = np.array([-np.sin(t), np.cos(t), 0.0])
-    X = np.eye(4)
-    X[:3, :3] = np.column_stack([np.cross(yg, zg), yg, zg])
-    X[:3, 3] = [R * np.cos(t), R * np.sin(t), z]
-    return X
-
-
-def theta_of(X) -> float:
-    return float(np.degrees(np.arctan2(X[1, 3], X[0, 3])) % 360.0)
-
+from test_grasp_density import side_grasp, theta_of   # a side grasp of a 5 cm circle
 
 def record(grasps) -> ObjectRecord:
     rng = np.random.default_rng(0)
