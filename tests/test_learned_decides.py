@@ -211,3 +211,21 @@ def test_identities_file_round_trip_and_errors(tmp_path):
     (tmp_path / IDENTITIES_FILE).write_text('{"identities": 3}')
     with pytest.raises(DataError, match=IDENTITIES_FILE):
         load_identities(tmp_path)
+
+
+def test_reject_channels_rank_without_rejecting():
+    """A channel outside ``reject_channels`` ranks but cannot reject: NIM far (r = 1.6) but GNG
+    near (r = 0.2) is unknown when both may reject and the object when only GNG may; between
+    two accepted objects the NIM distances still decide."""
+    from oac_drake.cognition.recognition import Appearance, FusionParams, decide
+
+    ids = ["object_1", "object_2"]
+    shapes = [SimpleNamespace(height=0.05, footprint=0.05)] * 2
+    app = Appearance(gng_sq_distances=np.array([2.0, 2.5]), gng_threshold=10.0,
+                     gng_activations=np.array([0.0, 1.0]),
+                     nim_sq_distances=np.array([1.6, 3.0]), nim_threshold=1.0)
+    assert decide(ids, shapes, None, app).object_id is None
+    r = decide(ids, shapes, None, app, params=FusionParams(reject_channels=("gng",)))
+    assert r.object_id == "object_1"          # NIM (1.6 vs 3.0) outweighs GNG (0.20 vs 0.25)
+    with pytest.raises(InputError, match="reject_channels"):
+        FusionParams(reject_channels=("sift",))

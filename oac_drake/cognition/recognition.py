@@ -30,7 +30,10 @@
      :func:`~oac_drake.memory.nim_class.calibrate_unknown`). k is *accepted* when r_c(k) <= 1
      in every channel that has a sample of k; the answer is the accepted object of least
      weighted mean r (ties: larger GNG activation + NIM vote share, then memory order); none
-     accepted: unknown. A channel without a threshold does not reject; with no calibrated
+     accepted: unknown. Only the channels in ``FusionParams.reject_channels`` may reject; the
+     others rank only (the live recogniser lets only GNG reject: its NIM threshold, from
+     perturbed in-hand study views, put the robot's own objects standing on the table at
+     1.0–2.6× it on development scenes, so it would reject them; docs/recognition.md). A channel without a threshold does not reject; with no calibrated
      channel at all the answer is the largest GNG activation + NIM vote share (paper D's and
      paper B's own outputs, no open set).
    * ``"fused"`` (default) — both: the appearance rule over the shape-compatible objects only.
@@ -121,6 +124,8 @@ class FusionParams:
     gng_weight: float = 1.0
     nim_weight: float = 1.0
     accept: str = "every"       # "every" channel's r <= 1, or their weighted "mean" <= 1
+    # the channels whose threshold may reject (the open-set test); the others only rank
+    reject_channels: tuple = ("gng", "nim")
 
     def __post_init__(self):
         if self.accept not in ("every", "mean"):
@@ -131,6 +136,9 @@ class FusionParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise InputError(f"FusionParams.{name}: expected a finite number >= 0, got {v!r}")
+        if not set(self.reject_channels) <= {"gng", "nim"}:
+            raise InputError(f"FusionParams.reject_channels: expected a subset of ('gng', "
+                             f"'nim'), got {self.reject_channels!r}")
         if self.gng_weight + self.nim_weight <= 0:
             raise InputError("FusionParams: gng_weight + nim_weight must be > 0")
 
@@ -287,7 +295,13 @@ def decide(ids, shapes, hypothesis: Hypothesis | None, appearance: Appearance | 
             continue                           # no channel has seen this object
         m = float(sum(wt * d[name] for name, _, wt in channels if name in d) / sum(w))
         key[k] = m
-        if (m <= 1.0) if params.accept == "mean" else all(v <= 1.0 for v in d.values()):
+        rej = {c: v for c, v in d.items() if c in params.reject_channels}
+        if params.accept == "mean" and rej:
+            wr = {name: wt for name, _, wt in channels if name in rej}
+            ok = sum(wr[c] * v for c, v in rej.items()) / sum(wr.values()) <= 1.0
+        else:
+            ok = all(v <= 1.0 for v in rej.values())
+        if ok:
             accepted.append(k)
     scores = {k: float(np.exp(-m)) for k, m in key.items()}
     if not accepted:

@@ -45,7 +45,8 @@ class RecogniserConfig:
     # the recognition rule (cognition.recognition.decide): "fused" (size, then appearance with
     # the open-set test), "appearance" or "shape" (the ablations of bench lifecycle)
     fusion: str = "fused"
-    fusion_params: FusionParams = FusionParams()
+    # only GNG's threshold rejects in the live loop (NIM ranks): cognition.recognition docstring
+    fusion_params: FusionParams = FusionParams(reject_channels=("gng",))
 
     def __post_init__(self):
         from oac_drake.cognition.recognition import MODES
