@@ -229,3 +229,25 @@ def test_reject_channels_rank_without_rejecting():
     assert r.object_id == "object_1"          # NIM (1.6 vs 3.0) outweighs GNG (0.20 vs 0.25)
     with pytest.raises(InputError, match="reject_channels"):
         FusionParams(reject_channels=("sift",))
+
+
+def test_segment_objects_indices_are_positions_after_dropping():
+    """Regression (a recogniser crash on a development scene): a point group without enough
+    primitives is dropped, and the hypotheses after it are indexed by their position in the
+    list, as the recogniser and the evaluation index them."""
+    from oac_drake.cognition.recognition import segment_objects
+
+    rng = np.random.default_rng(0)
+
+    def blob(x, y, n):
+        return np.c_[rng.uniform(x - 0.02, x + 0.02, n), rng.uniform(y - 0.02, y + 0.02, n),
+                     rng.uniform(0.01, 0.05, n)]
+
+    cloud = np.vstack([blob(0.0, 0.0, 600), blob(0.2, 0.0, 400), blob(-0.2, 0.1, 300)])
+    X = np.vstack([blob(0.0, 0.0, 5), blob(-0.2, 0.1, 5)])      # none on the middle group
+    n = len(X)
+    P = Primitives3D(X, np.tile([1.0, 0, 0], (n, 1)), np.zeros(n), np.full((n, 3, 3), 0.5),
+                     np.ones(n), np.full(n, 0.01), "W")
+    hyps = segment_objects(P, cloud)
+    assert len(hyps) == 2 and [h.index for h in hyps] == [0, 1]
+    assert hyps[1].centroid_W[0] < -0.1          # the third group, now at position 1

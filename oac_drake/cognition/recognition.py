@@ -324,8 +324,8 @@ def segment_objects(P: Primitives3D, cloud_W: np.ndarray | None = None, *, table
     ``min_height`` above the table and inside the ROI, downsampled to ``voxel``, clustered by
     DBSCAN on (x, y) with ``eps``; groups of fewer than ``min_cloud_points`` points dropped;
     primitives within ``attach_distance`` of a group's points join it; groups with fewer than
-    ``min_primitives`` primitives are kept only for their extent (no pose without primitives).
-    Largest first."""
+    ``min_primitives`` primitives are dropped (no pose without primitives). Largest first;
+    each hypothesis's ``index`` is its position in the returned list."""
     from scipy.spatial import cKDTree
     from sklearn.cluster import DBSCAN
 
@@ -365,8 +365,8 @@ def segment_objects(P: Primitives3D, cloud_W: np.ndarray | None = None, *, table
         hyps.append((len(g), Hypothesis(0, prim, g.mean(axis=0), float(g[:, 2].max() - table_z),
                                         horizontal_extent(g), g)))
     hyps.sort(key=lambda x: -x[0])
-    out = [replace(h, index=i) for i, (_, h) in enumerate(hyps)]
-    return [h for h in out if len(h.primitives) >= min_primitives]
+    kept = [h for _, h in hyps if len(h.primitives) >= min_primitives]
+    return [replace(h, index=i) for i, h in enumerate(kept)]   # index = position in the list
 
 
 def shape_compatible(rec, hyp: Hypothesis, height_tol: float = 0.2, min_height_tol: float = 0.015,
