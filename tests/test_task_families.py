@@ -34,11 +34,17 @@ def test_scenes_are_valid_scenarios_starting_away_from_destinations(family):
 
 
 def test_blocked_scene_the_planner_reaches_the_goal_where_the_loop_does_not():
-    """Development scene 2 of the blocked family: the loop tries the target first and every
-    grasp hits a neighbour; the planner clears two opposite neighbours first."""
-    sc = task_scene("blocked", 2)
-    p = run_planner(sc, np.random.default_rng([2, 1]))
-    f = run_fixed_order(sc, np.random.default_rng([2, 1]))
+    """On a development scene of the blocked family that has a plan (scene 2 stopped having one
+    when the MVBB boxes changed: its target and a neighbour block each other's only grasps, a
+    cycle no planner can break, reported as such), the loop tries the target first and every
+    grasp hits a neighbour; the planner clears the neighbours first."""
+    for k in range(6):
+        sc = task_scene("blocked", k)
+        p = run_planner(sc, np.random.default_rng([k, 1]))
+        if p.plans and p.plans[0].solved:
+            break
+        assert "block each other" in p.why          # the only reason a blocked scene has none
+    f = run_fixed_order(sc, np.random.default_rng([k, 1]))
     assert p.reached and not f.reached and "target" in f.why
     assert any("the gripper hits" in line for line in f.log)
     assert all(pl.validated for pl in p.plans)

@@ -142,16 +142,22 @@ def test_destinations_are_disjoint_from_where_objects_start():
 
 def test_station_free_spots_never_start_an_object_in_a_destination():
     """The station's free-spot sampler (station.builder.placements, over 40 scenario seeds)
-    puts every object's centre in the start area and outside every destination region."""
+    puts every object's centre (of its footprint on the table, where the sampler draws it; the
+    frame origin may lie off it, e.g. the mug's beside its handle) in the start area and outside
+    every destination region."""
     from oac_drake.scenario import ObjectEntry, Scenario
     from oac_drake.station.builder import placements
+    from oac_drake.station.placement import object_footprint, spec_of_entry
 
     dests = default_destinations()
     for seed in range(40):
-        sc = Scenario(objects=[ObjectEntry(name=f"o{k}", model=m) for k, m in
-                               enumerate(("block", "can", "box", "mug"))], seed=seed)
-        for name, X in placements(sc).items():
-            p = X.translation()
+        objs = [ObjectEntry(name=f"o{k}", model=m) for k, m in
+                enumerate(("block", "can", "box", "mug"))]
+        sc = Scenario(objects=objs, seed=seed)
+        for o, (name, X) in zip(objs, placements(sc).items()):
+            fp = object_footprint(spec_of_entry(o), o.scale, o.rpy_deg)
+            p = X.translation().copy()
+            p[:2] += fp.centre_xy
             (x0, y0), (x1, y1) = START_AREA
             assert x0 <= p[0] <= x1 and y0 <= p[1] <= y1
             assert not any(d.contains(p) for d in dests), (seed, name, p)

@@ -61,9 +61,7 @@ class ExecutorConfig:
     lift_speed: float = 0.08
     open_seconds: float = 0.4
     motion_settle_seconds: float = 0.25
-    # the shortest move of a held object asked for without a duration (a motion_request: the
-    # accumulation's 5° turns; planning.move_duration's minimum otherwise)
-    min_turn_seconds: float = plan.MIN_MOVE_SECONDS
+    min_turn_seconds: float = plan.MIN_MOVE_SECONDS   # shortest motion_request move (5° turns)
     close_timeout: float = 1.5
     scene_change_fraction: float = 0.002  # of pixels changed by > 25 grey levels
     place_clearance: float = 0.004        # G this much higher than at the grasp when placing
