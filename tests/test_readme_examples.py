@@ -16,6 +16,7 @@ The block that runs the test suite is what ``.ci/run`` executes (checked, not re
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shlex
@@ -212,8 +213,11 @@ def test_readme_your_data_block_runs_as_written(user_folder):
 @pytest.mark.timeout(5400)
 def test_readme_setup_line_on_a_fresh_clone(tmp_path):
     """The README's first command, as written, in a fresh clone of this repository's HEAD on
-    this machine: a new venv, the light install (no Open3D, no test tools), the main job; it
-    exits 0 and writes out/run/lifecycle.json."""
+    this machine: a new venv, the light install (no Open3D, no test tools), the main job runs
+    to its end — exit 0 (goal reached) or 3 (ran, goal not reached: the CLI's convention; the
+    README says which this machine gives), never a usage, input or internal error — and writes
+    out/run/lifecycle.json with every phase run. Whether the robot reaches the goal is the
+    life cycle's figure (bench lifecycle) and the robustness tests' property, not this one's."""
     (line,) = command_lines(readme_blocks()["bash"][0])
     clone = tmp_path / "oac-drake"
     subprocess.run(["git", "clone", "-q", str(REPO), str(clone)], check=True, timeout=600)
@@ -222,8 +226,10 @@ def test_readme_setup_line_on_a_fresh_clone(tmp_path):
                                   if not p.startswith(str(REPO)))
     r = subprocess.run(["bash", "-c", line], cwd=clone, capture_output=True, text=True,
                        timeout=5000, env=env)
-    assert r.returncode == 0, (r.stdout[-3000:], r.stderr[-3000:])
-    assert (clone / "out" / "run" / "lifecycle.json").is_file()
+    assert r.returncode in (0, 3), (r.returncode, r.stdout[-3000:], r.stderr[-3000:])
+    m = json.loads((clone / "out" / "run" / "lifecycle.json").read_text())
+    assert {"explore", "recognise"} <= set(m["phase_wall_seconds"]), m["phase_wall_seconds"]
+    assert m["objects_born"] >= 1 and (r.returncode == 0) == bool(m["plan_success"]), m
     freeze = subprocess.run([str(clone / ".venv" / "bin" / "python"), "-m", "pip", "freeze"],
                             capture_output=True, text=True).stdout.lower()
     assert "open3d" not in freeze and "pytest" not in freeze     # the light install
