@@ -251,3 +251,29 @@ def test_segment_objects_indices_are_positions_after_dropping():
     hyps = segment_objects(P, cloud)
     assert len(hyps) == 2 and [h.index for h in hyps] == [0, 1]
     assert hyps[1].centroid_W[0] < -0.1          # the third group, now at position 1
+
+
+def test_lifecycle_pose_error_takes_the_nearest_symmetric_turn():
+    """Regression (bench lifecycle reported a 90° median on a block localised well): with the
+    grasp frame O near the vertical axis, a block's estimate a 90° turn away from the truth is
+    the same pose (order 4): error ~0° and the axis point's offset, not 90°; a 30° turn is
+    30° off; a cylinder (order 0) is never off in yaw."""
+    from oac_drake.oac.lifecycle import pose_error
+
+    def Rz(deg, p=(0.0, 0.0, 0.0)):
+        X = np.eye(4)
+        a = np.deg2rad(deg)
+        X[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+        X[:3, 3] = p
+        return X
+
+    X_WT = Rz(20.0, (0.1, 0.05, 0.0))
+    X_TO = np.eye(4)
+    X_TO[:3, 3] = [0.0003, -0.0002, 0.09]             # G at the grasp: 0.36 mm off the axis
+    X_est = X_WT @ Rz(90.0) @ X_TO
+    X_est[:3, 3] += [0.002, 0.0, 0.0]
+    t, r = pose_error(X_est, X_WT, X_TO, 4)
+    assert r < 1e-6 and abs(t - 0.002) < 1e-3
+    t, r = pose_error(X_WT @ Rz(30.0) @ X_TO, X_WT, X_TO, 4)
+    assert r == pytest.approx(30.0, abs=1e-6)
+    assert pose_error(X_WT @ Rz(33.3) @ X_TO, X_WT, X_TO, 0)[1] < 0.6

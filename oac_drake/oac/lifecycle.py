@@ -135,24 +135,28 @@ def yaw_symmetry(mesh, tol: float = 0.002) -> int:
 
 def pose_error(X_est: np.ndarray, X_WT: np.ndarray, X_TO: np.ndarray, order: int
                ) -> tuple[float, float]:
-    """(translation m, rotation deg) between an estimated X_WO and the truth X_WT · X_TO, taken
-    over the poses the object's symmetry makes equivalent: X_WT · S · X_TO with S a rotation
-    about the object's own vertical axis (its frame's z, through the centre of its bottom face)
-    by a multiple of 360°/``order`` (``order`` 0: any angle, sampled every 1°) — the pose nearest
-    the estimate in translation, then its rotation error."""
+    """(translation m, rotation deg) of an estimated X_WO against the truth X_WT · X_TO, over
+    the poses the object's symmetry makes equivalent: X_WT · S · X_TO with S a turn about the
+    object's own vertical axis (its mesh frame's z, through the centre of its bottom face) by a
+    multiple of 360°/``order`` (``order`` 0: any angle, sampled every 1°). The translation error
+    is that of the axis point (the bottom face's centre, X_est · X_TO⁻¹ against X_WT), which
+    every S leaves in place; the rotation error is the smallest over S. (Choosing S by the
+    nearest translation instead picked a turn 90° off whenever the grasp frame O lay near the
+    axis, where the equivalents' translations differ by micrometres.)"""
+    X_est = np.asarray(X_est, float)
+    X_WT = np.asarray(X_WT, float)
+    X_TO = np.asarray(X_TO, float)
+    e_t = float(np.linalg.norm((X_est @ np.linalg.inv(X_TO))[:3, 3] - X_WT[:3, 3]))
     n = 360 if order == 0 else max(int(order), 1)
-    best = None
+    e_r = None
     for k in range(n):
         a = 2 * np.pi * k / n
         S = np.eye(4)
         S[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
-        X_true = X_WT @ S @ X_TO
-        e_t = float(np.linalg.norm(X_est[:3, 3] - X_true[:3, 3]))
-        D = X_true[:3, :3].T @ X_est[:3, :3]
-        e_r = float(np.degrees(np.arccos(np.clip((np.trace(D) - 1) / 2, -1, 1))))
-        if best is None or (round(e_t, 6), e_r) < (round(best[0], 6), best[1]):
-            best = (e_t, e_r)
-    return best
+        D = (X_WT @ S @ X_TO)[:3, :3].T @ X_est[:3, :3]
+        e = float(np.degrees(np.arccos(np.clip((np.trace(D) - 1) / 2, -1, 1))))
+        e_r = e if e_r is None else min(e_r, e)
+    return e_t, e_r
 
 
 @dataclass
