@@ -34,20 +34,36 @@ def test_scenes_are_valid_scenarios_starting_away_from_destinations(family):
 
 
 def test_blocked_scene_the_planner_reaches_the_goal_where_the_loop_does_not():
-    """On a development scene of the blocked family that has a plan (scene 2 stopped having one
-    when the MVBB boxes changed: its target and a neighbour block each other's only grasps, a
-    cycle no planner can break, reported as such), the loop tries the target first and every
-    grasp hits a neighbour; the planner clears the neighbours first."""
-    for k in range(6):
-        sc = task_scene("blocked", k)
-        p = run_planner(sc, np.random.default_rng([k, 1]))
-        if p.plans and p.plans[0].solved:
-            break
-        assert "block each other" in p.why          # the only reason a blocked scene has none
-    f = run_fixed_order(sc, np.random.default_rng([k, 1]))
+    """Development scene 2 of the blocked family: the loop reaches the target while both
+    neighbours of each of its grasps stand, and every grasp hits one; the planner clears the
+    neighbours first."""
+    sc = task_scene("blocked", 2)
+    p = run_planner(sc, np.random.default_rng([2, 1]))
+    f = run_fixed_order(sc, np.random.default_rng([2, 1]))
     assert p.reached and not f.reached and "target" in f.why
     assert any("the gripper hits" in line for line in f.log)
     assert all(pl.validated for pl in p.plans)
+
+
+def test_every_blocked_scene_has_a_plan_the_target_needs_its_neighbours_moved():
+    """The blocked family is solvable: on each development scene the first problem has a plan,
+    and in it some neighbour is picked before the target (its every grasp collides with a
+    neighbour). Fails when the learned grasps are cut so short that a neighbour is blocked by
+    the target in turn (a cycle no planner breaks: 10 of 15 scenes at seed 1000 with 12
+    grasps per object)."""
+    from oac_drake.cognition.task_planning import PlanningRequest, plan_request
+    from oac_drake.cognition.task_state import grasp_check
+
+    for k in range(8):
+        sc = task_scene("blocked", k)
+        b = scene_belief(sc, np.random.default_rng([k, 1]))
+        target = b.get("target")
+        checks = [grasp_check(b, target, g) for g in target.grasps]
+        assert all(c.blockers or not c.reachable for c in checks), k
+        plan = plan_request(PlanningRequest(1, b, sc.goal))
+        assert plan.solved, (k, plan.reason)
+        picks = [s.object_id for s in plan.steps if s.action == "pick"]
+        assert picks.index("target") > 0, (k, picks)
 
 
 def test_failure_scene_is_replanned_with_the_failure_excluded():

@@ -22,9 +22,10 @@ which something failed or was knocked over). Goals of the issue: goal reached >=
 blocked and capacity: loop <= 50 %, planner >= 90 %; every plan validated; goal reached after a
 failure >= 80 %.
 
-Seeds: scene k of family f is drawn from ``task_seed(seed, 1000 f + k)``; the default
-``--seed 1000`` was never used while the families, the geometry thresholds and the search
-were developed (that used the scenes ``task_scene(family, k)`` with k = 0…7; docs/benchmarks.md).
+Seeds: scene k of family f is drawn from ``task_seed(seed, 1000 f + k)``. Development used
+the scenes ``task_scene(family, k)`` with k = 0…7 (docs/benchmarks.md); the published table is
+``--seed 4000``, run once after the last change (seed 1000 was looked at before that change,
+so it is retired; docs/planning.md).
 
     oac-drake bench tasks --symbolic [--scenes N] [--families capacity,stack,...] [--quick]
                                      [--seed S] [--workers N] [--json OUT] [--publish]
@@ -107,7 +108,7 @@ def main(argv: list[str]) -> int:
                     help="comma-separated families: " + ", ".join(FAMILIES))
     ap.add_argument("--no-second-planner", action="store_true",
                     help="do not run Fast Downward on the first problem of each scene")
-    add_bench_arguments(ap)
+    add_bench_arguments(ap, seed_default=4000)
     args = ap.parse_args(argv)
     if not args.symbolic:
         print("oac-drake bench tasks: only the planning-level evaluation exists so far; run it "

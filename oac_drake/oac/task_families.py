@@ -43,7 +43,11 @@ LARGE = ("box", "book", "mug")
 SMALL = ("block", "can")
 LADDER = ("plate", "box", "book", "block")          # bottom → top: each stands on the one before
 KNOCKABLE = ("block", "book")   # boxes: they fall on a face and still fit a bin spot
-MAX_GRASPS = 12
+#: at most this many learned grasps per object, best ε first. 12 left the block with one grasp
+#: from above (the rest from the sides and below, unusable while it stands), so a neighbour of
+#: the blocked target was itself blocked and 10 of 15 blocked scenes had no plan (tasks.json at
+#: seed 1000); every valid box grasp of the built-in objects (at most 72, the plate) is kept
+MAX_GRASPS = 72
 
 
 @dataclass(frozen=True)
@@ -94,7 +98,7 @@ class TaskScene:
 def learned_model(model: str, seed: int = 0) -> tuple:
     """(boxes in O, grasps) the robot learned of the built-in ``model`` at its birth: MVBB
     (fit-and-split, paper C defaults) on 600 points of its surface with 1 mm noise, and up to
-    12 valid box grasps, best first (O: the object's frame, standing as born)."""
+    ``MAX_GRASPS`` valid box grasps, best first (O: the object's frame, standing as born)."""
     import trimesh
 
     from oac_drake.grasping.mvbb_pipeline import MvbbParams, plan_box_grasps
