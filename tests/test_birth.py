@@ -33,7 +33,9 @@ def test_birth_cli_block_episode(tmp_path):
     assert d["model_within_5mm_fraction"] >= 0.8
     assert d["attempts"][-1]["success"] and d["attempts"][-1]["final_width"] > 0.04
     rows = d["reduction_table"]
-    assert all(r["remaining"] <= r["initial"] for r in rows)
+    # every reduction removes; the one gain row (fitted wide grasps) only adds
+    assert all((r["remaining"] >= r["initial"]) if r["stage"].endswith("(added)")
+               else (r["remaining"] <= r["initial"]) for r in rows)
     assert rows[0]["initial"] > rows[-1]["remaining"] > 0
     for f in ("model.ply", "egas.png", "accumulation.png", "model.png", "reduction_table.txt",
               "attempts.json", "birth.json"):

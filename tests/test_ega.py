@@ -265,3 +265,105 @@ def test_rank_puts_vertical_closing_pinches_first():
     egas = E.Egas(np.stack([top, side]), [0.03, 0.03], [1, 1], [[0, 1], [0, 1]], [0, 0], [1, 1])
     assert E.rank_egas(egas).tolist() == [1, 0]
     assert E.rank_egas(egas, top_down_cos=None).tolist() == [0, 1]
+
+
+# ------------------------------------------------------------------ seen-surface collision
+def _surface_of_box(center, half, step=0.002, top_only=False):
+    """Points on the top and the four sides of an axis-aligned box (what a camera above and
+    around sees of a solid block standing on the table)."""
+    cx, cy, cz = center
+    hx, hy, hz = half
+    xs = np.arange(-hx, hx + 1e-9, step)
+    ys = np.arange(-hy, hy + 1e-9, step)
+    zs = np.arange(-hz, hz + 1e-9, step)
+    pts = [np.array([[cx + x, cy + y, cz + hz] for x in xs for y in ys])]
+    if not top_only:
+        pts += [np.array([[cx + sx * hx, cy + y, cz + z] for y in ys for z in zs]) for sx in (-1, 1)]
+        pts += [np.array([[cx + x, cy + sy * hy, cz + z] for x in xs for z in zs]) for sy in (-1, 1)]
+    return np.concatenate(pts)
+
+
+def _top_grasp(p, opening, ega_type, closing_axis="y"):
+    """A grasp from above at p (approach -z of W), jaws closing along W's ``closing_axis``."""
+    from oac_drake.grasping.ega import Egas
+
+    X = np.eye(4)
+    if closing_axis == "y":
+        X[:3, :3] = np.array([[-1.0, 0, 0], [0, 1, 0], [0, 0, -1]])
+    else:
+        X[:3, :3] = np.array([[0, 1.0, 0], [1, 0, 0], [0, 0, -1]])
+    X[:3, 3] = p
+    return Egas(X[None], [opening], [ega_type], [[0, 1]], [0], [1.0])
+
+
+def test_seen_collision_removes_a_pad_inside_a_solid_and_keeps_fingers_around_it():
+    """A 5 cm solid block standing on the table, its top and sides seen. A wide grasp (EGA4)
+    from above with the fingers outside its sides is kept; a pinch (EGA1) on its top edge,
+    12 mm down past the edge with a 20 mm opening, puts one pad inside the block and is
+    removed; an inverted grasp (EGA2) approaching closed onto its top face is removed. With
+    the table's points only (below min_z), nothing is removed."""
+    from oac_drake.grasping.ega import filter_seen_collision
+
+    pts = _surface_of_box((0.0, 0.0, 0.025), (0.025, 0.025, 0.025))
+    wide = _top_grasp((0.0, 0.0, 0.04), 0.066, 4)
+    pinch = _top_grasp((0.0, 0.025, 0.038), 0.020, 1)
+    inverted = _top_grasp((0.0, 0.0, 0.038), 0.040, 2)
+    assert list(filter_seen_collision(wide, pts)) == [0]
+    assert list(filter_seen_collision(pinch, pts)) == []
+    assert list(filter_seen_collision(inverted, pts)) == []
+    table = np.array([[x, y, 0.0] for x in np.linspace(-0.1, 0.1, 60)
+                      for y in np.linspace(-0.1, 0.1, 60)])
+    for e in (wide, pinch, inverted):
+        assert list(filter_seen_collision(e, table)) == [0]
+
+
+def test_seen_collision_keeps_a_pinch_on_a_thin_wall():
+    """A 3 mm thin wall (a box's or bowl's rim, seen on both faces and its top): a pinch on it
+    from above with a 20 mm opening has both fingers in free space — kept; the same pinch
+    moved 14 mm sideways puts a finger into the wall — removed."""
+    from oac_drake.grasping.ega import filter_seen_collision
+
+    pts = _surface_of_box((0.0, 0.0, 0.04), (0.03, 0.0015, 0.04), step=0.0015)
+    on_wall = _top_grasp((0.0, 0.0, 0.07), 0.020, 1)
+    beside = _top_grasp((0.0, 0.014, 0.07), 0.020, 1)
+    assert list(filter_seen_collision(on_wall, pts)) == [0]
+    assert list(filter_seen_collision(beside, pts)) == []
+
+
+def test_seen_check_ranks_flagged_egas_last_and_bad_settings_are_refused():
+    """In its default "rank" mode the seen-surface check keeps every EGA and moves the flagged
+    ones behind the others, each part in its order (a patient robot still tries them); an
+    unknown key or mode in ``ProposalParams.seen`` is refused with the field named."""
+    from oac_drake.errors import InputError
+    from oac_drake.grasping.ega import Egas, ProposalParams, _seen_last
+
+    X = np.repeat(np.eye(4)[None], 4, axis=0)
+    X[:, 0, 3] = [0.0, 0.1, 0.2, 0.3]
+    e = Egas(X, [0.03] * 4, [1, 4, 1, 4], np.zeros((4, 2), int), np.arange(4), np.ones(4))
+    out = _seen_last(e, X[[0, 2]])
+    assert list(out.X_WG[:, 0, 3]) == [0.1, 0.3, 0.0, 0.2]
+    assert len(_seen_last(e, np.zeros((0, 4, 4)))) == 4
+    with pytest.raises(InputError, match="ProposalParams.seen"):
+        ProposalParams(seen={"mode": "sometimes"})
+    with pytest.raises(InputError, match="max_pointz"):
+        ProposalParams(seen={"max_pointz": 3})
+
+
+def test_a_pinch_on_a_solid_edge_becomes_a_wide_grasp_fitted_to_the_seen_block():
+    """A pinch (EGA1, 30 mm) on the top edge of a seen 5 cm block puts a pad inside it; the
+    fitted grasp is an EGA4 centred on the block across the jaws, opened to its 50 mm plus
+    8 mm per side, whose fingers are free. A pinch on a 3 mm wall is not flagged, so nothing is
+    fitted to it; a block wider than the jaws (8 cm) gets no fitted grasp."""
+    from oac_drake.grasping.ega import filter_seen_collision, fit_to_seen
+
+    block = _surface_of_box((0.0, 0.0, 0.025), (0.025, 0.025, 0.025))
+    pinch = _top_grasp((0.0, 0.025, 0.038), 0.030, 1)
+    fitted = fit_to_seen(pinch, block)
+    assert len(fitted) == 1 and fitted.ega_type[0] == 4
+    assert abs(fitted.X_WG[0, 1, 3]) < 0.003                  # centred on the block
+    assert abs(fitted.opening[0] - 0.066) < 0.004
+    assert list(filter_seen_collision(fitted, block)) == [0]
+    wall = _surface_of_box((0.0, 0.0, 0.04), (0.03, 0.0015, 0.04), step=0.0015)
+    assert len(fit_to_seen(_top_grasp((0.0, 0.0, 0.07), 0.030, 1), wall)) == 0
+    wide = _surface_of_box((0.0, 0.0, 0.025), (0.04, 0.04, 0.025))
+    assert len(fit_to_seen(_top_grasp((0.0, 0.04, 0.038), 0.030, 1), wide)) == 0

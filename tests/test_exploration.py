@@ -29,6 +29,16 @@ def test_tried_grasps_go_last_and_given_up_regions_are_left_out():
     assert trial_order(np.zeros((0, 4, 4)), tried, [(0.0, 0.0)])[0].tolist() == []
 
 
+def test_egas_on_a_parked_born_object_are_not_tried():
+    """A born object parked at a spot is known: EGAs within 8 cm of the spot are left out of
+    the trial order (the relaxed region of interest reaches the parking area, and on the
+    default table the can was born three times before this rule), those farther are kept."""
+    X = _poses([0.0, 0.25, 0.30, 0.40])
+    order, _ = trial_order(X, [], regions=(), parked=[(0.34, 0.0)])
+    assert order.tolist() == [0, 1]
+    assert trial_order(X, [], regions=())[0].tolist() == [0, 1, 2, 3]
+
+
 def test_nothing_to_try_names_the_stage_and_the_reduction():
     empty = Proposal(Primitives3D.empty(), np.zeros((0, 2), int), Egas.empty(), Egas.empty(),
                      ReductionTable(), np.zeros(0, int))

@@ -456,12 +456,14 @@ def test_attribution_of_every_stage():
                                               count_stages)
 
     full = {"co-colority": 5, "to region of interest": 5, "collision free (table/floor)": 4,
-            "to reachable configurations": 1, "IK budget, collinear groups or self-collision": 2}
+            "collision free (seen surfaces)": 3, "to reachable configurations": 1,
+            "IK budget, collinear groups or self-collision": 2}
     objs = [ObjectTruth("fell", "'fell' fell off the table", (0,), (0,), ({},)),
             ObjectTruth("unseen", None, (0, 0), (0, 0), ({}, {})),
             ObjectTruth("flat", None, (7,), (0,), ({},)),
             ObjectTruth("far", None, (9, 9), (6, 4), (
                 dict(full, **{"to region of interest": 0, "collision free (table/floor)": 0,
+                              "collision free (seen surfaces)": 0,
                               "to reachable configurations": 0,
                               "IK budget, collinear groups or self-collision": 0}),
                 dict(full, **{"to reachable configurations": 0,
@@ -490,7 +492,7 @@ def test_attribution_of_every_stage():
             "born": "born"}
     assert {k: v.stage for k, v in got.items()} == want
     assert "attempt budget" in got["waiting"].detail
-    assert got["far"].detail.startswith("its last 4 EGA(s)")     # the better observation
+    assert got["far"].detail.startswith("its last 3 EGA(s)")     # the better observation
     assert got["air"].attempts == (1,)
     counts = count_stages(got.values())
     assert sum(counts.values()) == len(objs) and list(counts)[0] == "born"

@@ -23,10 +23,13 @@ only, never seen by the robot), per object:
 
 Figures: objects lost at placement, births among the graspable objects, false successes
 (births whose grasp held no object or another one than it reported), objects per stage; a PNG
-(bars per stage, graspable and not); JSON with provenance.
+(bars per stage, graspable and not); JSON with provenance; per table with an object not born,
+its Meshcat recording (static HTML, ``--recordings``: open it in a browser to replay the
+episode).
 
     oac-drake bench unseen [--tables N] [--seed S] [--workers W | --address ADDR]
                            [--max-objects 6] [--t-max 900] [--png FILE] [--json OUT]
+                           [--recordings DIR] [--no-seen-collision]
     oac-drake bench unseen --settle-only --tables N --seed S     # placement only, no robot
 """
 
@@ -91,7 +94,8 @@ class _Surfaces:
 def _funnel(obs, on: np.ndarray, cfg, stereo, feas) -> dict:
     """Per reduction (:data:`oac_drake.oac.failure_stages.REDUCTIONS`), how many of the EGAs of
     ``obs`` placed on an object (``on``: bool per EGA) remain: the proposer's own filters
-    replayed on them (co-colority, ROI, table collision), the reachability of up to
+    replayed on them (co-colority, ROI, table collision, the seen-surface stage's removals as
+    recorded when it filters), the reachability of up to
     :data:`FUNNEL_IK_CHECKS` with a fresh IK, and the count in the reduced list tried."""
     from oac_drake.grasping import ega as E
     from oac_drake.perception import relations as rel
@@ -110,6 +114,13 @@ def _funnel(obs, on: np.ndarray, cfg, stereo, feas) -> dict:
     if len(cur):
         cur = cur.subset(E.filter_table_collision(cur, **dict(cfg.proposal.table)))
     out["collision free (table/floor)"] = len(cur)
+    gone = getattr(obs, "seen_hits", np.zeros((0, 4, 4)))
+    removed = any(r[0] == E.SEEN_STAGE for r in obs.table.rows)   # "filter" mode only
+    if len(cur) and len(gone) and removed:
+        keys = {np.round(X, 9).tobytes() for X in gone}
+        cur = cur.subset(np.array([i for i in range(len(cur))
+                                   if np.round(cur.X_WG[i], 9).tobytes() not in keys], int))
+    out["collision free (seen surfaces)"] = len(cur)
     n_reach = 0
     for k in range(min(len(cur), FUNNEL_IK_CHECKS)):
         if feas.reachable(cur.X_WG[k], float(cur.opening[k])):
@@ -248,7 +259,14 @@ def _table_row(seed: int, task: dict) -> dict:
         warnings.simplefilter("always")
         sc, meshes = unseen_table(seed, task["dir"])
         cfg = explore_config(int(task["max_objects"]))
-        run = run_episode(sc, cfg, t_max=float(task["t_max"]))
+        if not task.get("seen_collision", True):
+            cfg = cfg.with_(seen_collision=False)
+        meshcat = None
+        if task.get("recordings"):
+            from pydrake.geometry import Meshcat
+
+            meshcat = Meshcat()
+        run = run_episode(sc, cfg, meshcat=meshcat, t_max=float(task["t_max"]))
     warned = sorted({f"{w.category.__name__}: {w.message}" for w in caught
                      if w.category.__name__ in ("MeshMaterialWarning", "MeshUnitsWarning",
                                                 "PlacementWarning")})
@@ -268,7 +286,14 @@ def _table_row(seed: int, task: dict) -> dict:
                          properties={k: v for k, v in m.as_dict().items() if k != "path"},
                          file=Path(m.path).name))
     res = run.result
+    recording = None
+    if meshcat is not None and any(not r["born"] for r in rows):
+        from oac_drake.oac.episode import save_meshcat_html
+
+        recording = save_meshcat_html(run.oac, Path(task["recordings"]) /
+                                      f"table_{seed:05d}.html")
     return dict(table=seed, split=table_split(seed), objects=rows, outcome=res.outcome,
+                recording=recording,
                 mode=res.mode, attempts=len(res.attempts), observations=len(res.observations),
                 births=births, false_births=sum(b["held"] is None for b in births),
                 caught_false_successes=int(res.false_successes),
@@ -357,6 +382,12 @@ def main(argv: list[str]) -> int:
                          "table (no robot): placement issues and how far each object moved")
     ap.add_argument("--png", default="out/bench_unseen/unseen_stages.png",
                     help="the figure: objects per stage (PNG)")
+    ap.add_argument("--recordings", default="out/bench_unseen/recordings",
+                    help="directory of the Meshcat recordings (static HTML, one per table with "
+                         "an object not born: table_NNNNN.html); '' for none")
+    ap.add_argument("--no-seen-collision", action="store_true",
+                    help="the ablation: the proposer without the seen-surface collision stage "
+                         "(OacConfig.seen_collision=False)")
     add_bench_arguments(ap, quick=False)
     args = ap.parse_args(argv)
     split = check_table_seeds(args.seed, args.tables)
@@ -364,8 +395,10 @@ def main(argv: list[str]) -> int:
     d = Path(args.dir) if args.dir else cache_dir() / "unseen_tables"
     if args.settle_only:
         return _settle_main(args, run, d)
+    rec_dir = str(Path(args.recordings).resolve()) if args.recordings else ""
     tasks = [dict(table=args.seed + k, dir=str(d), max_objects=args.max_objects,
-                  t_max=args.t_max) for k in range(args.tables)]
+                  t_max=args.t_max, recordings=rec_dir,
+                  seen_collision=not args.no_seen_collision) for k in range(args.tables)]
     tables = run_tasks(unseen_table_task, tasks, desc="unseen tables", **sweep_options(args))
     run.record_sweep("tables")
     s = summarise(tables)
@@ -388,6 +421,10 @@ def main(argv: list[str]) -> int:
             print(f"    {k:44s} {v:4d}  ({s['stages_graspable'].get(k, 0)})")
         for e in s["table_errors"]:
             print(f"  table {e['table']} could not run: {e['error']}")
+        recs = [t["recording"] for t in tables if t.get("recording")]
+        if recs:
+            print(f"  Meshcat recordings of the {len(recs)} tables with an object not born -> "
+                  f"{Path(recs[0]).parent}")
         print("  (the papers report no figure on these objects: no paper column)")
     if args.png:
         p = Path(args.png)

@@ -61,13 +61,21 @@ def in_regions(p_W: np.ndarray, regions, radius: float = 0.06) -> np.ndarray:
     return out
 
 
-def trial_order(X_WG: np.ndarray, X_tried, regions=()) -> tuple[np.ndarray, int]:
+#: EGAs this close (m, horizontally) to a spot where the explorer parked a born object are
+#: left out: it is known already (its edges lie up to ~6 cm from the spot, the grasp offset
+#: adds a little)
+PARKED_RADIUS = 0.08
+
+
+def trial_order(X_WG: np.ndarray, X_tried, regions=(), parked=()) -> tuple[np.ndarray, int]:
     """The order in which to try ranked EGAs (M, 4, 4): their rank order, those near an
-    attempt that failed last, those in a given-up region left out. Returns (indices, how many
-    were moved last)."""
+    attempt that failed last, those in a given-up region or within :data:`PARKED_RADIUS` of
+    a spot where a born object was parked (``parked``: (x, y) centres) left out. Returns
+    (indices, how many were moved last)."""
     X_WG = np.asarray(X_WG, float).reshape(-1, 4, 4)
     demote = near_tried(X_WG, X_tried)
-    keep = ~in_regions(X_WG[:, :3, 3], regions)
+    keep = ~in_regions(X_WG[:, :3, 3], regions) & \
+        ~in_regions(X_WG[:, :3, 3], parked, PARKED_RADIUS)
     order = np.r_[np.flatnonzero(keep & ~demote), np.flatnonzero(keep & demote)].astype(int)
     return order, int(np.sum(keep & demote))
 

@@ -104,6 +104,8 @@ class Observation:
     table: object                 # ReductionTable
     order: np.ndarray
     seconds: float                # wall time of the proposal
+    #: X_WG (K, 4, 4) of the EGAs the seen-surface check flagged (grasping/ega.py Proposal)
+    seen_hits: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
 
     def __deepcopy__(self, memo):   # immutable
         return self

@@ -565,6 +565,107 @@ def filter_table_collision(egas: Egas, table_z: float = 0.0, floor_z: float = -0
     return np.flatnonzero(keep)
 
 
+def filter_seen_collision(egas: Egas, points_W: np.ndarray, *, distance: float = 0.08,
+                          side_distance: float = 0.04, margin: float = -0.002,
+                          max_points: int = 3, min_z: float = 0.003) -> np.ndarray:
+    """Collision with the surfaces the robot sees (not in the paper; its Table 1 has no such
+    stage). The gripper's three boxes (housing, fingers) at the width it approaches with (the
+    EGA's opening; EGA2 approaches closed), swept back along the approach from the grasp to
+    the pre-grasp (``distance`` from above, ``side_distance`` for a side approach, as the
+    executor moves) and grown by ``margin`` (negative: shrunk, for depth noise), may hold at
+    most ``max_points`` of ``points_W`` — the observed surface points, e.g. the RGB-D camera's
+    cloud; points below ``min_z`` (the table, which the table stage handles) are ignored. It
+    removes the EGAs whose finger would pass through or end inside a seen surface: a pinch
+    (EGA1) on the convex edge of a solid object puts one pad inside it, an inverted grasp
+    (EGA2) on a solid top pushes the closed fingers through the top face. Keeps the indices."""
+    from scipy.spatial import cKDTree
+
+    n = len(egas)
+    pts = np.asarray(points_W, float).reshape(-1, 3)
+    pts = pts[np.all(np.isfinite(pts), axis=1) & (pts[:, 2] >= min_z)]
+    if n == 0 or not len(pts):
+        return np.arange(n)
+    tree = cKDTree(pts)
+    keep = np.ones(n, bool)
+    for i in range(n):
+        X = egas.X_WG[i]
+        w = 0.0 if egas.ega_type[i] == 2 else float(egas.opening[i])
+        back = side_distance if X[2, 2] >= -np.cos(np.deg2rad(45.0)) else distance
+        boxes = pg70.gripper_boxes_G(w, margin)
+        # every box swept along -z by `back`: the same box, longer towards -z
+        lo = np.array([b.center_G - b.half_extents - np.array([0.0, 0.0, back]) for b in boxes])
+        hi = np.array([b.center_G + b.half_extents for b in boxes])
+        reach = float(np.max(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)), axis=1)))
+        near = tree.query_ball_point(X[:3, 3], reach)
+        if len(near) <= max_points:
+            continue
+        p_G = (pts[near] - X[:3, 3]) @ X[:3, :3]
+        inside = np.zeros(len(p_G), bool)
+        for a, b in zip(lo, hi):
+            inside |= np.all((p_G >= a) & (p_G <= b), axis=1)
+        keep[i] = int(inside.sum()) <= max_points
+    return np.flatnonzero(keep)
+
+
+def fit_to_seen(egas: Egas, points_W: np.ndarray, *, clearance: float = 0.008,
+                gap: float = 0.008, min_z: float = 0.003, **seen_kwargs) -> Egas:
+    """Wide grasps fitted to what the robot sees (not in the paper): a pinch (EGA1/EGA3) whose
+    finger would end in a seen surface (:func:`filter_seen_collision`) sits on the edge of a
+    solid, not of a thin rim. Its jaws are widened around the seen thing instead: the observed
+    points in the fingers' slab (the finger width across, the finger length along the approach)
+    that connect to the edge along the closing axis (no gap wider than ``gap``) give the
+    thing's extent across the jaws; the gripper is centred on it and opens to the extent plus
+    ``clearance`` on each side. Kept when that fits the 70 mm jaws and the widened gripper
+    sweeps through no seen surface. Returned as EGA4 (a wide grasp: judged fully closed = failed,
+    no pinch-width rule), with the source EGA's pair and score."""
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points_W, float).reshape(-1, 3)
+    pts = pts[np.all(np.isfinite(pts), axis=1) & (pts[:, 2] >= min_z)]
+    pinch = np.flatnonzero(np.isin(egas.ega_type, PINCH_TYPES))
+    if not len(pinch) or not len(pts):
+        return Egas.empty()
+    flagged = np.setdiff1d(np.arange(len(pinch)),
+                           filter_seen_collision(egas.subset(pinch), pts, min_z=min_z,
+                                                 **seen_kwargs))
+    tree = cKDTree(pts)
+    fb = pg70.gripper_boxes_G(pg70.MAX_OPENING)[1]          # a finger: its x and z extent
+    x_half = fb.half_extents[0]
+    z_lo, z_hi = fb.center_G[2] - fb.half_extents[2], fb.center_G[2] + fb.half_extents[2]
+    X_out, w_out, src = [], [], []
+    for k in flagged:
+        i = pinch[k]
+        X = egas.X_WG[i]
+        near = tree.query_ball_point(X[:3, 3], pg70.MAX_OPENING / 2 + 0.08)
+        if not near:
+            continue
+        p_G = (pts[near] - X[:3, 3]) @ X[:3, :3]
+        slab = p_G[(np.abs(p_G[:, 0]) <= x_half) & (p_G[:, 2] >= z_lo) & (p_G[:, 2] <= z_hi)]
+        y = np.sort(slab[:, 1])
+        if not len(y) or np.min(np.abs(y)) > gap:
+            continue
+        j = int(np.argmin(np.abs(y)))
+        lo = hi = j
+        while lo > 0 and y[lo] - y[lo - 1] <= gap:
+            lo -= 1
+        while hi < len(y) - 1 and y[hi + 1] - y[hi] <= gap:
+            hi += 1
+        width = float(y[hi] - y[lo]) + 2 * clearance
+        if width > pg70.MAX_OPENING:
+            continue
+        T = X.copy()
+        T[:3, 3] = X[:3, 3] + X[:3, 1] * 0.5 * float(y[hi] + y[lo])
+        X_out.append(T)
+        w_out.append(width)
+        src.append(i)
+    if not X_out:
+        return Egas.empty()
+    src = np.asarray(src, int)
+    fitted = Egas(np.asarray(X_out), np.asarray(w_out), np.full(len(src), 4), egas.pair[src],
+                  egas.pair_id[src], egas.score[src])
+    return fitted.subset(filter_seen_collision(fitted, pts, min_z=min_z, **seen_kwargs))
+
+
 def filter_callable(egas: Egas, ok: Callable[[np.ndarray, float], bool], progress: str | None = None
                     ) -> np.ndarray:
     """Keep the EGAs for which ``ok(X_WG, opening)`` is true (reachability, self-collision)."""
@@ -573,6 +674,23 @@ def filter_callable(egas: Egas, ok: Callable[[np.ndarray, float], bool], progres
         from tqdm import tqdm
         it = tqdm(it, desc=progress, leave=False)
     return np.array([i for i in it if ok(egas.X_WG[i], float(egas.opening[i]))], int)
+
+
+#: the name of :func:`filter_seen_collision`'s stage in the reduction table
+SEEN_STAGE = "collision free (seen surfaces)"
+#: the row of the wide grasps :func:`fit_to_seen` adds (a gain: "deleted" is negative)
+FIT_STAGE = "fitted wide grasps (added)"
+
+
+def concat_egas(a: Egas, b: Egas) -> Egas:
+    """The EGAs of ``a`` then those of ``b``."""
+    if not len(b):
+        return a
+    if not len(a):
+        return b
+    return Egas(np.concatenate([a.X_WG, b.X_WG]), np.concatenate([a.opening, b.opening]),
+                np.concatenate([a.ega_type, b.ega_type]), np.concatenate([a.pair, b.pair]),
+                np.concatenate([a.pair_id, b.pair_id]), np.concatenate([a.score, b.score]))
 
 
 @dataclass
@@ -584,6 +702,12 @@ class ReductionTable:
     def add(self, stage: str, before: int, after: int):
         if after > before:
             raise AssertionError(f"reduction stage {stage} increased the count {before}->{after}")
+        self.rows.append((stage, int(before), int(before - after), int(after)))
+
+    def add_gain(self, stage: str, before: int, after: int):
+        """A row that adds EGAs (``deleted`` is minus the number added)."""
+        if after < before:
+            raise AssertionError(f"gain row {stage} decreased the count {before}->{after}")
         self.rows.append((stage, int(before), int(before - after), int(after)))
 
     def as_dicts(self) -> list[dict]:
@@ -787,8 +911,25 @@ class ProposalParams:
     snap_vertical_deg: float | None = 15.0     # see snap_vertical_planes (None: off)
     ega: EgaParams = EgaParams()
     table: dict = field(default_factory=dict)     # kwargs of filter_table_collision
+    #: kwargs of filter_seen_collision, ``mode``: "rank" (default: EGAs it would remove are
+    #: tried after the others) or "filter" (removed, a reduction stage of the table), and
+    #: ``fit`` (default True): add the wide grasps of :func:`fit_to_seen`
+    seen: dict = field(default_factory=dict)
     collinear_groups: bool = True     # the collinear-group reduction (one EGA per group)
     cocolority: bool = True           # the co-colority reduction
+
+    def __post_init__(self):
+        import inspect
+
+        allowed = {"mode", "fit"} | set(inspect.signature(filter_seen_collision).parameters) - \
+            {"egas", "points_W"}
+        bad = sorted(set(self.seen) - allowed)
+        if bad:
+            raise InputError(f"ProposalParams.seen: unknown key(s) {', '.join(bad)}; expected "
+                             f"some of {', '.join(sorted(allowed))}")
+        if self.seen.get("mode", "rank") not in ("rank", "filter"):
+            raise InputError(f"ProposalParams.seen['mode']: expected 'rank' or 'filter', got "
+                             f"{self.seen['mode']!r}")
 
     def relaxed(self, level: int, roi_margin: float = 0.05) -> "ProposalParams":
         """The reductions relaxed, for a robot that found no EGA to try (not in the paper):
@@ -815,11 +956,14 @@ class Proposal:
     reduced: Egas                 # ranked: try in this order
     table: ReductionTable
     groups: np.ndarray
+    #: (K, 4, 4) X_WG of the EGAs the seen-surface check flagged (:func:`filter_seen_collision`;
+    #: removed in its "filter" mode, tried after the others in its "rank" mode)
+    seen_hits: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
 
 
 def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalParams(),
                  reachable=None, self_collision_free=None, max_ik_checks: int | None = None,
-                 progress: bool = False) -> Proposal:
+                 progress: bool = False, seen_points_W=None) -> Proposal:
     """Paper E §3: co-planar pairs → EGA1–4 → reductions (Table 1) → ranked EGAs.
 
     Args:
@@ -828,6 +972,8 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
             projections, paper E §2.2); the first one is used for co-colority.
         reachable, self_collision_free: optional callables ``(X_WG, δ) -> bool`` (the station's
             IK and its collision query); run on the best-ranked ``max_ik_checks`` EGAs only.
+        seen_points_W: the observed surface points (N, 3) (e.g. the RGB-D cloud), for the
+            seen-surface collision stage (:func:`filter_seen_collision`); None: no such stage.
     """
     from oac_drake.perception import relations as rel
 
@@ -850,7 +996,26 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
     cur, table = reduce_egas(egas, groups=groups if params.collinear_groups else None,
                              pair_cocolor=cocolor,
                              roi=(params.roi_lo, params.roi_hi), table_kwargs=dict(params.table))
-    cur = cur.subset(rank_egas(cur, params.type_priority, plane_support(cur, P)))
+    seen_hits = np.zeros((0, 4, 4))
+    seen_kw = dict(params.seen)
+    mode = seen_kw.pop("mode", "rank")
+    fit = bool(seen_kw.pop("fit", True))
+    if seen_points_W is not None and fit and len(cur):
+        fitted = fit_to_seen(cur, seen_points_W, **seen_kw)
+        fitted = fitted.subset(filter_table_collision(fitted, **dict(params.table)))
+        table.add_gain(FIT_STAGE, len(cur), len(cur) + len(fitted))
+        egas, cur = concat_egas(egas, fitted), concat_egas(cur, fitted)
+    if seen_points_W is not None:
+        keep = filter_seen_collision(cur, seen_points_W, **seen_kw) if len(cur) \
+            else np.zeros(0, int)
+        gone = np.ones(len(cur), bool)
+        gone[keep] = False
+        seen_hits = cur.X_WG[gone]
+        if mode == "filter":
+            table.add(SEEN_STAGE, len(cur), len(keep))
+            cur = cur.subset(keep)
+    cur = _seen_last(cur.subset(rank_egas(cur, params.type_priority, plane_support(cur, P))),
+                     seen_hits)
     if max_ik_checks is not None and len(cur) > max_ik_checks:
         before = len(cur)
         cur = cur.subset(np.arange(max_ik_checks))
@@ -859,5 +1024,17 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
         cur, t2 = reduce_egas(cur, reachable=reachable, self_collision_free=self_collision_free,
                               progress=progress)
         table.rows += t2.rows
-    cur = cur.subset(rank_egas(cur, params.type_priority, plane_support(cur, P)))
-    return Proposal(P, pairs, egas, cur, table, groups)
+    cur = _seen_last(cur.subset(rank_egas(cur, params.type_priority, plane_support(cur, P))),
+                     seen_hits)
+    return Proposal(P, pairs, egas, cur, table, groups, seen_hits)
+
+
+def _seen_last(egas: Egas, seen_hits: np.ndarray) -> Egas:
+    """``egas`` with those in ``seen_hits`` (X_WG) moved behind the others, each part in
+    its order: the seen-surface check ranks (``mode="rank"``) rather than removes, so a
+    patient robot still tries them when the rest failed."""
+    if not len(seen_hits) or not len(egas):
+        return egas
+    keys = {np.round(X, 9).tobytes() for X in seen_hits}
+    hit = np.array([np.round(X, 9).tobytes() in keys for X in egas.X_WG], bool)
+    return egas.subset(np.concatenate([np.flatnonzero(~hit), np.flatnonzero(hit)]))

@@ -243,6 +243,8 @@ def add_oac_systems(builder: DiagramBuilder, scenario: Scenario, *,
                   (extractor, "primitives_2d_right", seq, "primitives_2d_right"),
                   (seq, "birth_request", birth, "birth_request"),
                   (birth, "birth_result", seq, "birth_result")]
+        if cfg.seen_collision:
+            links += [(st, "rgbd.point_cloud_W", proposer, "rgbd.point_cloud_W")]
     for a, pa, b, pb in links:
         c(a.get_output_port() if pa is None else port(a, pa), inp(b, pb))
     for k, sys in enumerate((seq, executor, birth)):

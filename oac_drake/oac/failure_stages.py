@@ -21,7 +21,8 @@ stage                                     meaning
 ``no EGA after reduction: <X>``           its EGAs were all removed, the last ones by
                                           reduction X (``co-colority``, ``to region of
                                           interest``, ``collision free (table/floor)``,
-                                          ``to reachable configurations`` or ``IK budget,
+                                          ``collision free (seen surfaces)``, ``to
+                                          reachable configurations`` or ``IK budget,
                                           collinear groups or self-collision``)
 ``motion failed``                         an attempt on it could not be executed (IK)
 ``closed on nothing``                     the jaws closed fully (EGA2: opened fully)
@@ -57,6 +58,7 @@ ATTEMPT_STAGES = ("motion failed", "closed on nothing", "halted too wide", "jaws
                   "false success", "lost at lift", "slipped while turning", "model too small")
 #: the reductions, in the order the proposer runs them that are replayed per object
 REDUCTIONS = ("co-colority", "to region of interest", "collision free (table/floor)",
+              "collision free (seen surfaces)",
               "to reachable configurations", "IK budget, collinear groups or self-collision")
 #: an attempt whose grasp centre lies this close (m) to an object's true surface aims at it
 AIM_DISTANCE = 0.03

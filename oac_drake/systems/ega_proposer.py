@@ -7,6 +7,10 @@ Ports:
         relaxed (:meth:`~oac_drake.grasping.ega.ProposalParams.relaxed`: 1 a wider region of
         interest, 2 also EGAs from every pair of a collinear group, no co-colority) — what a
         robot that found nothing to try does next.
+    input ``rgbd.point_cloud_W`` (abstract ``pydrake.perception.PointCloud``, optional): the
+        RGB-D camera's points, now; when connected, the EGAs whose gripper would sweep through
+        a seen surface are removed (:func:`~oac_drake.grasping.ega.filter_seen_collision`, the
+        stage "collision free (seen surfaces)", after the table stage; not in the paper).
     input ``candidates_W`` (abstract :class:`~oac_drake.grasping.ega.Egas`, optional): grasps
         from elsewhere (e.g. transferred from the object memory by X_WG = X_WO · X_OG).
     output ``egas_W`` (abstract :class:`~oac_drake.grasping.ega.Egas`, in trial order)
@@ -25,8 +29,11 @@ evaluating its ports changes nothing another system computes.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.perception import PointCloud
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from oac_drake.grasping.ega import (Egas, Proposal, ProposalParams, ReductionTable, propose_egas,
@@ -75,10 +82,13 @@ class EgaProposer(LeafSystem):
         self._relax = self.DeclareVectorInputPort("relaxation", 1)
         self._cand = self.DeclareAbstractInputPort("candidates_W",
                                                    AbstractValue.Make(Egas.empty()))
+        self._cloud = self.DeclareAbstractInputPort("rgbd.point_cloud_W",
+                                                    AbstractValue.Make(PointCloud(0)))
+        self._seen_kwargs = dict(distance=pregrasp_distance, side_distance=side_pregrasp_distance)
         cache = self.DeclareCacheEntry(
             "proposal", ValueProducer(allocate=lambda: AbstractValue.Make(_Holder()),
                                       calc=self._calc_proposal),
-            {self._in.ticket(), self._relax.ticket()})
+            {self._in.ticket(), self._relax.ticket(), self._cloud.ticket()})
         cand = self.DeclareCacheEntry(
             "candidates", ValueProducer(allocate=lambda: AbstractValue.Make(_Holder()),
                                         calc=self._calc_candidates), {self._cand.ticket()})
@@ -104,8 +114,13 @@ class EgaProposer(LeafSystem):
         P = self._in.Eval(context)
         level = int(round(self._relax.Eval(context)[0])) if self._relax.HasValue(context) else 0
         budget = self._budget if self._budget is None or level == 0 else 2 * self._budget
-        prop = propose_egas(P, [self._stereo.left, self._stereo.right], self.params_at(level),
-                            self._reach, self._self, budget)
+        params = self.params_at(level)
+        seen = None
+        if self._cloud.HasValue(context):
+            seen = seen_points(self._cloud.Eval(context))
+            params = replace(params, seen={**self._seen_kwargs, **params.seen})
+        prop = propose_egas(P, [self._stereo.left, self._stereo.right], params,
+                            self._reach, self._self, budget, seen_points_W=seen)
         holder.set_value(_Holder(prop))
 
     def _calc_candidates(self, context, holder):
@@ -120,6 +135,13 @@ class EgaProposer(LeafSystem):
 
     def _proposal(self, context):
         return self._cache.Eval(context).proposal
+
+
+def seen_points(cloud, voxel: float = 0.003) -> np.ndarray:
+    """The finite points (N, 3) of a ``PointCloud``, thinned to one per ``voxel`` (m) cube."""
+    thin = cloud.VoxelizedDownSample(voxel_size=voxel) if cloud.size() else cloud
+    xyz = thin.xyzs().T
+    return np.ascontiguousarray(xyz[np.all(np.isfinite(xyz), axis=1)], float)
 
 
 class _Holder:

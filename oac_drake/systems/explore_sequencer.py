@@ -180,10 +180,11 @@ class ExploreSequencer(SequencerBase):
         n2 = [len(p.Eval(context)) if p.HasValue(context) else 0 for p in self._p2]
         tried = [ep.observations[a.observation].reduced.X_WG[a.candidate]   # failed, this object
                  for a in ep.attempts[wk.attempts0:] if not a.success]
-        order, n_last = trial_order(prop.reduced.X_WG, tried, wk.regions)
+        parked = tuple(self._cfg.parking_spots[k] for k in wk.spots_used)
+        order, n_last = trial_order(prop.reduced.X_WG, tried, wk.regions, parked)
         obs = Observation(len(ep.observations), t, frame, n2[0], n2[1], prop.primitives,
                           prop.pairs, prop.egas, prop.reduced, prop.table, order,
-                          _time.perf_counter() - w0)
+                          _time.perf_counter() - w0, prop.seen_hits)
         ep = replace(ep, observations=ep.observations + (obs,))
         ep = self.say(ep, t, f"observation {obs.index} (relaxation {wk.relaxation}): "
                              f"{n2[0]}/{n2[1]} 2D, {len(prop.primitives)} 3D primitives, "
