@@ -367,3 +367,46 @@ def test_a_pinch_on_a_solid_edge_becomes_a_wide_grasp_fitted_to_the_seen_block()
     assert len(fit_to_seen(_top_grasp((0.0, 0.0, 0.07), 0.030, 1), wall)) == 0
     wide = _surface_of_box((0.0, 0.0, 0.025), (0.04, 0.04, 0.025))
     assert len(fit_to_seen(_top_grasp((0.0, 0.04, 0.038), 0.030, 1), wide)) == 0
+
+
+def test_no_wide_grasp_is_fitted_across_a_thin_board_and_given_flags_change_nothing():
+    """A 10 mm board standing on edge, seen on both faces: a pinch moved 12 mm sideways puts
+    a finger into it (flagged). Its seen extent across the jaws (10 mm) is thinner than
+    FIT_MIN_EXTENT, a rim the pinch itself is for, so no wide grasp is fitted across it (one
+    would slip); with ``min_extent=0`` the fit exists and is centred on the board. Passing the
+    flags of :func:`seen_flags` gives the same fitted grasps as computing them inside, and the
+    seen-surface filter keeps exactly the unflagged EGAs."""
+    from oac_drake.grasping.ega import (FIT_MIN_EXTENT, SeenCloud, concat_egas,
+                                        filter_seen_collision, fit_to_seen, seen_flags)
+
+    assert FIT_MIN_EXTENT > 0.010
+    board = _surface_of_box((0.0, 0.0, 0.04), (0.03, 0.005, 0.04), step=0.0015)
+    beside = _top_grasp((0.0, 0.012, 0.07), 0.020, 1)
+    assert seen_flags(beside, board).tolist() == [True]
+    assert len(fit_to_seen(beside, board)) == 0
+    thin_fit = fit_to_seen(beside, board, min_extent=0.0)
+    assert len(thin_fit) == 1 and abs(thin_fit.X_WG[0, 1, 3]) < 0.003
+    block = _surface_of_box((0.0, 0.0, 0.025), (0.025, 0.025, 0.025))
+    e = concat_egas(_top_grasp((0.0, 0.025, 0.038), 0.030, 1),
+                    _top_grasp((0.0, 0.0, 0.04), 0.066, 4))
+    cloud = SeenCloud(block)
+    flags = seen_flags(e, cloud)
+    assert flags.tolist() == [True, False]
+    assert list(filter_seen_collision(e, cloud)) == [1]
+    a, b = fit_to_seen(e, block), fit_to_seen(e, cloud, flagged=flags)
+    assert len(a) == len(b) == 1 and np.allclose(a.X_WG, b.X_WG)
+    assert np.allclose(a.opening, b.opening)
+
+
+def test_poses_in_names_egas_by_pose():
+    """``poses_in`` is True exactly for the poses that are among the given ones (up to
+    rounding far below a micrometre) and handles empty lists."""
+    from oac_drake.grasping.ega import poses_in
+
+    X = np.repeat(np.eye(4)[None], 3, axis=0)
+    X[:, 0, 3] = [0.0, 0.1, 0.2]
+    among = X[[2, 0]].copy()
+    among[0, 0, 3] += 1e-12
+    assert poses_in(X, among).tolist() == [True, False, True]
+    assert poses_in(X, np.zeros((0, 4, 4))).tolist() == [False] * 3
+    assert poses_in(np.zeros((0, 4, 4)), X).tolist() == []

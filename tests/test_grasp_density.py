@@ -202,6 +202,20 @@ def test_learning_curve_figure():
         learning_curve({})
 
 
+def test_a_long_learning_curve_title_stays_inside_the_figure():
+    """A long title (the life-cycle benchmark's) is wrapped, so its drawn extent lies inside
+    the figure's width instead of being cut off at both sides."""
+    fig = learning_curve_figure({"a": [True, False, True]},
+                                title="re-grasp first-attempt success against earlier picks "
+                                      "of the object (grasp densities)")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    box = fig.axes[0].title.get_window_extent(canvas.get_renderer())
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.width
+
+
 def test_params_are_checked():
     with pytest.raises(InputError, match="GraspDensityParams"):
         GraspDensityParams(sigma=0.0)

@@ -178,6 +178,20 @@ def test_recognition_rules_scored_on_the_same_hypotheses():
     assert s["unknown_hypotheses"] == 1
 
 
+def test_an_object_born_twice_is_recognised_by_either_memory():
+    """Scoring (ground truth): when explore gave the can two births (object_2, object_5),
+    naming either memory is a correct recognition of the can; naming the block's memory is
+    wrong; "unknown" is right only for an object never learned."""
+    from oac_drake.oac.lifecycle import born_from, said_correctly
+
+    ids = {"object_1": "block", "object_2": "can", "object_5": "can"}
+    assert born_from("can", ids) == ["object_2", "object_5"]
+    assert said_correctly("object_2", "can", ids) and said_correctly("object_5", "can", ids)
+    assert not said_correctly("object_1", "can", ids)
+    assert not said_correctly(None, "can", ids)
+    assert said_correctly(None, "duck", ids) and not said_correctly("object_1", "duck", ids)
+
+
 def test_fuse_alternatives_are_the_other_rules_on_the_same_evidence():
     """Two known objects of one size, told apart by appearance only: shape alone takes the
     first in memory order, the fused and appearance rules the one whose views match."""
@@ -277,3 +291,24 @@ def test_lifecycle_pose_error_takes_the_nearest_symmetric_turn():
     t, r = pose_error(X_WT @ Rz(30.0) @ X_TO, X_WT, X_TO, 4)
     assert r == pytest.approx(30.0, abs=1e-6)
     assert pose_error(X_WT @ Rz(33.3) @ X_TO, X_WT, X_TO, 0)[1] < 0.6
+
+
+def test_recognise_settings_that_cannot_work_are_refused_by_name():
+    """A recognise task with an unknown grasp choice or planner, a zero attempt budget or a
+    negative tolerance is refused when the settings are made, naming the field; the defaults
+    and both grasp choices are accepted."""
+    from oac_drake.errors import InputError
+    from oac_drake.systems.recognise_sequencer import RecogniseConfig
+
+    RecogniseConfig()
+    RecogniseConfig(grasp_choice="record", planner="fixed-order", bin_capacity=2)
+    for bad, field in ((dict(grasp_choice="best"), "grasp_choice"),
+                       (dict(planner="greedy"), "planner"),
+                       (dict(max_attempts=0), "max_attempts"),
+                       (dict(density_samples=2.5), "density_samples"),
+                       (dict(bin_capacity=0), "bin_capacity"),
+                       (dict(effect_tolerance=-0.01), "effect_tolerance"),
+                       (dict(relocalise_radius=float("nan")), "relocalise_radius"),
+                       (dict(period=0.0), "period")):
+        with pytest.raises(InputError, match=f"recognise.{field}"):
+            RecogniseConfig(**bad)

@@ -117,9 +117,7 @@ def _funnel(obs, on: np.ndarray, cfg, stereo, feas) -> dict:
     gone = getattr(obs, "seen_hits", np.zeros((0, 4, 4)))
     removed = any(r[0] == E.SEEN_STAGE for r in obs.table.rows)   # "filter" mode only
     if len(cur) and len(gone) and removed:
-        keys = {np.round(X, 9).tobytes() for X in gone}
-        cur = cur.subset(np.array([i for i in range(len(cur))
-                                   if np.round(cur.X_WG[i], 9).tobytes() not in keys], int))
+        cur = cur.subset(np.flatnonzero(~E.poses_in(cur.X_WG, gone)))
     out["collision free (seen surfaces)"] = len(cur)
     n_reach = 0
     for k in range(min(len(cur), FUNNEL_IK_CHECKS)):
@@ -135,8 +133,9 @@ def _on_reduced(obs, on: np.ndarray) -> int:
     """How many of the reduced (tried) EGAs of ``obs`` are among the ones ``on`` the object."""
     if not len(obs.reduced) or not on.any():
         return 0
-    keys = {np.round(X, 9).tobytes() for X in obs.egas.X_WG[on]}
-    return int(sum(np.round(X, 9).tobytes() in keys for X in obs.reduced.X_WG))
+    from oac_drake.grasping.ega import poses_in
+
+    return int(poses_in(obs.reduced.X_WG, obs.egas.X_WG[on]).sum())
 
 
 def episode_records(run, scenario, cfg, t_max: float):

@@ -423,6 +423,8 @@ def learning_curve_figure(first_attempts: dict, title: str = "grasp densities: l
     """Figure: first-attempt success against the number of earlier tries on that object — one
     thin line per object (running mean over ``window`` tries), the mean over the objects with
     its Wilson 95 % band. Returns a :class:`matplotlib.figure.Figure` (no pyplot)."""
+    import textwrap
+
     from matplotlib.figure import Figure
 
     k, rate, cnt = learning_curve(first_attempts)
@@ -446,7 +448,7 @@ def learning_curve_figure(first_attempts: dict, title: str = "grasp densities: l
     ax.set_xlabel("earlier tries on that object")
     ax.set_ylabel("first-attempt success")
     ax.set_ylim(-0.05, 1.05)
-    ax.set_title(title)
+    ax.set_title(textwrap.fill(title, 60), fontsize=10)    # long titles wrap, never cut
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     return fig

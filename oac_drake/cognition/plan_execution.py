@@ -51,6 +51,37 @@ def grasp_order(rec, planned: int) -> list[int]:
 GRASP_CHOICES = ("density", "record")
 
 
+def check_recognise_config(cfg) -> None:
+    """Refuse a recognise task's settings (``RecogniseConfig``) that cannot work, naming the
+    field and what was expected (:class:`~oac_drake.errors.InputError`), before any
+    simulation: ``grasp_choice`` one of :data:`GRASP_CHOICES`, ``planner`` one of
+    ``task_planning.MODES``, counts and distances positive where zero makes no sense."""
+    from oac_drake.cognition.task_planning import MODES
+    from oac_drake.errors import InputError
+
+    where = "recognise"
+    if cfg.grasp_choice not in GRASP_CHOICES:
+        raise InputError(f"{where}.grasp_choice: expected one of {', '.join(GRASP_CHOICES)}, "
+                         f"got {cfg.grasp_choice!r}")
+    if cfg.planner not in MODES:
+        raise InputError(f"{where}.planner: expected one of {', '.join(MODES)}, got "
+                         f"{cfg.planner!r}")
+    for name in ("max_attempts", "density_samples"):
+        v = getattr(cfg, name)
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+            raise InputError(f"{where}.{name}: expected an integer >= 1, got {v!r}")
+    if cfg.bin_capacity is not None and (not isinstance(cfg.bin_capacity, (int, np.integer))
+                                         or cfg.bin_capacity < 1):
+        raise InputError(f"{where}.bin_capacity: expected an integer >= 1 or null, got "
+                         f"{cfg.bin_capacity!r}")
+    for name in ("max_replans", "relocalise_radius", "effect_tolerance"):
+        v = getattr(cfg, name)
+        if not isinstance(v, (int, float, np.number)) or not np.isfinite(v) or v < 0:
+            raise InputError(f"{where}.{name}: expected a finite number >= 0, got {v!r}")
+    if not (isinstance(cfg.period, (int, float)) and cfg.period > 0):
+        raise InputError(f"{where}.period: expected a number > 0 (s), got {cfg.period!r}")
+
+
 @dataclass(frozen=True)
 class PickCandidates:
     """The grasps a pick tries, best first: ``X_WG`` (N, 4, 4) in W, ``X_OG`` (N, 4, 4) the same

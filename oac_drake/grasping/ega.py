@@ -565,28 +565,46 @@ def filter_table_collision(egas: Egas, table_z: float = 0.0, floor_z: float = -0
     return np.flatnonzero(keep)
 
 
-def filter_seen_collision(egas: Egas, points_W: np.ndarray, *, distance: float = 0.08,
-                          side_distance: float = 0.04, margin: float = -0.002,
-                          max_points: int = 3, min_z: float = 0.003) -> np.ndarray:
-    """Collision with the surfaces the robot sees (not in the paper; its Table 1 has no such
-    stage). The gripper's three boxes (housing, fingers) at the width it approaches with (the
-    EGA's opening; EGA2 approaches closed), swept back along the approach from the grasp to
-    the pre-grasp (``distance`` from above, ``side_distance`` for a side approach, as the
-    executor moves) and grown by ``margin`` (negative: shrunk, for depth noise), may hold at
-    most ``max_points`` of ``points_W`` — the observed surface points, e.g. the RGB-D camera's
-    cloud; points below ``min_z`` (the table, which the table stage handles) are ignored. It
-    removes the EGAs whose finger would pass through or end inside a seen surface: a pinch
-    (EGA1) on the convex edge of a solid object puts one pad inside it, an inverted grasp
-    (EGA2) on a solid top pushes the closed fingers through the top face. Keeps the indices."""
-    from scipy.spatial import cKDTree
+class SeenCloud:
+    """The observed surface points (e.g. the RGB-D cloud) prepared once for the seen-surface
+    stages: finite points at or above ``min_z`` (the table is handled by its own stage) and
+    one k-d tree over them, shared by :func:`seen_flags` and :func:`fit_to_seen`."""
 
+    def __init__(self, points_W, min_z: float = 0.003):
+        from scipy.spatial import cKDTree
+
+        pts = np.asarray(points_W, float).reshape(-1, 3)
+        self.points = pts[np.all(np.isfinite(pts), axis=1) & (pts[:, 2] >= min_z)]
+        self.min_z = float(min_z)
+        self.tree = cKDTree(self.points) if len(self.points) else None
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    @staticmethod
+    def of(points_W, min_z: float = 0.003) -> "SeenCloud":
+        """``points_W`` itself when it is already a :class:`SeenCloud`, else a new one."""
+        return points_W if isinstance(points_W, SeenCloud) else SeenCloud(points_W, min_z)
+
+
+def seen_flags(egas: Egas, points_W, *, distance: float = 0.08, side_distance: float = 0.04,
+               margin: float = -0.002, max_points: int = 3, min_z: float = 0.003) -> np.ndarray:
+    """Collision with the surfaces the robot sees (not in the paper; its Table 1 has no such
+    stage): one bool per EGA, True when it collides. The gripper's three boxes (housing,
+    fingers) at the width it approaches with (the EGA's opening; EGA2 approaches closed),
+    swept back along the approach from the grasp to the pre-grasp (``distance`` from above,
+    ``side_distance`` for a side approach, as the executor moves) and grown by ``margin``
+    (negative: shrunk, for depth noise), may hold at most ``max_points`` of ``points_W`` (an
+    (N, 3) array or a :class:`SeenCloud`); points below ``min_z`` are ignored. It flags the
+    EGAs whose finger would pass through or end inside a seen surface: a pinch (EGA1) on the
+    convex edge of a solid object puts one pad inside it, an inverted grasp (EGA2) on a solid
+    top pushes the closed fingers through the top face."""
     n = len(egas)
-    pts = np.asarray(points_W, float).reshape(-1, 3)
-    pts = pts[np.all(np.isfinite(pts), axis=1) & (pts[:, 2] >= min_z)]
-    if n == 0 or not len(pts):
-        return np.arange(n)
-    tree = cKDTree(pts)
-    keep = np.ones(n, bool)
+    cloud = SeenCloud.of(points_W, min_z)
+    hit = np.zeros(n, bool)
+    if n == 0 or not len(cloud):
+        return hit
+    pts = cloud.points
     for i in range(n):
         X = egas.X_WG[i]
         w = 0.0 if egas.ega_type[i] == 2 else float(egas.opening[i])
@@ -596,47 +614,57 @@ def filter_seen_collision(egas: Egas, points_W: np.ndarray, *, distance: float =
         lo = np.array([b.center_G - b.half_extents - np.array([0.0, 0.0, back]) for b in boxes])
         hi = np.array([b.center_G + b.half_extents for b in boxes])
         reach = float(np.max(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)), axis=1)))
-        near = tree.query_ball_point(X[:3, 3], reach)
+        near = cloud.tree.query_ball_point(X[:3, 3], reach)
         if len(near) <= max_points:
             continue
         p_G = (pts[near] - X[:3, 3]) @ X[:3, :3]
         inside = np.zeros(len(p_G), bool)
         for a, b in zip(lo, hi):
             inside |= np.all((p_G >= a) & (p_G <= b), axis=1)
-        keep[i] = int(inside.sum()) <= max_points
-    return np.flatnonzero(keep)
+        hit[i] = int(inside.sum()) > max_points
+    return hit
 
 
-def fit_to_seen(egas: Egas, points_W: np.ndarray, *, clearance: float = 0.008,
-                gap: float = 0.008, min_z: float = 0.003, **seen_kwargs) -> Egas:
+def filter_seen_collision(egas: Egas, points_W, **seen_kwargs) -> np.ndarray:
+    """The indices of the EGAs :func:`seen_flags` does not flag (the seen-surface stage as a
+    filter)."""
+    return np.flatnonzero(~seen_flags(egas, points_W, **seen_kwargs))
+
+
+#: the thinnest seen extent :func:`fit_to_seen` widens a pinch around: a thinner thing (a
+#: board's rim, a plate) is what the pinch is for, and a wide grasp across it slips
+FIT_MIN_EXTENT = 0.015
+
+
+def fit_to_seen(egas: Egas, points_W, *, flagged: np.ndarray | None = None,
+                clearance: float = 0.008, gap: float = 0.008,
+                min_extent: float = FIT_MIN_EXTENT, min_z: float = 0.003,
+                **seen_kwargs) -> Egas:
     """Wide grasps fitted to what the robot sees (not in the paper): a pinch (EGA1/EGA3) whose
-    finger would end in a seen surface (:func:`filter_seen_collision`) sits on the edge of a
-    solid, not of a thin rim. Its jaws are widened around the seen thing instead: the observed
-    points in the fingers' slab (the finger width across, the finger length along the approach)
-    that connect to the edge along the closing axis (no gap wider than ``gap``) give the
-    thing's extent across the jaws; the gripper is centred on it and opens to the extent plus
-    ``clearance`` on each side. Kept when that fits the 70 mm jaws and the widened gripper
-    sweeps through no seen surface. Returned as EGA4 (a wide grasp: judged fully closed = failed,
-    no pinch-width rule), with the source EGA's pair and score."""
-    from scipy.spatial import cKDTree
-
-    pts = np.asarray(points_W, float).reshape(-1, 3)
-    pts = pts[np.all(np.isfinite(pts), axis=1) & (pts[:, 2] >= min_z)]
-    pinch = np.flatnonzero(np.isin(egas.ega_type, PINCH_TYPES))
-    if not len(pinch) or not len(pts):
+    finger would end in a seen surface (:func:`seen_flags`) sits on the edge of a solid, not
+    of a thin rim. Its jaws are widened around the seen thing instead: the observed points in
+    the fingers' slab (the finger width across, the finger length along the approach) that
+    connect to the edge along the closing axis (no gap wider than ``gap``) give the thing's
+    extent across the jaws; the gripper is centred on it and opens to the extent plus
+    ``clearance`` on each side. Kept when the extent is at least ``min_extent`` (thinner is a
+    rim the pinch holds), fits the 70 mm jaws and the widened gripper sweeps through no seen
+    surface. Returned as EGA4 (a wide grasp: judged fully closed = failed, no pinch-width
+    rule), with the source EGA's pair and score. ``flagged``: :func:`seen_flags` of ``egas``
+    when the caller has it (not computed twice)."""
+    cloud = SeenCloud.of(points_W, min_z)
+    if flagged is None:
+        flagged = seen_flags(egas, cloud, min_z=min_z, **seen_kwargs)
+    cand = np.flatnonzero(np.asarray(flagged, bool) & np.isin(egas.ega_type, PINCH_TYPES))
+    if not len(cand) or not len(cloud):
         return Egas.empty()
-    flagged = np.setdiff1d(np.arange(len(pinch)),
-                           filter_seen_collision(egas.subset(pinch), pts, min_z=min_z,
-                                                 **seen_kwargs))
-    tree = cKDTree(pts)
+    pts = cloud.points
     fb = pg70.gripper_boxes_G(pg70.MAX_OPENING)[1]          # a finger: its x and z extent
     x_half = fb.half_extents[0]
     z_lo, z_hi = fb.center_G[2] - fb.half_extents[2], fb.center_G[2] + fb.half_extents[2]
     X_out, w_out, src = [], [], []
-    for k in flagged:
-        i = pinch[k]
+    for i in cand:
         X = egas.X_WG[i]
-        near = tree.query_ball_point(X[:3, 3], pg70.MAX_OPENING / 2 + 0.08)
+        near = cloud.tree.query_ball_point(X[:3, 3], pg70.MAX_OPENING / 2 + 0.08)
         if not near:
             continue
         p_G = (pts[near] - X[:3, 3]) @ X[:3, :3]
@@ -650,8 +678,9 @@ def fit_to_seen(egas: Egas, points_W: np.ndarray, *, clearance: float = 0.008,
             lo -= 1
         while hi < len(y) - 1 and y[hi + 1] - y[hi] <= gap:
             hi += 1
-        width = float(y[hi] - y[lo]) + 2 * clearance
-        if width > pg70.MAX_OPENING:
+        extent = float(y[hi] - y[lo])
+        width = extent + 2 * clearance
+        if extent < min_extent or width > pg70.MAX_OPENING:
             continue
         T = X.copy()
         T[:3, 3] = X[:3, 3] + X[:3, 1] * 0.5 * float(y[hi] + y[lo])
@@ -663,7 +692,16 @@ def fit_to_seen(egas: Egas, points_W: np.ndarray, *, clearance: float = 0.008,
     src = np.asarray(src, int)
     fitted = Egas(np.asarray(X_out), np.asarray(w_out), np.full(len(src), 4), egas.pair[src],
                   egas.pair_id[src], egas.score[src])
-    return fitted.subset(filter_seen_collision(fitted, pts, min_z=min_z, **seen_kwargs))
+    return fitted.subset(filter_seen_collision(fitted, cloud, min_z=min_z, **seen_kwargs))
+
+
+def poses_in(X_WG: np.ndarray, among: np.ndarray, decimals: int = 9) -> np.ndarray:
+    """One bool per pose of ``X_WG`` (K, 4, 4): is it one of the poses ``among`` (M, 4, 4)?
+    Exact up to ``decimals`` (EGAs keep their pose through every reduction, so a pose names an
+    EGA across the proposal's lists)."""
+    X_WG = np.asarray(X_WG, float).reshape(-1, 4, 4)
+    keys = {np.round(X, decimals).tobytes() for X in np.asarray(among, float).reshape(-1, 4, 4)}
+    return np.array([np.round(X, decimals).tobytes() in keys for X in X_WG], bool)
 
 
 def filter_callable(egas: Egas, ok: Callable[[np.ndarray, float], bool], progress: str | None = None
@@ -911,9 +949,9 @@ class ProposalParams:
     snap_vertical_deg: float | None = 15.0     # see snap_vertical_planes (None: off)
     ega: EgaParams = EgaParams()
     table: dict = field(default_factory=dict)     # kwargs of filter_table_collision
-    #: kwargs of filter_seen_collision, ``mode``: "rank" (default: EGAs it would remove are
-    #: tried after the others) or "filter" (removed, a reduction stage of the table), and
-    #: ``fit`` (default True): add the wide grasps of :func:`fit_to_seen`
+    #: kwargs of :func:`seen_flags`, ``mode``: "rank" (default: EGAs it flags are tried after
+    #: the others) or "filter" (removed, a reduction stage of the table), and ``fit`` (default
+    #: True): add the wide grasps of :func:`fit_to_seen`
     seen: dict = field(default_factory=dict)
     collinear_groups: bool = True     # the collinear-group reduction (one EGA per group)
     cocolority: bool = True           # the co-colority reduction
@@ -921,7 +959,7 @@ class ProposalParams:
     def __post_init__(self):
         import inspect
 
-        allowed = {"mode", "fit"} | set(inspect.signature(filter_seen_collision).parameters) - \
+        allowed = {"mode", "fit"} | set(inspect.signature(seen_flags).parameters) - \
             {"egas", "points_W"}
         bad = sorted(set(self.seen) - allowed)
         if bad:
@@ -1000,20 +1038,19 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
     seen_kw = dict(params.seen)
     mode = seen_kw.pop("mode", "rank")
     fit = bool(seen_kw.pop("fit", True))
-    if seen_points_W is not None and fit and len(cur):
-        fitted = fit_to_seen(cur, seen_points_W, **seen_kw)
-        fitted = fitted.subset(filter_table_collision(fitted, **dict(params.table)))
-        table.add_gain(FIT_STAGE, len(cur), len(cur) + len(fitted))
-        egas, cur = concat_egas(egas, fitted), concat_egas(cur, fitted)
     if seen_points_W is not None:
-        keep = filter_seen_collision(cur, seen_points_W, **seen_kw) if len(cur) \
-            else np.zeros(0, int)
-        gone = np.ones(len(cur), bool)
-        gone[keep] = False
-        seen_hits = cur.X_WG[gone]
+        cloud = SeenCloud(seen_points_W, seen_kw.get("min_z", 0.003))
+        hit = seen_flags(cur, cloud, **seen_kw)
+        if fit and len(cur):
+            fitted = fit_to_seen(cur, cloud, flagged=hit, **seen_kw)   # pass the check
+            fitted = fitted.subset(filter_table_collision(fitted, **dict(params.table)))
+            table.add_gain(FIT_STAGE, len(cur), len(cur) + len(fitted))
+            egas, cur = concat_egas(egas, fitted), concat_egas(cur, fitted)
+            hit = np.concatenate([hit, np.zeros(len(fitted), bool)])
+        seen_hits = cur.X_WG[hit]
         if mode == "filter":
-            table.add(SEEN_STAGE, len(cur), len(keep))
-            cur = cur.subset(keep)
+            table.add(SEEN_STAGE, len(cur), int((~hit).sum()))
+            cur = cur.subset(np.flatnonzero(~hit))
     cur = _seen_last(cur.subset(rank_egas(cur, params.type_priority, plane_support(cur, P))),
                      seen_hits)
     if max_ik_checks is not None and len(cur) > max_ik_checks:
@@ -1035,6 +1072,5 @@ def _seen_last(egas: Egas, seen_hits: np.ndarray) -> Egas:
     patient robot still tries them when the rest failed."""
     if not len(seen_hits) or not len(egas):
         return egas
-    keys = {np.round(X, 9).tobytes() for X in seen_hits}
-    hit = np.array([np.round(X, 9).tobytes() in keys for X in egas.X_WG], bool)
+    hit = poses_in(egas.X_WG, seen_hits)
     return egas.subset(np.concatenate([np.flatnonzero(~hit), np.flatnonzero(hit)]))

@@ -60,9 +60,10 @@ class OacConfig:
     slip_tolerance: float = 0.004
     ik_seed: int = 1
     pose_refine: str = "planar"
-    #: connect the RGB-D cloud to the proposer: EGAs whose gripper would sweep through a seen
-    #: surface are removed (grasping/ega.py filter_seen_collision; not in the paper). False:
-    #: the paper's reductions only (the ablation)
+    #: connect the RGB-D cloud to the proposer (explore and birth): EGAs whose gripper would
+    #: sweep through a seen surface are tried last, and pinches on solid edges add fitted wide
+    #: grasps (grasping/ega.py seen_flags, fit_to_seen; not in the paper). False: the paper's
+    #: reductions only (the ablation)
     seen_collision: bool = True
 
     def __post_init__(self):

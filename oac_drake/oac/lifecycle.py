@@ -202,6 +202,21 @@ def _identities(explore, kb) -> tuple[dict, dict]:
     return ids, X_ref
 
 
+def born_from(true_name: str, identities: dict) -> list:
+    """The memory ids born from the true object ``true_name`` (``identities``: id → true name;
+    ground truth, evaluation only). More than one when explore gave it a second birth (it
+    came back into the workspace after it was parked)."""
+    return sorted(oid for oid, n in identities.items() if n == true_name)
+
+
+def said_correctly(said, true_name: str, identities: dict) -> bool:
+    """The recognition scoring rule: an answer is correct when the memory it names was born
+    from the true object (any of its births), and "unknown" (None) is correct only for an
+    object the robot never learned."""
+    ids = born_from(true_name, identities)
+    return said is None if not ids else said in ids
+
+
 def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
     """The ``lifecycle.json`` figures (ground truth; evaluation only)."""
     m = dict(objects_on_table=objects_on_table,
@@ -243,13 +258,14 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
             h = s.hypotheses[r.hypothesis]
             name = min(true0, key=lambda n: np.linalg.norm(true0[n][:2, 3] - h.centroid_W[:2]))
             truth = known_names.get(name)
-            ok = (r.object_id == truth)
+            ok = said_correctly(r.object_id, name, res.identities)
             correct.append(ok)
-            alt = {md: dict(said=o, correct=bool(o == truth))
+            alt = {md: dict(said=o, correct=said_correctly(o, name, res.identities))
                    for md, o in getattr(r, "alternatives", {}).items()}
             m["recognitions"].append(dict(hypothesis=r.hypothesis, true_object=name,
-                                          true_id=truth, said=r.object_id, correct=bool(ok),
-                                          rules=alt))
+                                          true_id=truth, true_ids=born_from(name,
+                                                                            res.identities),
+                                          said=r.object_id, correct=bool(ok), rules=alt))
         # a known object in the new scene that no hypothesis was taken for is a miss too
         seen = {x["true_object"] for x in m["recognitions"]}
         lo, hi = rec.run.oac.config.proposal.roi_lo, rec.run.oac.config.proposal.roi_hi

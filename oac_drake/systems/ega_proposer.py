@@ -9,8 +9,11 @@ Ports:
         robot that found nothing to try does next.
     input ``rgbd.point_cloud_W`` (abstract ``pydrake.perception.PointCloud``, optional): the
         RGB-D camera's points, now; when connected, the EGAs whose gripper would sweep through
-        a seen surface are removed (:func:`~oac_drake.grasping.ega.filter_seen_collision`, the
-        stage "collision free (seen surfaces)", after the table stage; not in the paper).
+        a seen surface (:func:`~oac_drake.grasping.ega.seen_flags`; not in the paper) are tried
+        after the others (``ProposalParams.seen["mode"]`` "rank", the default) or removed
+        ("filter": the stage "collision free (seen surfaces)", after the table stage), and
+        such pinches on solid edges add wide grasps fitted to the seen extent
+        (:func:`~oac_drake.grasping.ega.fit_to_seen`, the row "fitted wide grasps (added)").
     input ``candidates_W`` (abstract :class:`~oac_drake.grasping.ega.Egas`, optional): grasps
         from elsewhere (e.g. transferred from the object memory by X_WG = X_WO · X_OG).
     output ``egas_W`` (abstract :class:`~oac_drake.grasping.ega.Egas`, in trial order)

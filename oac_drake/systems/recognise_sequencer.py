@@ -58,17 +58,19 @@ class RecogniseConfig:
     density_samples: int = 64
     density_seed: int = 0
     max_replans: int = 6
-    # a pick after other actions first localises the object again in a fresh frame, in the
-    # hypothesis nearest (horizontally, within this radius) to where it was; 0: never
+    # a later pick localises the object again in the hypothesis nearest to where it was
+    # (horizontally, within this radius); 0: never
     relocalise_radius: float = 0.06
     effect_tolerance: float = 0.03        # a put-down object must be seen this near its target
-    # a transferred side grasp descends at the first of these pre-grasp distances whose
-    # descent clears the object's model and the perceived scene (planning.rank_side_pregrasps)
+    # side-grasp pre-grasp distances, the first clear one used (planning.rank_side_pregrasps)
     transfer_side_distances: tuple = (0.04, 0.06, 0.08, 0.10)
     # a straight-line approach whose IK jumps more than this on one joint is refused
     max_joint_step: float | None = 0.6
     settle_time: float = 0.1
     period: float = 0.02
+
+    def __post_init__(self):
+        X.check_recognise_config(self)
 
 
 @dataclass(frozen=True)
