@@ -161,28 +161,39 @@ class ImportedMesh:
 # ------------------------------------------------------------------------------------------
 # reading
 
+def _obj_mtllibs(obj: Path) -> list[Path]:
+    """The material libraries an OBJ file names (``mtllib`` lines), as paths beside it."""
+    text = obj.read_text(errors="replace")
+    return [obj.parent / m.group(1) for m in re.finditer(r"^\s*mtllib\s+(.+?)\s*$", text, re.M)]
+
+
+def _mtl_maps(mtl_text: str, key: str = r"map_\w+") -> list[tuple[str, str]]:
+    """The texture maps of a material file's text: (statement, file name) for every line
+    ``key [options] FILE`` (``map_Kd``, ``map_Bump`` ...)."""
+    return [(t.group(1), t.group(2)) for t in
+            re.finditer(rf"^\s*({key})\s+(?:-\S+\s+\S+\s+)*(\S+)\s*$", mtl_text, re.M)]
+
+
+def _gltf_uris(gltf: Path, kinds=("buffers", "images")) -> list[str]:
+    """The external (not ``data:``) URIs of a glTF file's ``kinds`` entries."""
+    data = json.loads(gltf.read_text(errors="replace"))
+    return [u for k in kinds for item in data.get(k, [])
+            if (u := item.get("uri", "")) and not u.startswith("data:")]
+
+
 def _companions(path: Path) -> list[Path]:
     """Files a mesh file refers to (OBJ: .mtl and its texture maps; glTF: buffers, images)."""
     out: list[Path] = []
     suffix = path.suffix.lower()
     try:
         if suffix == ".obj":
-            text = path.read_text(errors="replace")
-            for m in re.finditer(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
-                mtl = path.parent / m.group(1)
+            for mtl in _obj_mtllibs(path):
                 if mtl.is_file():
                     out.append(mtl)
-                    for t in re.finditer(r"^\s*map_\w+\s+(?:-\S+\s+\S+\s+)*(\S+)\s*$",
-                                         mtl.read_text(errors="replace"), re.M):
-                        tex = mtl.parent / t.group(1)
-                        if tex.is_file():
-                            out.append(tex)
+                    out += [tex for _, f in _mtl_maps(mtl.read_text(errors="replace"))
+                            if (tex := mtl.parent / f).is_file()]
         elif suffix == ".gltf":
-            data = json.loads(path.read_text(errors="replace"))
-            for item in data.get("buffers", []) + data.get("images", []):
-                uri = item.get("uri", "")
-                if uri and not uri.startswith("data:") and (path.parent / uri).is_file():
-                    out.append(path.parent / uri)
+            out += [path.parent / u for u in _gltf_uris(path) if (path.parent / u).is_file()]
     except (OSError, ValueError):
         pass   # the reader reports unreadable files
     return out
@@ -218,9 +229,7 @@ def material_problems(path: str | Path) -> list[str]:
     suffix = p.suffix.lower()
     try:
         if suffix == ".obj":
-            text = p.read_text(errors="replace")
-            for m in re.finditer(r"^\s*mtllib\s+(.+?)\s*$", text, re.M):
-                mtl = p.parent / m.group(1)
+            for mtl in _obj_mtllibs(p):
                 if not mtl.is_file():
                     out.append(f"material library '{mtl}' (mtllib of {p.name}) does not exist")
                     continue
@@ -229,24 +238,21 @@ def material_problems(path: str | Path) -> list[str]:
                     out.append(f"material library '{mtl}' defines no material (no 'newmtl' "
                                f"line): not a material file")
                     continue
-                for t in re.finditer(r"^\s*map_Kd\s+(?:-\S+\s+\S+\s+)*(\S+)\s*$", mtext, re.M):
-                    tex = mtl.parent / t.group(1)
+                for _, f in _mtl_maps(mtext, "map_Kd"):
+                    tex = mtl.parent / f
                     if not tex.is_file():
                         out.append(f"texture '{tex}' (map_Kd in {mtl.name}) does not exist")
                     elif not _image_readable(tex):
                         out.append(f"texture '{tex}' (map_Kd in {mtl.name}) is not a "
                                    f"readable image")
         elif suffix == ".gltf":
-            data = json.loads(p.read_text(errors="replace"))
-            for item in data.get("images", []):
-                uri = item.get("uri", "")
-                if uri and not uri.startswith("data:"):
-                    img = p.parent / uri
-                    if not img.is_file():
-                        out.append(f"texture '{img}' (image of {p.name}) does not exist")
-                    elif not _image_readable(img):
-                        out.append(f"texture '{img}' (image of {p.name}) is not a readable "
-                                   f"image")
+            for uri in _gltf_uris(p, ("images",)):
+                img = p.parent / uri
+                if not img.is_file():
+                    out.append(f"texture '{img}' (image of {p.name}) does not exist")
+                elif not _image_readable(img):
+                    out.append(f"texture '{img}' (image of {p.name}) is not a readable "
+                               f"image")
     except (OSError, ValueError):
         pass   # the reader reports unreadable mesh files
     return out
