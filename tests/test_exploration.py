@@ -60,3 +60,31 @@ def test_budget():
     assert b.used_up(3, 0, 0.0) == "3 attempts"
     assert b.used_up(0, 2, 0.0) == "2 observations" and b.used_up(0, 2, 0.0, False) is None
     assert b.used_up(0, 0, 100.0) == "100 s"
+
+
+def test_a_can_that_slid_down_in_the_jaws_is_put_down_higher():
+    """A 10 cm can grasped from above 6 cm up (G at z = 0.06, approach straight down): held as
+    picked, its model reaches 6 cm below G, so the put-down stays at the grasp height. When it
+    slid 1.5 cm down in the jaws (its model now reaches 7.5 cm below G), the put-down is raised
+    by 1.5 cm so it is not driven into the table; the raise is capped, never negative, and no
+    model leaves the pose as it is."""
+    from oac_drake.cognition.exploration import MAX_PLACE_RAISE, place_grasp_pose
+
+    X = np.eye(4)
+    X[:3, :3] = np.diag([1.0, -1.0, -1.0])          # z of G points down
+    X[2, 3] = 0.06
+    ang = np.linspace(0, 2 * np.pi, 40)
+    # in G: the can's axis along +z of G (down in W), from 0.04 above G's origin to 0.06 below
+    ring = lambda zg: np.c_[0.033 * np.cos(ang), 0.033 * np.sin(ang), np.full(40, zg)]
+    as_picked = np.concatenate([ring(zg) for zg in np.linspace(-0.04, 0.06, 11)])
+    X1, up1 = place_grasp_pose(X, as_picked)
+    assert up1 == 0.0 and np.allclose(X1, X)
+    slid = as_picked + [0.0, 0.0, 0.015]
+    X2, up2 = place_grasp_pose(X, slid)
+    assert abs(up2 - 0.015) < 1e-3 and abs(X2[2, 3] - 0.075) < 1e-3
+    assert np.allclose(X2[:3, :3], X[:3, :3])
+    _, up3 = place_grasp_pose(X, as_picked + [0.0, 0.0, 0.2])
+    assert up3 == MAX_PLACE_RAISE
+    _, up4 = place_grasp_pose(X, as_picked - [0.0, 0.0, 0.02])   # rides higher: no lowering
+    assert up4 == 0.0
+    assert place_grasp_pose(X, np.zeros((0, 3)))[1] == 0.0

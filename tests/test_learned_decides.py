@@ -312,3 +312,26 @@ def test_recognise_settings_that_cannot_work_are_refused_by_name():
                        (dict(period=0.0), "period")):
         with pytest.raises(InputError, match=f"recognise.{field}"):
             RecogniseConfig(**bad)
+
+
+def test_a_pose_in_a_look_alikes_hypothesis_is_a_recognition_error_not_a_pose():
+    """Two hypotheses are both recognised as object_1 (the block and its blue look-alike);
+    the recogniser localises the one with the better score, here the look-alike's (hyp 1).
+    That estimate is not scored as a pose of the block (it is a recognition error), even
+    though hypothesis 0 was recognised correctly; when the better-scored one is the block's,
+    it is scored."""
+    from oac_drake.cognition.recognition import Recognition, localised_hypotheses
+    from oac_drake.oac.lifecycle import pose_scored
+
+    def rec(h, oid, score):
+        return Recognition(h, oid, {oid: score} if oid else {}, None, 0.0, None, 0)
+
+    recs = [rec(0, "object_1", 0.4), rec(1, "object_1", 0.7), rec(2, None, 0.0)]
+    where = localised_hypotheses(recs)
+    assert where == {"object_1": 1}
+    by_hyp = {0: dict(said="object_1", correct=True), 1: dict(said="object_1", correct=False),
+              2: dict(said=None, correct=True)}
+    assert not pose_scored("object_1", where, by_hyp)
+    recs[0] = rec(0, "object_1", 0.9)
+    assert pose_scored("object_1", localised_hypotheses(recs), by_hyp)
+    assert not pose_scored("object_2", where, by_hyp)

@@ -137,6 +137,8 @@ def summarise(rows: list[dict], cycle_wall: float, args) -> dict:
         false_successes=rows[0]["false_successes"],
         recognition_decisions=len(recs), **rules,
         poses=len(poses),
+        # estimates in a wrong (look-alike's) hypothesis: recognition errors, not poses
+        poses_in_wrong_hypothesis=sum(m.get("poses_in_wrong_hypothesis", 0) for m in rows),
         pose_translation_error_m=float(np.median(te)) if len(te) else None,
         pose_rotation_error_deg=float(np.median(re_)) if len(re_) else None,
         pose_within_5mm_5deg=float(np.mean((te <= 0.005) & (re_ <= 5.0))) if len(te) else None,
@@ -244,7 +246,8 @@ def print_summary(s: dict, source) -> None:
     print(f"  pose                   median {_f(None if s['pose_translation_error_m'] is None else s['pose_translation_error_m'] * 1000, 1)} mm, "
           f"{_f(s['pose_rotation_error_deg'], 1)} deg; within 5 mm/5 deg "
           f"{_f(s['pose_within_5mm_5deg'])}; outliers > 10 mm/10 deg "
-          f"{_f(s['pose_outliers_10mm_10deg'])}   ({s['poses']} poses; goal >= 0.90 within)")
+          f"{_f(s['pose_outliers_10mm_10deg'])}   ({s['poses']} poses, "
+          f"{s['poses_in_wrong_hypothesis']} more in a wrong hypothesis; goal >= 0.90 within)")
     print(f"  first attempt lifted   re-grasp {_f(s['regrasp_first_attempt_lifted'])} "
           f"({s['regrasp_picks']} picks), reflex {_f(s['reflex_first_attempt_lifted'])} "
           f"({s['reflex_picks']})")
@@ -278,7 +281,8 @@ def markdown(result: dict, part: str | None = None) -> str:
             ("recognition accuracy, shape alone", f(s["recognition_accuracy_shape"]), "≤ 0.6"),
             ("unknown objects accepted (fused)", f"{f(s['unknown_false_accept_fused'])} "
              f"({s['unknown_hypotheses']} hypotheses)", "≤ 0.05"),
-            ("pose within 5 mm / 5°", f"{f(s['pose_within_5mm_5deg'])} ({s['poses']} poses)",
+            ("pose within 5 mm / 5°", f"{f(s['pose_within_5mm_5deg'])} ({s['poses']} poses; "
+             f"{s.get('poses_in_wrong_hypothesis', 0)} more localised in a wrong hypothesis)",
              "≥ 0.90"),
             ("pose outliers > 10 mm / > 10°", f(s["pose_outliers_10mm_10deg"]), "–"),
             ("pose error, median", f"{f(mm, 1)} mm, {f(s['pose_rotation_error_deg'], 1)}°",

@@ -92,3 +92,32 @@ def nothing_to_try(proposal, fresh: int, given: bool = False) -> tuple[Stage, st
         return Stage.NO_EGA, (f"no EGA survived the reductions "
                               f"({proposal.table.emptied_by() or '?'} removed the last ones)")
     return Stage.BUDGET, "every EGA left is like one that failed or where the robot gave up"
+
+
+#: at most this much (m) does :func:`place_grasp_pose` raise a put-down above the grasp height
+MAX_PLACE_RAISE = 0.03
+
+
+def place_grasp_pose(X_WG_grasp: np.ndarray, model_points_O: np.ndarray, *,
+                     table_z: float = 0.0, clearance: float = 0.0, quantile: float = 0.02,
+                     max_raise: float = MAX_PLACE_RAISE) -> tuple[np.ndarray, float]:
+    """Where to hold the hand to put a born object down without pushing it into the table
+    (not in the papers). The put-down holds G with the grasp's orientation at the grasp's
+    height: right when the object sits in the hand as it sat when picked. An object that slid
+    down in the jaws while lifted and turned (common for a wide grasp on a can) reaches below
+    that, and lowering it there drives it into the table and knocks it over — a can then rolls
+    back into the workspace and is born a second time. The born model's points (frame O = G
+    at the grasp, the features that moved with the hand) show how far the object reaches below
+    G now: with G at the grasp's orientation, the ``quantile`` lowest model point must end at
+    least ``clearance`` above ``table_z`` (the executor adds its ``place_clearance``). Returns (the grasp pose to place by, raised by that
+    much, at most ``max_raise``; the raise in m). Never lowers; no model points: unchanged."""
+    X = np.array(X_WG_grasp, float)
+    p = np.asarray(model_points_O, float).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if not len(p):
+        return X, 0.0
+    z_low = float(np.quantile(p @ X[2, :3], quantile))     # the points' heights below G
+    need = table_z + clearance - (X[2, 3] + z_low)
+    raise_m = float(np.clip(need, 0.0, max_raise))
+    X[2, 3] += raise_m
+    return X, raise_m

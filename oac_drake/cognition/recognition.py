@@ -398,3 +398,18 @@ def fuse(kb, gng, nim_probabilities=(), nim_fixations: int = 0,
     alt = {m: (rec.object_id if m == mode else
                decide(kb.ids, shapes, hypothesis, app, m, params).object_id) for m in MODES}
     return replace(rec, alternatives=alt)
+
+
+def localised_hypotheses(recognitions) -> dict:
+    """Which hypothesis is localised as each known object: of the hypotheses recognised as an
+    object, the one with its best score (one hypothesis per known object). ``recognitions``:
+    :class:`Recognition` s; returns object id → hypothesis index. The recogniser localises
+    these, and the evaluation scores a pose by whether this hypothesis was recognised
+    correctly (the same rule)."""
+    best = {}
+    for r in recognitions:
+        if r.object_id is not None:
+            sc = r.scores.get(r.object_id, 0.0)
+            if r.object_id not in best or sc > best[r.object_id][1]:
+                best[r.object_id] = (r.hypothesis, sc)
+    return {o: h for o, (h, _) in best.items()}

@@ -217,6 +217,15 @@ def said_correctly(said, true_name: str, identities: dict) -> bool:
     return said is None if not ids else said in ids
 
 
+def pose_scored(oid: str, localised: dict, recognitions_by_hypothesis: dict) -> bool:
+    """Is the pose estimate of ``oid`` scored as a pose (ground truth, evaluation only)? Only
+    when the hypothesis it was localised in (``localised``: id → hypothesis index,
+    :func:`~oac_drake.cognition.recognition.localised_hypotheses`) was recognised correctly;
+    an estimate in a look-alike's hypothesis is a recognition error, not a pose error."""
+    x = recognitions_by_hypothesis.get(localised.get(oid))
+    return bool(x is not None and x["said"] == oid and x["correct"])
+
+
 def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
     """The ``lifecycle.json`` figures (ground truth; evaluation only)."""
     m = dict(objects_on_table=objects_on_table,
@@ -281,6 +290,10 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
             m["recognition_accuracy"] = float(np.mean(correct))
         m.update(recognition_rule_summary(m["recognitions"]))
         te, re_ = [], []
+        from oac_drake.cognition.recognition import localised_hypotheses
+
+        where = localised_hypotheses(s.recognitions)        # the hypothesis each id was
+        by_hyp = {x["hypothesis"]: x for x in m["recognitions"] if x["hypothesis"] is not None}
         for oid, X, spread in s.poses:
             name = res.identities.get(oid)
             if name is None or name not in true0:
@@ -288,8 +301,8 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
             X_TO = np.linalg.inv(res.reference_poses[oid]) @ res.knowledge.get(oid).X_WO_ref
             order = yaw_symmetry(gt.object_mesh_O(name))
             e_t, e_r = pose_error(X, true0[name], X_TO, order)
-            if m["recognitions"] and not any(x["said"] == oid and x["correct"]
-                                             for x in m["recognitions"]):
+            if m["recognitions"] and not pose_scored(oid, where, by_hyp):
+                m["poses_in_wrong_hypothesis"] = m.get("poses_in_wrong_hypothesis", 0) + 1
                 continue                  # localised a wrong hypothesis: counted as misrecognised
             te.append(e_t)
             re_.append(e_r)

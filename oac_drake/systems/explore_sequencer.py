@@ -29,7 +29,8 @@ from enum import Enum
 import numpy as np
 from pydrake.common.value import AbstractValue
 
-from oac_drake.cognition.exploration import Budget, nothing_to_try, trial_order
+from oac_drake.cognition.exploration import (Budget, nothing_to_try, place_grasp_pose,
+                                             trial_order)
 from oac_drake.cognition.records import ObjectBorn, OacRecord, Observation, Stage
 from oac_drake.grasping import ega as E
 from oac_drake.perception.types import Primitives2D, Primitives3D
@@ -335,10 +336,11 @@ class ExploreSequencer(SequencerBase):
                              f"grasps, pose model {'yes' if rec.pose_model is not None else 'no'}")
         ep = replace(ep, known=ep.known + (rec.id,))
         spots = tuple(p for k, p in enumerate(self._cfg.parking_spots) if k not in wk.spots_used)
+        X_place, up = place_grasp_pose(wk.held.X_WG_grasp, wk.learning.model_O.X)
         wk = replace(wk, learning=replace(wk.learning, mode="idle"))
-        wk = self.ask_executor(wk, action=Action.PLACE, spots=spots,
-                               X_WG_grasp=wk.held.X_WG_grasp)
-        return Mode.PLACE, self.say(ep, t, "placing it in the known-objects area"), wk
+        wk = self.ask_executor(wk, action=Action.PLACE, spots=spots, X_WG_grasp=X_place)
+        return Mode.PLACE, self.say(ep, t, "placing it in the known-objects area" + (
+            f" ({up * 1000:.0f} mm higher: it slid down in the jaws)" if up > 0 else "")), wk
 
     def _do_place(self, context, t, ep, wk):
         res = self.executor_answer(context, wk)

@@ -24,7 +24,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 
 from oac_drake.errors import InputError
-from oac_drake.cognition.recognition import FusionParams, fuse
+from oac_drake.cognition.recognition import FusionParams, fuse, localised_hypotheses
 from oac_drake.systems.attention import AttentionCommand
 from oac_drake.systems.messages import RecognitionRequest, SceneBelief, SceneHypotheses
 from oac_drake.systems.mode_machine import ModeMachine
@@ -158,13 +158,8 @@ class Recogniser(ModeMachine):
         j = replace(j, recognitions=j.recognitions + (rec,))
         if j.k + 1 < len(j.scene.hypotheses):
             return self._attend(j, t, j.k + 1)
-        best = {}                                     # one hypothesis per known object
-        for r in j.recognitions:
-            if r.object_id is not None:
-                sc = r.scores.get(r.object_id, 0.0)
-                if r.object_id not in best or sc > best[r.object_id][1]:
-                    best[r.object_id] = (r.hypothesis, sc)
-        j = replace(j, to_localise=tuple((o, h) for o, (h, _) in sorted(best.items())))
+        best = localised_hypotheses(j.recognitions)   # one hypothesis per known object
+        j = replace(j, to_localise=tuple(sorted(best.items())))
         return self._next_localise(j, t)
 
     def _next_localise(self, j, t):
