@@ -88,3 +88,24 @@ def test_a_can_that_slid_down_in_the_jaws_is_put_down_higher():
     _, up4 = place_grasp_pose(X, as_picked - [0.0, 0.0, 0.02])   # rides higher: no lowering
     assert up4 == 0.0
     assert place_grasp_pose(X, np.zeros((0, 3)))[1] == 0.0
+
+
+def test_a_parked_object_that_toppled_off_its_spot_is_still_left_out():
+    """A box parked at (0.34, 0.0) toppled: its seen points now run from the spot to
+    x = 0.20 in 1 cm steps. EGAs on its far end (x = 0.21, 11-13 cm from the spot, beyond
+    PARKED_RADIUS) are left out because its points chain back to the spot; an object 6 cm
+    beyond that gap (x = 0.14) is kept, and without the points only the spot's radius acts."""
+    from oac_drake.cognition.exploration import PARKED_RADIUS, parked_points
+
+    box = np.c_[np.arange(0.20, 0.345, 0.01), np.zeros(15), np.full(15, 0.02)]
+    other = np.c_[np.full(5, 0.14), np.linspace(-0.02, 0.02, 5), np.full(5, 0.03)]
+    pts = np.concatenate([box, other])
+    q = parked_points(pts, [(0.34, 0.0)])
+    assert len(q) == len(box) and q[:, 0].min() < 0.205
+    X = _poses([0.21, 0.14])
+    assert np.all(np.abs(X[:, 0, 3] - 0.34) > PARKED_RADIUS)
+    assert trial_order(X, [], parked=[(0.34, 0.0)], points_W=pts)[0].tolist() == [1]
+    assert trial_order(X, [], parked=[(0.34, 0.0)])[0].tolist() == [0, 1]
+    assert trial_order(X, [], points_W=pts)[0].tolist() == [0, 1]     # nothing parked
+    assert len(parked_points(pts, [])) == 0 and len(parked_points(np.zeros((0, 3)),
+                                                                  [(0.34, 0.0)])) == 0

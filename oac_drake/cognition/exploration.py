@@ -67,15 +67,51 @@ def in_regions(p_W: np.ndarray, regions, radius: float = 0.06) -> np.ndarray:
 PARKED_RADIUS = 0.08
 
 
-def trial_order(X_WG: np.ndarray, X_tried, regions=(), parked=()) -> tuple[np.ndarray, int]:
+#: primitives this close (m, horizontally) chain into one parked object (:func:`parked_points`)
+PARKED_LINK = 0.025
+#: EGAs this close (m, horizontally) to a point of a parked object are left out
+PARKED_MARGIN = 0.03
+
+
+def parked_points(points_W: np.ndarray, parked, radius: float = PARKED_RADIUS,
+                  link: float = PARKED_LINK) -> np.ndarray:
+    """The seen points (horizontal (x, y)) of the objects the explorer parked: those within
+    ``radius`` of a parking spot, grown by every point that chains to them in steps of at most
+    ``link`` — a parked object that toppled or was pushed off its spot still reaches back to
+    it. From the current observation (``points_W``: e.g. its 3D primitives), so it follows the
+    objects where they are now, not where they were put. Not in the paper. Returns (K, 2)."""
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(points_W, float).reshape(-1, 3)[:, :2] if len(points_W) else np.zeros((0, 2))
+    if not len(p) or not len(parked):
+        return np.zeros((0, 2))
+    seed = in_regions(np.c_[p, np.zeros(len(p))], parked, radius)
+    if not seed.any():
+        return np.zeros((0, 2))
+    _, label = connected_components(cKDTree(p).sparse_distance_matrix(
+        cKDTree(p), link, output_type="coo_matrix"), directed=False)
+    return p[np.isin(label, np.unique(label[seed]))]
+
+
+def trial_order(X_WG: np.ndarray, X_tried, regions=(), parked=(), points_W=None
+                ) -> tuple[np.ndarray, int]:
     """The order in which to try ranked EGAs (M, 4, 4): their rank order, those near an
     attempt that failed last, those in a given-up region or within :data:`PARKED_RADIUS` of
-    a spot where a born object was parked (``parked``: (x, y) centres) left out. Returns
-    (indices, how many were moved last)."""
+    a spot where a born object was parked (``parked``: (x, y) centres) left out — and, given
+    the observation's points (``points_W``), those within :data:`PARKED_MARGIN` of a parked
+    object's points (:func:`parked_points`). Returns (indices, how many were moved last)."""
     X_WG = np.asarray(X_WG, float).reshape(-1, 4, 4)
     demote = near_tried(X_WG, X_tried)
     keep = ~in_regions(X_WG[:, :3, 3], regions) & \
         ~in_regions(X_WG[:, :3, 3], parked, PARKED_RADIUS)
+    if points_W is not None and len(parked) and len(X_WG):
+        q = parked_points(points_W, parked)
+        if len(q):
+            from scipy.spatial import cKDTree
+
+            d, _ = cKDTree(q).query(X_WG[:, :2, 3])
+            keep &= d > PARKED_MARGIN
     order = np.r_[np.flatnonzero(keep & ~demote), np.flatnonzero(keep & demote)].astype(int)
     return order, int(np.sum(keep & demote))
 

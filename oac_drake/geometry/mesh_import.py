@@ -220,6 +220,16 @@ def _image_readable(path: Path) -> bool:
         return False
 
 
+def _texture_problem(tex: Path, where: str) -> list[str]:
+    """[a sentence] when the texture file ``tex`` (referred to as ``where``) is absent or not a
+    readable image, else []."""
+    if not tex.is_file():
+        return [f"texture '{tex}' ({where}) does not exist"]
+    if not _image_readable(tex):
+        return [f"texture '{tex}' ({where}) is not a readable image"]
+    return []
+
+
 def material_problems(path: str | Path) -> list[str]:
     """What is wrong with the material files a mesh file refers to (empty: nothing), each a
     sentence naming the file: an OBJ's ``mtllib`` absent or holding no ``newmtl``, a texture
@@ -239,20 +249,10 @@ def material_problems(path: str | Path) -> list[str]:
                                f"line): not a material file")
                     continue
                 for _, f in _mtl_maps(mtext, "map_Kd"):
-                    tex = mtl.parent / f
-                    if not tex.is_file():
-                        out.append(f"texture '{tex}' (map_Kd in {mtl.name}) does not exist")
-                    elif not _image_readable(tex):
-                        out.append(f"texture '{tex}' (map_Kd in {mtl.name}) is not a "
-                                   f"readable image")
+                    out += _texture_problem(mtl.parent / f, f"map_Kd in {mtl.name}")
         elif suffix == ".gltf":
             for uri in _gltf_uris(p, ("images",)):
-                img = p.parent / uri
-                if not img.is_file():
-                    out.append(f"texture '{img}' (image of {p.name}) does not exist")
-                elif not _image_readable(img):
-                    out.append(f"texture '{img}' (image of {p.name}) is not a readable "
-                               f"image")
+                out += _texture_problem(p.parent / uri, f"image of {p.name}")
     except (OSError, ValueError):
         pass   # the reader reports unreadable mesh files
     return out

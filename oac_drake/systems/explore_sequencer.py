@@ -182,7 +182,8 @@ class ExploreSequencer(SequencerBase):
         tried = [ep.observations[a.observation].reduced.X_WG[a.candidate]   # failed, this object
                  for a in ep.attempts[wk.attempts0:] if not a.success]
         parked = tuple(self._cfg.parking_spots[k] for k in wk.spots_used)
-        order, n_last = trial_order(prop.reduced.X_WG, tried, wk.regions, parked)
+        order, n_last = trial_order(prop.reduced.X_WG, tried, wk.regions, parked,
+                                    prop.primitives.X)
         obs = Observation(len(ep.observations), t, frame, n2[0], n2[1], prop.primitives,
                           prop.pairs, prop.egas, prop.reduced, prop.table, order,
                           _time.perf_counter() - w0, prop.seen_hits)
