@@ -558,6 +558,32 @@ def test_bench_table_errors_are_rows_not_aborts(tmp_path):
     assert summarise([row])["table_errors"][0]["table"] == 11
 
 
+def test_a_table_whose_process_aborts_is_a_row_not_the_end_of_the_sweep(tmp_path, monkeypatch):
+    """A table whose simulation kills its process (as a failed C++ check inside Drake does:
+    SIGABRT, which Python cannot catch) comes back as a row with the exit code and the last
+    message, and the summary lists it; a child that finishes returns its row. The child here is
+    a stand-in for the Python interpreter."""
+    import sys
+
+    from oac_drake.benchmarks.unseen import summarise, unseen_table_task
+
+    dying = tmp_path / "dying.sh"
+    dying.write_text("#!/bin/sh\necho 'vtkEGLRenderWindow: noise' >&2\n"
+                     "echo \"Failure at multibody_plant.h:2897 in SetPositions(): condition "
+                     "'AllFinite(q)' failed.\" >&2\nkill -ABRT $$\n")
+    dying.chmod(0o755)
+    monkeypatch.setattr(sys, "executable", str(dying))
+    row = unseen_table_task(dict(table=1014, dir=str(tmp_path), max_objects=1, t_max=10.0))
+    assert row["objects"] == [] and "exit code -6" in row["error"]
+    assert "AllFinite(q)" in row["error"] and "vtk" not in row["error"]
+    assert summarise([row])["table_errors"][0]["table"] == 1014
+    fine = tmp_path / "fine.sh"
+    fine.write_text("#!/bin/sh\nprintf '{\"table\": 7, \"objects\": []}' > \"$4\"\n")
+    fine.chmod(0o755)
+    monkeypatch.setattr(sys, "executable", str(fine))
+    assert unseen_table_task(dict(table=7, dir=str(tmp_path))) == {"table": 7, "objects": []}
+
+
 @pytest.mark.slow
 def test_bench_unseen_runs_a_development_table(tmp_path):
     """End to end on development table 11 (one cylinder): the explore phase runs, and its

@@ -209,10 +209,15 @@ def episode_records(run, scenario, cfg, t_max: float):
 def unseen_table_task(task: dict) -> dict:
     """The task of the sweep: table ``task["table"]`` generated into ``task["dir"]``, the
     explore phase run on it, every object scored (module docstring) → the table's row. A table
-    that raises is a row with its ``error`` (and traceback), not the end of the sweep."""
+    that raises is a row with its ``error`` (and traceback), not the end of the sweep. With
+    ``task["isolate"]`` (default True) the table runs in a child process, so a failure that
+    ends the process itself (a C++ check inside Drake, which Python cannot catch) is such a
+    row too, instead of killing the worker and, after Dask's retries, the whole sweep."""
     from oac_drake.object_sets import table_split
 
     seed = int(task["table"])
+    if task.get("isolate", True):
+        return _isolated_row(seed, task)
     try:
         return _table_row(seed, task)
     except Exception as e:  # noqa: BLE001 - one broken table is reported, the sweep goes on
@@ -221,6 +226,43 @@ def unseen_table_task(task: dict) -> dict:
         return dict(table=seed, split=table_split(seed), objects=[], births=[], false_births=0,
                     caught_false_successes=0, error=f"{type(e).__name__}: {e}",
                     traceback=traceback.format_exc()[-2000:])
+
+
+def _isolated_row(seed: int, task: dict) -> dict:
+    """:func:`unseen_table_task` in a child Python process (``subprocess``: Dask's worker
+    processes may not fork multiprocessing children); the row comes back as strict JSON. A
+    child that dies gives an error row with its exit code and the last lines it printed."""
+    import subprocess
+    import sys
+    import tempfile
+
+    from oac_drake import jsonio
+    from oac_drake.object_sets import table_split
+
+    with tempfile.TemporaryDirectory(prefix="oac_unseen_") as d:
+        task_file, row_file = Path(d) / "task.json", Path(d) / "row.json"
+        jsonio.write_json(task_file, dict(task, isolate=False))
+        code = ("import sys; from oac_drake.benchmarks.unseen import _child_main; "
+                "_child_main(sys.argv[1], sys.argv[2])")
+        p = subprocess.run([sys.executable, "-c", code, str(task_file), str(row_file)],
+                           capture_output=True, text=True, errors="replace")
+        if p.returncode == 0 and row_file.is_file():
+            return jsonio.strict_loads(row_file.read_text())
+    said = [ln for ln in (p.stderr or "").splitlines()
+            if ln.strip() and "vtk" not in ln.lower() and "Warning: In" not in ln]
+    return dict(table=seed, split=table_split(seed), objects=[], births=[], false_births=0,
+                caught_false_successes=0,
+                error=f"the table's simulation process ended with exit code {p.returncode}: "
+                      f"{said[-1] if said else 'no message'}",
+                traceback="\n".join(said[-15:])[-2000:])
+
+
+def _child_main(task_path: str, row_path: str) -> None:
+    """The child process of :func:`_isolated_row`: one table, its row written as JSON."""
+    from oac_drake import jsonio
+
+    task = jsonio.strict_loads(Path(task_path).read_text())
+    jsonio.write_json(row_path, unseen_table_task(task))
 
 
 def settle_table_task(task: dict) -> dict:
@@ -419,7 +461,8 @@ def main(argv: list[str]) -> int:
         for k, v in s["stages"].items():
             print(f"    {k:44s} {v:4d}  ({s['stages_graspable'].get(k, 0)})")
         for e in s["table_errors"]:
-            print(f"  table {e['table']} could not run: {e['error']}")
+            print(f"  table {e['table']} could not run (its objects are not in the counts "
+                  f"above): {e['error']}")
         recs = [t["recording"] for t in tables if t.get("recording")]
         if recs:
             print(f"  Meshcat recordings of the {len(recs)} tables with an object not born -> "
