@@ -23,6 +23,9 @@ RESULTS = ROOT / "benchmarks" / "results"
 #: the benchmarks this repository publishes results for (speed and lifecycle: other owners)
 PUBLISHED = ("reflex", "birth", "station", "primitives", "mvbb", "gng", "nim", "pose", "pose6d",
              "sweep_speedup", "recognition")
+#: published benchmarks whose evaluation seed 1000 was retired (its failures were looked at
+#: for a change), with the new evaluation seed they are published on and where docs say why
+RETIRED_TO = {"reflex": 1020}     # docs/birth.md, "Measured": the thin-extent rule
 
 
 def _args(argv):
@@ -127,8 +130,8 @@ def test_tables_generator_rewrites_stale_blocks(tmp_path, monkeypatch):
 def test_committed_results_are_full_evaluation_runs_with_provenance():
     """benchmarks/results/NAME.json exists for every published benchmark, and every result
     there (lifecycle, household and speed too) is from a committed tree (no uncommitted
-    changes), on an evaluation seed (the published benchmarks: the evaluation seed 1000), not a
-    --quick run. (Whether its sources changed since: tests/test_results_fresh.py.)"""
+    changes), on an evaluation seed (the published benchmarks: the evaluation seed 1000, or the
+    new evaluation seed of RETIRED_TO where 1000 was retired), not a --quick run. (Whether its sources changed since: tests/test_results_fresh.py.)"""
     for name in PUBLISHED:
         assert (RESULTS / f"{name}.json").is_file(), f"no published result for {name}"
     for path in sorted(RESULTS.glob("*.json")):
@@ -139,7 +142,8 @@ def test_committed_results_are_full_evaluation_runs_with_provenance():
         assert p["git"]["dirty"] is False, name
         assert p["base_seed"] != DEVELOPMENT_SEED and p["quick"] is False, name
         if name in PUBLISHED:
-            assert p["base_seed"] == EVALUATION_SEED, name
+            assert p["base_seed"] == RETIRED_TO.get(name, EVALUATION_SEED), name
+            assert p["base_seed"] >= EVALUATION_SEED, name
         assert p["machine"]["cores"] >= 1 and p["machine"]["cpu_model"], name
         assert p["command"].startswith(f"oac-drake bench {name}"), name
 
