@@ -34,3 +34,9 @@ class DataError(OacError):
 
 class MeshError(ModelError):
     """A mesh file is missing, not a mesh, or holds no usable faces (names the file)."""
+
+
+class PhysicsDiverged(OacError):
+    """The simulated physics became non-finite (NaN or infinite positions or velocities): the
+    plant's contact solve diverged, usually a body pushed deep into another or a time step
+    too long for the contact stiffness. Names the time and the model instances affected."""

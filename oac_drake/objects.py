@@ -279,9 +279,11 @@ def object_sdf_for_entry(entry) -> str:
                       color=entry.color, mass=entry.mass)
 
 
-def _pose_str(xyz, rpy, s):
-    return (f"{xyz[0] * s:.6f} {xyz[1] * s:.6f} {xyz[2] * s:.6f} "
-            f"{rpy[0]:.6f} {rpy[1]:.6f} {rpy[2]:.6f}")
+def _pose_str(xyz, rpy, s, shift=None):
+    """An SDF pose of a part at ``xyz`` (× ``s``) in O, given in a link frame at ``shift`` (m,
+    in O; None: the link frame is O)."""
+    x = np.asarray(xyz, float) * s - (0.0 if shift is None else np.asarray(shift, float))
+    return f"{x[0]:.6f} {x[1]:.6f} {x[2]:.6f} {rpy[0]:.6f} {rpy[1]:.6f} {rpy[2]:.6f}"
 
 
 def _imported(part: Part, scale: float = 1.0, warn: bool = False):
@@ -340,8 +342,8 @@ def _diffuse(col) -> str:
     return f"<material><diffuse>{col[0]:.3f} {col[1]:.3f} {col[2]:.3f} 1</diffuse></material>"
 
 
-def _visual_items(i: int, part: Part, s: float, color) -> list[str]:
-    pose = _pose_str(part.xyz, part.rpy, s)
+def _visual_items(i: int, part: Part, s: float, color, shift=None) -> list[str]:
+    pose = _pose_str(part.xyz, part.rpy, s, shift)
     if part.kind != "mesh":
         col = _rgb(color) if color is not None else _rgb(part.color or DEFAULT_COLOR)
         return [f"""      <visual name="visual_{i}">
@@ -376,8 +378,8 @@ def _collision_item(name: str, pose: str, geo: str) -> str:
       </collision>"""
 
 
-def _collision_items(i: int, spec: ObjectSpec, part: Part, s: float) -> list[str]:
-    pose = _pose_str(part.xyz, part.rpy, s)
+def _collision_items(i: int, spec: ObjectSpec, part: Part, s: float, shift=None) -> list[str]:
+    pose = _pose_str(part.xyz, part.rpy, s, shift)
     if part.kind == "mesh":
         sc = part.size[0] * s
         if spec.mesh_collision == "hull":
@@ -396,8 +398,18 @@ def _collision_items(i: int, spec: ObjectSpec, part: Part, s: float) -> list[str
 
 def object_sdf(spec: ObjectSpec, model_name: str | None = None, scale: float = 1.0,
                color=None, mass: float | None = None, *, collision: bool = True,
-               support_down=None) -> str:
+               support_down=None, body_at_com: bool = False) -> str:
     """SDF text of ``spec`` as one rigid body ``<model_name>`` (link ``body``).
+
+    ``body_at_com``: the link frame B is put at the centre of mass when O is far from the
+    object (:func:`body_origin_O`), every part shifted to match, so the body's pose is
+    ``X_WB = X_WO · X_OB`` (:func:`X_OB`). Use it for anything simulated in dynamics: Drake
+    advances a free body's
+    origin along a straight line per step, so an origin far from the centre of mass (a
+    user's mesh with its origin 0.8 m away) moves the centre of mass outwards by
+    r (ωh)²/2 per step while it turns — 20 mm/s at ω = 5 rad/s, h = 2 ms, r = 0.8 m — which
+    pushes a held object out of the jaws and made a simulation diverge (bench unseen table
+    1014). Without it (renderers, kinematics) B = O.
 
     ``color`` overrides the colour of every part; ``mass`` (kg) defaults to ``spec.mass·scale³``
     (or, with ``spec.mass`` None, the density times the solid volume). Centre of mass and
@@ -416,19 +428,20 @@ def object_sdf(spec: ObjectSpec, model_name: str | None = None, scale: float = 1
         raise ModelError(f"object '{name}': mesh_collision must be one of "
                          f"{', '.join(MESH_COLLISION_MODES)}, got {spec.mesh_collision!r}")
     mp = object_mass_properties(spec, s, mass, use_pieces=collision)
+    shift = body_origin_O(spec, s) if body_at_com else np.zeros(3)
     items = []
     for i, part in enumerate(spec.parts):
         if part.visual:
-            items += _visual_items(i, part, s, color)
+            items += _visual_items(i, part, s, color, shift)
         if collision and part.collision:
-            items += _collision_items(i, spec, part, s)
+            items += _collision_items(i, spec, part, s, shift)
     if collision:
-        for j, sp in enumerate(_support_points(spec, s, down=support_down)):
+        for j, sp in enumerate(_support_points(spec, s, down=support_down) - shift):
             items.append(_collision_item(
                 f"support_{j}", f"{sp[0]:.6f} {sp[1]:.6f} {sp[2]:.6f} 0 0 0",
                 f"<sphere><radius>{SUPPORT_RADIUS:.6f}</radius></sphere>"))
     body = "\n".join(items)
-    c, I = mp.com, mp.inertia
+    c, I = np.asarray(mp.com, float) - shift, mp.inertia
     return f"""<?xml version="1.0"?>
 <sdf version="1.9" xmlns:drake="http://drake.mit.edu">
   <model name="{name}">
@@ -470,6 +483,32 @@ def _primitive_mass_properties(part: Part, s: float) -> MassProperties:
 
 
 _MASS_CACHE: dict = {}
+
+
+def body_origin_O(spec: ObjectSpec, scale: float = 1.0) -> np.ndarray:
+    """Where a body built with ``object_sdf(..., body_at_com=True)`` has its frame B, in O (m,
+    at ``scale``): the centre of mass of the object's solid (the collision parts, as the
+    station builds it) when O lies outside the object's bounding sphere about that centre —
+    a mesh whose origin is far from its geometry, where the drift of ``object_sdf``'s
+    docstring is large (it grows with that distance) — else O's origin (zeros): built-in
+    objects and meshes with their origin on or in the object keep B = O, so their simulations
+    are exactly those of before (changing them flips grasps that sit on a knife edge, e.g. one
+    of simple_plane's perturbed births, without making the drift smaller by anything that
+    matters: under 0.1 mm/s at 1 rad/s for a 10 cm object)."""
+    key = ("body_origin", spec, float(scale))
+    if key not in _MASS_CACHE:
+        com = np.asarray(object_mass_properties(spec, scale, use_pieces=True).com, float)
+        v = np.asarray(object_mesh(spec, scale, visual=False).vertices, float)
+        radius = float(np.max(np.linalg.norm(v - com, axis=1))) if len(v) else 0.0
+        _MASS_CACHE[key] = com.copy() if np.linalg.norm(com) > radius else np.zeros(3)
+    return _MASS_CACHE[key].copy()
+
+
+def X_OB(spec: ObjectSpec, scale: float = 1.0) -> np.ndarray:
+    """The pose (4×4) of that body frame B in O: a translation to :func:`body_origin_O`."""
+    X = np.eye(4)
+    X[:3, 3] = body_origin_O(spec, scale)
+    return X
 
 
 def object_mass_properties(spec: ObjectSpec, scale: float = 1.0, mass: float | None = None,

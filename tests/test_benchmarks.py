@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 #: the benchmarks this repository publishes results for (speed and lifecycle: other owners)
 PUBLISHED = ("reflex", "birth", "station", "primitives", "mvbb", "gng", "nim", "pose", "pose6d",
-             "sweep_speedup", "recognition")
+             "sweep_speedup", "recognition", "physics")
 #: published benchmarks whose evaluation seed 1000 was retired (its failures were looked at
 #: for a change), with the new evaluation seed they are published on and where docs say why
 RETIRED_TO = {"reflex": 1020}     # docs/birth.md, "Measured": the thin-extent rule

@@ -547,3 +547,92 @@ def test_built_in_pieces_ship_with_the_package(monkeypatch, tmp_path):
                 assert d.from_cache and cd.shipped_dir() in d.files[0].parents
                 n += 1
     assert n >= 5     # mug body and handle, can, bowl, cone
+
+
+def _spin_drift_mm(sdf: str, com_O, body_at_com: bool, h: float = 0.002) -> float:
+    """How far (mm) the centre of mass of the object in ``sdf`` moves in 0.5 s while it spins
+    at 5 rad/s about a vertical axis through it, in zero gravity (it should stay put)."""
+    from pydrake.multibody.math import SpatialVelocity
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.systems.analysis import Simulator
+
+    plant = MultibodyPlant(h)
+    (inst,) = Parser(plant).AddModelsFromString(sdf, "sdf")
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+    plant.Finalize()
+    body = plant.GetBodyByName("body", inst)
+    sim = Simulator(plant)
+    ctx = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+    c_B = np.zeros(3) if body_at_com else np.asarray(com_O, float)   # the COM in B
+    w = np.array([0.0, 0.0, 5.0])
+    plant.SetFreeBodySpatialVelocity(ctx, body, SpatialVelocity(w, -np.cross(w, c_B)))
+    sim.AdvanceTo(0.5)
+    p = plant.EvalBodyPoseInWorld(ctx, body).multiply(c_B)
+    return 1000 * float(np.linalg.norm(p - c_B))
+
+
+def test_a_far_mesh_origin_does_not_make_the_turning_body_drift(tmp_path):
+    """A user's mesh with its origin 0.8 m from its geometry: built with the body frame at the
+    centre of mass (``body_at_com``, what the station does) it spins in place; with the body
+    frame at the mesh origin Drake's step moves that origin along straight lines, and the
+    centre of mass drifts outwards by r (ωh)²/2 per step (10 mm in 0.5 s here) — the drift
+    that pushed held objects out of the jaws and made table 1014 of bench unseen diverge.
+    Also: X_OB is that centre of mass there, and the identity for a built-in object (its
+    origin on its bottom face, inside its bounding sphere: B = O, its simulation unchanged)."""
+    import trimesh
+
+    from oac_drake.objects import X_OB, mesh_object_spec, object_mass_properties, object_sdf
+
+    box = trimesh.creation.box((0.1, 0.05, 0.05))
+    box.apply_translation([0.8, 0.0, 0.025])
+    p = write_obj(tmp_path / "far.obj", box.vertices, box.faces)
+    spec = mesh_object_spec("far", p, mass=0.1)
+    com = object_mass_properties(spec).com
+    assert np.allclose(com, [0.8, 0.0, 0.025], atol=1e-6)
+    assert np.allclose(X_OB(spec)[:3, 3], com) and np.allclose(X_OB(spec)[:3, :3], np.eye(3))
+    from oac_drake.objects import get_object
+
+    assert np.array_equal(X_OB(get_object("plate")), np.eye(4))
+    assert object_sdf(get_object("plate"), body_at_com=True) == object_sdf(get_object("plate"))
+    at_com = _spin_drift_mm(object_sdf(spec, body_at_com=True), com, True)
+    at_origin = _spin_drift_mm(object_sdf(spec), com, False)
+    assert at_com < 0.1, at_com
+    assert at_origin > 5.0, at_origin
+
+
+def test_ground_truth_reads_the_object_frame_not_the_body_frame(tmp_path):
+    """The station's bodies sit at their centres of mass, so GroundTruth must turn X_WB back
+    into X_WO: at t = 0 the pose it reports for a far-origin mesh is the pose the placement
+    chose for O, and the logger's positions are O's origin too. Fails if a reader forgets
+    X_OB (it would be off by the 0.8 m offset)."""
+    import trimesh
+    from pydrake.systems.analysis import Simulator
+
+    from oac_drake.scenario import scenario_from_string
+    from oac_drake.station.builder import build_station
+    from oac_drake.station.ground_truth import GroundTruth, StationLogger
+    from oac_drake.station.placement import placement_poses
+
+    box = trimesh.creation.box((0.05, 0.04, 0.03))
+    box.apply_translation([0.8, -0.3, 0.2])
+    write_obj(tmp_path / "far.obj", box.vertices, box.faces)
+    sc = scenario_from_string(f"objects:\n  - {{name: far, mesh: {tmp_path / 'far.obj'}, "
+                              "position: [-0.5, 0.3, 0.0]}\n", str(tmp_path / "s.yaml"))
+    station, _ = build_station(sc, cameras=False)
+    ctx = station.CreateDefaultContext()
+    gt = GroundTruth(station, sc)
+    X = placement_poses(sc)["far"]
+    assert np.allclose(gt.X_WO(ctx, "far"), X, atol=1e-9)
+    assert np.linalg.norm(gt.X_OB("far")[:3, 3] - [0.8, -0.3, 0.2]) < 1e-6
+    from pydrake.systems.framework import DiagramBuilder
+
+    b = DiagramBuilder()
+    st = b.AddSystem(station)
+    log = b.AddSystem(StationLogger(GroundTruth(station, sc)))
+    for n in ("body_poses", "X_WG", "gripper.width_measured"):
+        b.Connect(st.GetOutputPort(n), log.GetInputPort(n))
+    d = b.Build()
+    sim = Simulator(d)
+    sim.AdvanceTo(0.01)
+    assert np.allclose(log.positions[0][0], X[:3, 3], atol=1e-6)

@@ -174,3 +174,41 @@ def test_wheel_carries_models_scenarios_and_benchmarks(tmp_path):
         assert f in names, f
 
 
+
+
+_DIVERGE = """
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from oac_drake.errors import PhysicsDiverged
+from oac_drake.oac.diagram import build_oac_diagram
+from oac_drake.oac.episode import simulate_episode
+from oac_drake.scenario import scenario_from_string
+
+oac = build_oac_diagram(scenario_from_string(
+    "objects:\\n  - {name: cube, model: block, position: [0.3, 0.0, 0.0]}", "<t>"))
+sim = Simulator(oac.diagram)
+plant = oac.station.GetSubsystemByName("plant")
+pctx = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+i = plant.GetModelInstanceByName("cube")
+x = pctx.get_mutable_discrete_state_vector()
+# the cube's x position (floating base: quaternion then translation) made NaN directly in the
+# state vector (SetPositions would refuse it)
+idx = plant.get_body(plant.GetBodyIndices(i)[0]).floating_positions_start() + 4
+x.SetAtIndex(idx, float("nan"))
+try:
+    simulate_episode(oac, t_max=2.0, simulator=sim)
+except PhysicsDiverged as e:
+    print("DIVERGED", e)
+"""
+
+
+def test_diverged_physics_is_a_clear_error_naming_the_body():
+    """A plant state that becomes non-finite ends the episode with PhysicsDiverged naming the
+    model instance, instead of Drake's uncatchable ``SetPositions(): AllFinite(q)`` abort in
+    the first system that copies the state (the process would exit non-zero). Run in a child
+    process so that the abort, if it comes back, fails this test rather than the test run."""
+    p = subprocess.run([sys.executable, "-c", _DIVERGE], capture_output=True, text=True,
+                       cwd=REPO, timeout=600)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "DIVERGED" in p.stdout and "the physics diverged" in p.stdout
+    assert "cube" in p.stdout and "t = 0.000 s" in p.stdout, p.stdout

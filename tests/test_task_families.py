@@ -92,9 +92,26 @@ def test_bench_tasks_symbolic_writes_figures(tmp_path, capsys):
                  str(out)]) == 0
     rep = strict_loads(out.read_text())
     s = rep["summary"]
-    assert set(s) == set(FAMILIES) | {"all"} and s["all"]["scenes"] == 4
+    assert set(s) == set(FAMILIES) | {"all"} and s["all"]["scenes"] == len(FAMILIES)
     assert s["all"]["plans_validated"] == 1.0 and s["all"]["second_planner_agrees"] == 1.0
     assert rep["provenance"]["seeds"][0] == [0, 0]
     assert main(["--scenes", "1"]) == 2
     assert "--symbolic" in capsys.readouterr().err
     json.dumps(rep)
+
+
+def test_blocked_goal_names_only_the_target_so_the_loop_never_frees_it():
+    """The blocked family asks only for the target (``(in target bin)``): the fixed-order loop
+    does the goal's objects in list order and never moves a neighbour, so on the development
+    scenes it reaches no goal while the planner, from the learned boxes alone, moves neighbours
+    first and reaches every one. ``blocked_all`` (the same ring, every object stored) is the
+    variant where the list order can free the target by chance. Fails if the goal names the
+    neighbours, or the planner stops clearing them."""
+    from oac_drake.oac.task_sim import run_fixed_order, run_planner
+
+    for k in range(4):
+        sc = task_scene("blocked", k)
+        assert sc.goal == "(in target bin)"
+        assert run_planner(sc, np.random.default_rng([k, 1])).reached, k
+        assert not run_fixed_order(sc, np.random.default_rng([k, 1])).reached, k
+    assert task_scene("blocked_all", 0).goal == ""

@@ -164,8 +164,8 @@ def physics_episode(task: dict) -> dict:
     """The task of the sweep: one episode (``task``: setting key, kind ``reflex``/``birth``,
     scene, episode, scene_yaml, max_attempts, verify_frames, frames) → its JSON row (timings
     under :data:`TIMING_KEYS`)."""
-    from oac_drake.oac.config import OacConfig
-    from oac_drake.oac.episode import run_episode
+    from oac_drake.errors import PhysicsDiverged
+    from oac_drake.oac.episode import DIVERGED
     from oac_drake.scenario import scenario_from_string
 
     setting = parse_setting(task["setting"])
@@ -174,6 +174,25 @@ def physics_episode(task: dict) -> dict:
     row = dict(setting=setting.key, kind=task["kind"], scene=task["scene"],
                episode=task["episode"], object=task.get("object"))
     sc = scenario_from_string(text, f"<physics benchmark {task['scene']}>")
+    try:
+        row.update(_episode_row(task, setting, sc))
+    except PhysicsDiverged as e:
+        # the setting is too coarse for this scene: an episode that failed, not the sweep
+        row.update(judged=False, born=None if task["kind"] == "reflex" else False,
+                   within_5mm=None, coverage=None, truly_lifted=False, grasped=None,
+                   outcome=str(e)[:200], attempts=[], reasons=[], false_successes=0,
+                   sim_seconds=0.0)
+    row.update(diverged=row.get("outcome", "").find(DIVERGED) >= 0,
+               wall_seconds=round(time.perf_counter() - t0, 2),
+               cpu_seconds=round(time.process_time() - c0, 2))
+    return row
+
+
+def _episode_row(task: dict, setting: Setting, sc) -> dict:
+    from oac_drake.oac.config import OacConfig
+    from oac_drake.oac.episode import run_episode
+
+    row = {}
     if task["kind"] == "reflex":
         # bench reflex's episode (oac_drake.benchmarks.reflex.run_episode) with the setting's
         # config changes
@@ -199,9 +218,7 @@ def physics_episode(task: dict) -> dict:
                          for a in res.attempts],
                reasons=[a.reason[:60] for a in res.attempts],
                false_successes=int(sum(a.false_success for a in res.attempts)),
-               sim_seconds=round(float(res.sim_seconds), 3),
-               wall_seconds=round(time.perf_counter() - t0, 2),
-               cpu_seconds=round(time.process_time() - c0, 2))
+               sim_seconds=round(float(res.sim_seconds), 3))
     return row
 
 
@@ -243,6 +260,7 @@ def summarise(rows: list[dict], reference: str) -> dict:
             truly_lifted_rate=(float(np.mean([r["truly_lifted"] for r in reflex]))
                                if reflex else None),
             judged_not_lifted=int(sum(r["judged"] and not r["truly_lifted"] for r in eps)),
+            diverged=int(sum(bool(r.get("diverged")) for r in eps)),
             caught_false_successes=int(sum(r["false_successes"] for r in eps)),
             birth_episodes=len(births),
             born_rate=float(np.mean([r["born"] for r in births])) if births else None,
@@ -396,7 +414,8 @@ def main(argv: list[str]) -> int:
                        birth_objects, args.seed, args.max_attempts, args.verify_frames, frames)
     rows = run_sweep(tasks, settings, args.checkpoint, sweep_options(args), run)
     summ = summarise(rows, reference.key)
-    print(f"{'setting':24s} {'judged':>6s} {'lifted':>6s} {'f.s.':>4s} {'born':>5s} "
+    print(f"{'setting':24s} {'judged':>6s} {'lifted':>6s} {'f.s.':>4s} {'div':>3s} "
+          f"{'born':>5s} "
           f"{'<5mm':>5s} {'same':>7s} {'sim s':>6s} {'cpu s':>6s} {'wall s':>6s} {'cpu/ref':>7s}")
 
     def f(v, p=2):
@@ -404,11 +423,13 @@ def main(argv: list[str]) -> int:
 
     for key, s in summ.items():
         print(f"{s['label']:24s} {f(s['judged_rate']):>6s} {f(s['truly_lifted_rate']):>6s} "
-              f"{s['judged_not_lifted']:4d} {f(s['born_rate']):>5s} {f(s['mean_within_5mm']):>5s} "
+              f"{s['judged_not_lifted']:4d} {s['diverged']:3d} {f(s['born_rate']):>5s} "
+              f"{f(s['mean_within_5mm']):>5s} "
               f"{s['same_outcome']:>3d}/{s['compared']:<3d} {s['sim_seconds']:6.1f} "
               f"{s['cpu_seconds']:6.1f} {s['wall_seconds']:6.1f} {f(s['cpu_ratio']):>7s}")
     print("judged / lifted: reflex episodes (robot's verdict / ground truth); f.s.: judged but "
-          "not lifted; born and <5mm: births; same: episodes whose outcome (judged, lifted, "
+          "not lifted; div: episodes whose physics diverged; born and <5mm: births; same: "
+          "episodes whose outcome (judged, lifted, "
           f"object, born) equals the reference's ({reference.label}); seconds per episode")
     run.finish(dict(summary=summ, rows=rows, reference=reference.key,
                     settings=[s.key for s in settings], scenes=scenes, frames=frames,
@@ -424,13 +445,15 @@ def markdown(result: dict, part: str | None = None) -> str:
         return "–" if v is None else f"{v:.{p}f}"
 
     ref = result["reference"]
-    lines = ["| setting | judged | truly lifted | judged, not lifted | born | within 5 mm "
-             "(mean / min) | same outcome as reference | same attempts | sim s | CPU s | "
-             "wall s | CPU / reference |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| setting | judged | truly lifted | judged, not lifted | diverged | born | "
+             "within 5 mm (mean / min) | same outcome as reference | same attempts | sim s | "
+             "CPU s | wall s | CPU / reference |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, s in result["summary"].items():
         name = f"**{s['label']}** (reference)" if key == ref else s["label"]
         lines.append(f"| {name} | {f(s['judged_rate'])} | {f(s['truly_lifted_rate'])} | "
-                     f"{s['judged_not_lifted']} | {f(s['born_rate'])} | "
+                     f"{s['judged_not_lifted']} | {s.get('diverged', 0)} | "
+                     f"{f(s['born_rate'])} | "
                      f"{f(s['mean_within_5mm'])} / {f(s['min_within_5mm'])} | "
                      f"{s['same_outcome']}/{s['compared']} | {s['same_attempts']}/{s['compared']}"
                      f" | {s['sim_seconds']:.1f} | {s['cpu_seconds']:.1f} | "

@@ -68,8 +68,9 @@ def _rate(xs):
 def summarise(rows: list[dict]) -> dict:
     """Per family and overall figures of the scene rows."""
     out = {}
-    fams = sorted({r["family"] for r in rows}, key=lambda f: ["capacity", "stack", "blocked",
-                                                              "failure"].index(f))
+    from oac_drake.oac.task_families import FAMILIES
+
+    fams = sorted({r["family"] for r in rows}, key=FAMILIES.index)
     for f in fams + ["all"]:
         rs = [r for r in rows if f == "all" or r["family"] == f]
         plans = [p for r in rs for p in r["planner"]["plans"]]

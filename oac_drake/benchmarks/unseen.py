@@ -213,8 +213,6 @@ def unseen_table_task(task: dict) -> dict:
     ``task["isolate"]`` (default True) the table runs in a child process, so a failure that
     ends the process itself (a C++ check inside Drake, which Python cannot catch) is such a
     row too, instead of killing the worker and, after Dask's retries, the whole sweep."""
-    from oac_drake.object_sets import table_split
-
     seed = int(task["table"])
     if task.get("isolate", True):
         return _isolated_row(seed, task)
@@ -223,9 +221,16 @@ def unseen_table_task(task: dict) -> dict:
     except Exception as e:  # noqa: BLE001 - one broken table is reported, the sweep goes on
         import traceback
 
-        return dict(table=seed, split=table_split(seed), objects=[], births=[], false_births=0,
-                    caught_false_successes=0, error=f"{type(e).__name__}: {e}",
-                    traceback=traceback.format_exc()[-2000:])
+        return _error_row(seed, f"{type(e).__name__}: {e}", traceback.format_exc())
+
+
+def _error_row(seed: int, error: str, trace: str) -> dict:
+    """The row of a table that could not be run to its end: no objects, the error and the
+    last 2000 characters of its traceback (or of what its process printed)."""
+    from oac_drake.object_sets import table_split
+
+    return dict(table=seed, split=table_split(seed), objects=[], births=[], false_births=0,
+                caught_false_successes=0, error=error, traceback=trace[-2000:])
 
 
 def _isolated_row(seed: int, task: dict) -> dict:
@@ -237,7 +242,6 @@ def _isolated_row(seed: int, task: dict) -> dict:
     import tempfile
 
     from oac_drake import jsonio
-    from oac_drake.object_sets import table_split
 
     with tempfile.TemporaryDirectory(prefix="oac_unseen_") as d:
         task_file, row_file = Path(d) / "task.json", Path(d) / "row.json"
@@ -250,11 +254,9 @@ def _isolated_row(seed: int, task: dict) -> dict:
             return jsonio.strict_loads(row_file.read_text())
     said = [ln for ln in (p.stderr or "").splitlines()
             if ln.strip() and "vtk" not in ln.lower() and "Warning: In" not in ln]
-    return dict(table=seed, split=table_split(seed), objects=[], births=[], false_births=0,
-                caught_false_successes=0,
-                error=f"the table's simulation process ended with exit code {p.returncode}: "
-                      f"{said[-1] if said else 'no message'}",
-                traceback="\n".join(said[-15:])[-2000:])
+    return _error_row(seed, f"the table's simulation process ended with exit code "
+                            f"{p.returncode}: {said[-1] if said else 'no message'}",
+                      "\n".join(said[-15:]))
 
 
 def _child_main(task_path: str, row_path: str) -> None:

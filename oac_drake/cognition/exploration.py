@@ -89,8 +89,10 @@ def parked_points(points_W: np.ndarray, parked, radius: float = PARKED_RADIUS,
     seed = in_regions(np.c_[p, np.zeros(len(p))], parked, radius)
     if not seed.any():
         return np.zeros((0, 2))
-    _, label = connected_components(cKDTree(p).sparse_distance_matrix(
-        cKDTree(p), link, output_type="coo_matrix"), directed=False)
+    tree = cKDTree(p)
+    _, label = connected_components(tree.sparse_distance_matrix(tree, link,
+                                                                output_type="coo_matrix"),
+                                    directed=False)
     return p[np.isin(label, np.unique(label[seed]))]
 
 
@@ -100,7 +102,10 @@ def trial_order(X_WG: np.ndarray, X_tried, regions=(), parked=(), points_W=None
     attempt that failed last, those in a given-up region or within :data:`PARKED_RADIUS` of
     a spot where a born object was parked (``parked``: (x, y) centres) left out — and, given
     the observation's points (``points_W``), those within :data:`PARKED_MARGIN` of a parked
-    object's points (:func:`parked_points`). Returns (indices, how many were moved last)."""
+    object's points (:func:`parked_points`). The two rules overlap but neither replaces the
+    other: the spot rule also holds when the parked object's edges are not seen (occluded, too
+    dark), the points rule follows an object that left its spot. Returns (indices, how many
+    were moved last)."""
     X_WG = np.asarray(X_WG, float).reshape(-1, 4, 4)
     demote = near_tried(X_WG, X_tried)
     keep = ~in_regions(X_WG[:, :3, 3], regions) & \
@@ -145,8 +150,9 @@ def place_grasp_pose(X_WG_grasp: np.ndarray, model_points_O: np.ndarray, *,
     back into the workspace and is born a second time. The born model's points (frame O = G
     at the grasp, the features that moved with the hand) show how far the object reaches below
     G now: with G at the grasp's orientation, the ``quantile`` lowest model point must end at
-    least ``clearance`` above ``table_z`` (the executor adds its ``place_clearance``). Returns (the grasp pose to place by, raised by that
-    much, at most ``max_raise``; the raise in m). Never lowers; no model points: unchanged."""
+    least ``clearance`` above ``table_z`` (the executor adds its ``place_clearance``).
+    Returns (the grasp pose to place by, raised by that much, at most ``max_raise``; the raise
+    in m). Never lowers; no model points: unchanged."""
     X = np.array(X_WG_grasp, float)
     p = np.asarray(model_points_O, float).reshape(-1, 3)
     p = p[np.all(np.isfinite(p), axis=1)]

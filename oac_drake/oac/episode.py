@@ -17,7 +17,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
-from oac_drake.errors import OacError
+from oac_drake.errors import OacError, PhysicsDiverged
 from oac_drake.systems.sequencing import TERMINAL
 
 
@@ -56,11 +56,58 @@ class EpisodeResult:
         return self.sim_seconds / self.wall_seconds if self.wall_seconds > 0 else None
 
 
-def terminal_monitor(oac):
-    """A simulator monitor that stops at a terminal mode of the task sequencer."""
-    port = oac.diagram.GetOutputPort("mode")
+def diverged_bodies(plant, plant_context) -> list[str]:
+    """The model instances of ``plant`` whose positions or velocities are not finite (empty:
+    the state is finite)."""
+    from pydrake.multibody.tree import ModelInstanceIndex
+
+    out = []
+    for i in range(plant.num_model_instances()):
+        m = ModelInstanceIndex(i)
+        if plant.num_positions(m) + plant.num_velocities(m) == 0:
+            continue
+        if not (np.all(np.isfinite(plant.GetPositions(plant_context, m)))
+                and np.all(np.isfinite(plant.GetVelocities(plant_context, m)))):
+            out.append(plant.GetModelInstanceName(m))
+    return out
+
+
+def physics_monitor(oac):
+    """A simulator monitor that fails the simulation as soon as the station plant's state is
+    not finite, naming the bodies: :func:`simulate_episode` turns that into
+    :class:`~oac_drake.errors.PhysicsDiverged`. Without it the next system that copies the
+    state into a plant of its own (the X_WG forward kinematics, the gravity feed-forward)
+    stops the whole process in a Drake assertion (``SetPositions(): AllFinite(q)``), which
+    Python cannot catch. Checked after every step (the monitor runs before the next step's
+    updates read the state)."""
+    plant = oac.station.GetSubsystemByName("plant")
 
     def monitor(root_context):
+        ctx = plant.GetMyContextFromRoot(root_context)
+        if np.all(np.isfinite(plant.GetPositionsAndVelocities(ctx))):
+            return EventStatus.Succeeded()
+        names = diverged_bodies(plant, ctx)
+        return EventStatus.Failed(oac.diagram, f"{DIVERGED}: the state of "
+                                  f"{', '.join(names) or 'the plant'} is not finite at "
+                                  f"t = {root_context.get_time():.3f} s")
+
+    return monitor
+
+
+#: how a :func:`physics_monitor` failure message starts
+DIVERGED = "the physics diverged"
+
+
+def terminal_monitor(oac):
+    """A simulator monitor that stops at a terminal mode of the task sequencer, and fails the
+    simulation when the physics diverged (:func:`physics_monitor`)."""
+    port = oac.diagram.GetOutputPort("mode")
+    physics = physics_monitor(oac)
+
+    def monitor(root_context):
+        status = physics(root_context)
+        if status.severity() == EventStatus.Severity.kFailed:
+            return status
         mode = port.Eval(root_context)
         if mode in TERMINAL:
             return EventStatus.ReachedTermination(oac.diagram, f"task sequencer reached '{mode}'")
@@ -83,9 +130,19 @@ def simulate_episode(oac, t_max: float = 240.0, *, simulator: Simulator | None =
         vis.StartRecording(False)
     mon = terminal_monitor(oac)
     sim.set_monitor(mon if progress is None else progress.monitor(oac, t_max, mon))
-    sim.Initialize()
     t0 = time.perf_counter()
-    sim.AdvanceTo(float(t_max))
+    try:
+        sim.Initialize()
+        sim.AdvanceTo(float(t_max))
+    except RuntimeError as e:
+        if DIVERGED not in str(e):
+            raise
+        if progress is not None:
+            progress.close()
+        sim.clear_monitor()
+        msg = str(e)[str(e).index(DIVERGED):].rstrip(".\"\n ")
+        raise PhysicsDiverged(f"{oac.scenario.source}: {msg}; try a shorter "
+                              "time_step or check the objects' placement") from None
     wall = time.perf_counter() - t0
     if progress is not None:
         progress.close()

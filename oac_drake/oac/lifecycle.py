@@ -271,6 +271,8 @@ def evaluate_lifecycle(res: LifecycleResult, objects_on_table: int) -> dict:
             correct.append(ok)
             alt = {md: dict(said=o, correct=said_correctly(o, name, res.identities))
                    for md, o in getattr(r, "alternatives", {}).items()}
+            # true_id: the memory the scenario names for the object (None: an object the
+            # robot never learned, "unknown" is right); true_ids: every memory born from it
             m["recognitions"].append(dict(hypothesis=r.hypothesis, true_object=name,
                                           true_id=truth, true_ids=born_from(name,
                                                                             res.identities),

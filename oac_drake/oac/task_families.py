@@ -12,7 +12,13 @@ what the experiment does to the scene mid-plan. The families:
 * ``stack`` — stack by size: a tower of three (plate, box, book, block, in that order from the
   bottom, any three), goal ``(and (on top middle) (on middle bottom))``;
 * ``blocked`` — a block in a ring of four neighbours (blocks, books) 6–12 mm away, so that each of
-  its learned grasps collides with two opposite neighbours; default goal;
+  its learned grasps collides with two opposite neighbours; goal ``(in target bin)``: "fetch
+  me that block" — only the target is asked for, so its neighbours must be moved out of the
+  way first (to the tray or a free table spot) because of what the robot knows of their
+  shapes and poses, not because the goal names them;
+* ``blocked_all`` — the same scenes with the default goal (every object stored): the
+  neighbours are moved anyway, so a list order that happens to put one pair of them first
+  frees the target too (the loop's chance is about one half);
 * ``failure`` — three or four objects apart; after the first object is put down, the experiment
   knocks one of the untouched blocks or books over (on its side, 4–7 cm away; a fallen can
   is left out: its learned box turns about its axis with the pose estimate and no box grasp
@@ -38,7 +44,8 @@ from oac_drake.cognition.task_state import (Box, GeometryParams, GraspBelief, Ob
                                             default_destinations, footprint, top_face)
 from oac_drake.errors import InputError
 
-FAMILIES = ("capacity", "stack", "blocked", "failure")
+#: new families go at the end: a family's scene seeds follow its index (bench tasks)
+FAMILIES = ("capacity", "stack", "blocked", "failure", "blocked_all")
 LARGE = ("box", "book", "mug")
 SMALL = ("block", "can")
 LADDER = ("plate", "box", "book", "block")          # bottom → top: each stands on the one before
@@ -317,7 +324,8 @@ def stack_scene(seed: int) -> TaskScene:
                      goal, 6, poses, description=f"tower {t} on {m} on {b}")
 
 
-def blocked_scene(seed: int) -> TaskScene:
+def blocked_scene(seed: int, goal: str = "(in target bin)", family: str = "blocked"
+                  ) -> TaskScene:
     rng = np.random.default_rng([int(seed), 2])
     (x0, y0), (x1, y1) = START_AREA
     c = rng.uniform([x0 + 0.1, y0 + 0.1], [x1 - 0.1, y1 - 0.1])
@@ -345,8 +353,14 @@ def blocked_scene(seed: int) -> TaskScene:
                 break
     order = _shuffled(rng, list(zip(names, models)))
     poses = {n: poses[n] for n, _ in order}
-    return TaskScene("blocked", int(seed), _scenario(order, poses, "blocked", seed), "",
-                     6, poses, description="a block in a ring of four neighbours")
+    return TaskScene(family, int(seed), _scenario(order, poses, family, seed), goal,
+                     6, poses, description="a block in a ring of four neighbours"
+                     + (f"; goal {goal}" if goal else ""))
+
+
+def blocked_all_scene(seed: int) -> TaskScene:
+    """:func:`blocked_scene` with the default goal (every object stored)."""
+    return blocked_scene(seed, goal="", family="blocked_all")
 
 
 def failure_scene(seed: int) -> TaskScene:
@@ -385,7 +399,7 @@ def failure_scene(seed: int) -> TaskScene:
 
 
 GENERATORS = {"capacity": capacity_scene, "stack": stack_scene, "blocked": blocked_scene,
-              "failure": failure_scene}
+              "failure": failure_scene, "blocked_all": blocked_all_scene}
 
 
 def task_scene(family: str, seed: int) -> TaskScene:

@@ -23,7 +23,9 @@ Output ports
   ``gripper.jaw_positions`` (q_left, q_right), ``arm.position_measured`` (6),
   ``arm.velocity_estimated`` (6), ``X_WG`` (RigidTransform of the grasp frame G: forward
   kinematics of the measured joint angles); simulation only (visualisers, evaluation code, never
-  the robot's decisions): ``query_object``, ``body_poses``, ``plant_state``.
+  the robot's decisions): ``query_object``, ``body_poses``, ``plant_state``. An object's body
+  frame B is at its centre of mass (``object_sdf(body_at_com=True)``), so its ``body_poses``
+  entry is X_WB; its pose is X_WO = X_WB · X_OB⁻¹ (``GroundTruth.X_WO``, ``objects.X_OB``).
 
 Cameras render only when their port is evaluated; :class:`oac_drake.systems.frame_grabber.FrameGrabber`
 samples them at a frame rate in the OAC diagram. Ground truth (true object poses and meshes) is not
@@ -54,7 +56,7 @@ from pydrake.systems.sensors import PixelType, RgbdSensor
 from oac_drake import arm as arm_model
 from oac_drake import gripper as pg70
 from oac_drake.errors import ScenarioError
-from oac_drake.objects import ObjectSpec, get_object, mesh_object_spec, object_sdf
+from oac_drake.objects import X_OB, ObjectSpec, get_object, mesh_object_spec, object_sdf
 from oac_drake.perception.types import CameraCalibration, StereoCalibration
 from oac_drake.scenario import Scenario
 from oac_drake.station.cameras import (calibration_from, camera_info, look_at,  # noqa: F401
@@ -235,17 +237,22 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras
     arm, grip = add_robot(plant, parser)
     q_home = np.deg2rad(np.asarray(scenario.arm_home_deg, float))
     poses = placements(scenario)
-    bodies, centres = {}, {}
+    bodies, centres, X_OBs = {}, {}, {}
     objects = []
     for o in scenario.objects:
         spec = object_spec_of(o)
+        # the body frame at the centre of mass (object_sdf's body_at_com: a far mesh origin
+        # would make the turning body drift); poses of O are X_WB · X_OB⁻¹
         sdf = object_sdf(spec, model_name=o.name, scale=o.scale, color=o.color, mass=o.mass,
-                         support_down=support_down(o, poses[o.name].rotation().matrix()))
+                         support_down=support_down(o, poses[o.name].rotation().matrix()),
+                         body_at_com=True)
         (inst,) = parser.AddModelsFromString(sdf, "sdf")
         bodies[o.name] = plant.GetBodyByName("body", inst)
         centres[o.name] = geometry_centre(spec, o.scale)
+        X_OBs[o.name] = X_OB(spec, o.scale)
         objects.append(inst)
-        plant.SetDefaultFloatingBaseBodyPose(bodies[o.name], poses[o.name])
+        plant.SetDefaultFloatingBaseBodyPose(bodies[o.name],
+                                             poses[o.name] @ RigidTransform(X_OBs[o.name]))
     for i, name in enumerate(arm_model.JOINT_NAMES):
         plant.GetJointActuatorByName(name, arm).set_controller_gains(
             PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
@@ -305,7 +312,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras
     # ground truth for the user (never the robot): warn when an object left its placement
     watch = builder.AddNamedSystem("placement_watch", placement_watch(
         bodies, {n: X.GetAsMatrix4() for n, X in poses.items()}, centres,
-        (stereo.left, stereo.right)))
+        (stereo.left, stereo.right), X_OB=X_OBs))
     builder.Connect(plant.get_body_poses_output_port(), watch.get_input_port(0))
     if cameras:
         _add_cameras(builder, scene_graph, scenario, info_s, info_d, X_WL, X_WR, X_WD)

@@ -119,7 +119,9 @@ def build_trial_diagram(obj, R_WG: np.ndarray, params: TrialParams, meshcat=None
                              contact_model="point"), builder)
     parser = Parser(plant)
     parser.AddModelsFromString(_table_sdf(mu=params.table_friction), "sdf")
-    (obj_inst,) = parser.AddModelsFromString(object_sdf(spec, "object"), "sdf")
+    # body frame at the centre of mass (object_sdf's body_at_com), as in the station
+    (obj_inst,) = parser.AddModelsFromString(object_sdf(spec, "object", body_at_com=True),
+                                             "sdf")
     (grip_inst,) = parser.AddModels(str(pg70.PG70_SDF_PATH))
     gantry = plant.AddModelInstance("gantry")
     inertia = SpatialInertia(0.05, np.zeros(3), UnitInertia.SolidBox(0.02, 0.02, 0.02))
@@ -172,6 +174,8 @@ def simulate_grasp(obj, X_WG: np.ndarray, opening: float = pg70.MAX_OPENING,
     from pydrake.systems.analysis import Simulator
     from pydrake.trajectories import PiecewisePolynomial
 
+    from oac_drake.objects import X_OB
+
     p = params or TrialParams()
     X = np.asarray(X_WG, dtype=np.float64)
     if X.shape != (4, 4) or not np.isfinite(X).all():
@@ -220,9 +224,9 @@ def simulate_grasp(obj, X_WG: np.ndarray, opening: float = pg70.MAX_OPENING,
     for name in ("left_jaw_joint", "right_jaw_joint"):
         plant.GetJointByName(name, h["gripper"]).set_translation(pc, half_open)
     body = h["object_body"]
-    X_WO_rt = RigidTransform(X_WO)
-    plant.SetFreeBodyPose(pc, body, RigidTransform(X_WO_rt.rotation(),
-                                                   X_WO_rt.translation() + [0, 0, 0.0005]))
+    X_WB_rt = RigidTransform(np.asarray(X_WO, float) @ X_OB(h["spec"]))
+    plant.SetFreeBodyPose(pc, body, RigidTransform(X_WB_rt.rotation(),
+                                                   X_WB_rt.translation() + [0, 0, 0.0005]))
     sim.Initialize()
 
     def obj_pos():

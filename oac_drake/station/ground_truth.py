@@ -32,12 +32,23 @@ class GroundTruth:
         self.station = station
         self.plant = station.GetSubsystemByName("plant")
         self.scene_graph = station.GetSubsystemByName("scene_graph")
+        from oac_drake.objects import X_OB
+
         self._objects = {}
+        self._X_OB = {}
         for o in scenario.objects:
             inst = self.plant.GetModelInstanceByName(o.name)
-            self._objects[o.name] = (object_spec_of(o), float(o.scale),
-                                     self.plant.GetBodyByName("body", inst))
+            spec = object_spec_of(o)
+            self._objects[o.name] = (spec, float(o.scale), self.plant.GetBodyByName("body", inst))
+            # the station's bodies have their frame B at the centre of mass (object_sdf's
+            # body_at_com): X_WO = X_WB · X_OB⁻¹
+            self._X_OB[o.name] = X_OB(spec, o.scale)
         self.source = scenario.source
+
+    def X_OB(self, name: str) -> np.ndarray:
+        """The pose (4×4) of object ``name``'s body frame B in its frame O."""
+        self._get(name)
+        return self._X_OB[name].copy()
 
     @property
     def object_names(self) -> list[str]:
@@ -55,7 +66,8 @@ class GroundTruth:
     def X_WO(self, root_context, name: str) -> np.ndarray:
         """True pose of object ``name`` (4×4)."""
         ctx = self.plant.GetMyContextFromRoot(root_context)
-        return self.plant.EvalBodyPoseInWorld(ctx, self._get(name)[2]).GetAsMatrix4()
+        X_WB = self.plant.EvalBodyPoseInWorld(ctx, self._get(name)[2]).GetAsMatrix4()
+        return X_WB @ np.linalg.inv(self._X_OB[name])
 
     def poses(self, root_context) -> dict[str, np.ndarray]:
         return {n: self.X_WO(root_context, n) for n in self._objects}
@@ -64,7 +76,8 @@ class GroundTruth:
         """Teleport an object at rest (the experimenter re-placing it)."""
         ctx = self.plant.GetMyMutableContextFromRoot(root_context)
         body = self._get(name)[2]
-        self.plant.SetFloatingBaseBodyPoseInWorldFrame(ctx, body, RigidTransform(np.asarray(X_WO)))
+        self.plant.SetFloatingBaseBodyPoseInWorldFrame(
+            ctx, body, RigidTransform(np.asarray(X_WO, float) @ self._X_OB[name]))
         self.plant.SetFreeBodySpatialVelocity(ctx, body, SpatialVelocity(np.zeros(3), np.zeros(3)))
 
     def object_mesh_O(self, name: str):
@@ -119,6 +132,8 @@ class StationLogger(LeafSystem):
         super().__init__()
         self._names = ground_truth.object_names
         self._idx = [ground_truth.body_index(n) for n in self._names]
+        # p_BO: where O's origin is in each body frame (X_WO = X_WB · X_OB⁻¹, a translation)
+        self._p_BO = [-ground_truth.X_OB(n)[:3, 3] for n in self._names]
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
         self.DeclareVectorInputPort("gripper.width_measured", 1)
@@ -132,7 +147,8 @@ class StationLogger(LeafSystem):
     def _log(self, context):
         poses = self.get_input_port(0).Eval(context)
         self.times.append(float(context.get_time()))
-        self.positions.append(np.array([poses[i].translation() for i in self._idx]).reshape(-1, 3))
+        self.positions.append(np.array([poses[i].multiply(p) for i, p in
+                                        zip(self._idx, self._p_BO)]).reshape(-1, 3))
         self.rotations.append(np.array([poses[i].rotation().matrix() for i in self._idx]
                                        ).reshape(-1, 3, 3))
         self.X_WG.append(self.get_input_port(1).Eval(context).GetAsMatrix4())

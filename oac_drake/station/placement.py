@@ -428,7 +428,9 @@ def settle_scenario(scenario, seconds: float = 1.0, *, cameras: bool = True) -> 
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
 
-    from oac_drake.objects import object_sdf
+    from pydrake.math import RigidTransform
+
+    from oac_drake.objects import X_OB, object_sdf
     from oac_drake.station.models import TABLE_SDF_PATH
 
     b = DiagramBuilder()
@@ -438,23 +440,30 @@ def settle_scenario(scenario, seconds: float = 1.0, *, cameras: bool = True) -> 
     parser = Parser(plant)
     parser.AddModels(str(TABLE_SDF_PATH))
     poses = placements(scenario)
-    bodies, centres = {}, {}
+    bodies, centres, B_O = {}, {}, {}
     for o in scenario.objects:
         spec = spec_of_entry(o)
         sdf = object_sdf(spec, model_name=o.name, scale=o.scale, mass=o.mass,
-                         support_down=support_down(o, poses[o.name].rotation().matrix()))
+                         support_down=support_down(o, poses[o.name].rotation().matrix()),
+                         body_at_com=True)
         (inst,) = parser.AddModelsFromString(sdf, "sdf")
         body = plant.GetBodyByName("body", inst)
-        plant.SetDefaultFloatingBaseBodyPose(body, poses[o.name])
-        bodies[o.name] = body
+        X = X_OB(spec, o.scale)
+        plant.SetDefaultFloatingBaseBodyPose(body, poses[o.name] @ RigidTransform(X))
+        bodies[o.name], B_O[o.name] = body, np.linalg.inv(X)
         centres[o.name] = geometry_centre(spec, o.scale)
     plant.Finalize()
     diagram = b.Build()
     sim = Simulator(diagram)
     pctx = plant.GetMyContextFromRoot(sim.get_context())
-    X0 = {n: plant.EvalBodyPoseInWorld(pctx, bd).GetAsMatrix4() for n, bd in bodies.items()}
+
+    def poses_O():
+        return {n: plant.EvalBodyPoseInWorld(pctx, bd).GetAsMatrix4() @ B_O[n]
+                for n, bd in bodies.items()}
+
+    X0 = poses_O()
     sim.AdvanceTo(float(seconds))
-    X1 = {n: plant.EvalBodyPoseInWorld(pctx, bd).GetAsMatrix4() for n, bd in bodies.items()}
+    X1 = poses_O()
     cams = ()
     if cameras:
         from oac_drake.station.cameras import stereo_calibration
@@ -495,9 +504,11 @@ def _make_watch():
         the user, never an input of the robot. Input: the plant's ``body_poses``."""
 
         def __init__(self, bodies: dict, initial: dict, centres: dict, cameras=(),
-                     watch_time: float = WATCH_TIME):
+                     watch_time: float = WATCH_TIME, X_OB: dict | None = None):
             super().__init__()
             self._idx = {n: int(b.index()) for n, b in bodies.items()}
+            # the bodies' frames in O (object_sdf's body_at_com); None: B = O
+            self._B_O = {n: np.linalg.inv(np.asarray(X, float)) for n, X in (X_OB or {}).items()}
             self._X0 = {n: np.asarray(X, float) for n, X in initial.items()}
             self._centres = centres
             self._cameras = tuple(cameras)
@@ -509,7 +520,8 @@ def _make_watch():
             if context.get_time() > 1e5:
                 return EventStatus.DidNothing()
             poses = self.get_input_port(0).Eval(context)
-            X1 = {n: poses[i].GetAsMatrix4() for n, i in self._idx.items()}
+            X1 = {n: poses[i].GetAsMatrix4() @ self._B_O.get(n, np.eye(4))
+                  for n, i in self._idx.items()}
             found = placement_issues(self._X0, X1, self._centres, self._cameras)
             for iss in found:
                 self.issues.append(iss)

@@ -341,7 +341,7 @@ class ExploreSequencer(SequencerBase):
         wk = replace(wk, learning=replace(wk.learning, mode="idle"))
         wk = self.ask_executor(wk, action=Action.PLACE, spots=spots, X_WG_grasp=X_place)
         return Mode.PLACE, self.say(ep, t, "placing it in the known-objects area" + (
-            f" ({up * 1000:.0f} mm higher: it slid down in the jaws)" if up > 0 else "")), wk
+            f" ({up * 1000:.0f} mm higher: it slid down in the jaws)" if up >= 5e-4 else "")), wk
 
     def _do_place(self, context, t, ep, wk):
         res = self.executor_answer(context, wk)
