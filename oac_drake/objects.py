@@ -505,10 +505,24 @@ def body_origin_O(spec: ObjectSpec, scale: float = 1.0) -> np.ndarray:
 
 
 def X_OB(spec: ObjectSpec, scale: float = 1.0) -> np.ndarray:
-    """The pose (4×4) of that body frame B in O: a translation to :func:`body_origin_O`."""
+    """The pose (4×4) of that body frame B in O: a translation to :func:`body_origin_O`.
+    A body's pose X_WB gives the object's X_WO = X_WB · :func:`X_BO`, and X_WB = X_WO · X_OB."""
     X = np.eye(4)
     X[:3, 3] = body_origin_O(spec, scale)
     return X
+
+
+def X_BO(spec: ObjectSpec, scale: float = 1.0) -> np.ndarray:
+    """The pose (4×4) of O in the body frame B: the inverse of :func:`X_OB` (a translation to
+    −:func:`body_origin_O`)."""
+    X = np.eye(4)
+    X[:3, 3] = -body_origin_O(spec, scale)
+    return X
+
+
+def spec_of_entry(entry) -> ObjectSpec:
+    """The :class:`ObjectSpec` of a scenario object entry (built-in ``model`` or user ``mesh``)."""
+    return get_object(entry.model) if entry.model else mesh_object_spec(entry.name, entry.mesh)
 
 
 def object_mass_properties(spec: ObjectSpec, scale: float = 1.0, mass: float | None = None,

@@ -165,14 +165,13 @@ def physics_episode(task: dict) -> dict:
     scene, episode, scene_yaml, max_attempts, verify_frames, frames) → its JSON row (timings
     under :data:`TIMING_KEYS`)."""
     from oac_drake.errors import PhysicsDiverged
-    from oac_drake.oac.episode import DIVERGED
     from oac_drake.scenario import scenario_from_string
 
     setting = parse_setting(task["setting"])
     text = with_physics(task["scene_yaml"], setting)
     t0, c0 = time.perf_counter(), time.process_time()
     row = dict(setting=setting.key, kind=task["kind"], scene=task["scene"],
-               episode=task["episode"], object=task.get("object"))
+               episode=task["episode"], object=task.get("object"), diverged=False)
     sc = scenario_from_string(text, f"<physics benchmark {task['scene']}>")
     try:
         row.update(_episode_row(task, setting, sc))
@@ -181,9 +180,8 @@ def physics_episode(task: dict) -> dict:
         row.update(judged=False, born=None if task["kind"] == "reflex" else False,
                    within_5mm=None, coverage=None, truly_lifted=False, grasped=None,
                    outcome=str(e)[:200], attempts=[], reasons=[], false_successes=0,
-                   sim_seconds=0.0)
-    row.update(diverged=row.get("outcome", "").find(DIVERGED) >= 0,
-               wall_seconds=round(time.perf_counter() - t0, 2),
+                   sim_seconds=0.0, diverged=True)
+    row.update(wall_seconds=round(time.perf_counter() - t0, 2),
                cpu_seconds=round(time.process_time() - c0, 2))
     return row
 

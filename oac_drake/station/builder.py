@@ -24,8 +24,9 @@ Output ports
   ``arm.velocity_estimated`` (6), ``X_WG`` (RigidTransform of the grasp frame G: forward
   kinematics of the measured joint angles); simulation only (visualisers, evaluation code, never
   the robot's decisions): ``query_object``, ``body_poses``, ``plant_state``. An object's body
-  frame B is at its centre of mass (``object_sdf(body_at_com=True)``), so its ``body_poses``
-  entry is X_WB; its pose is X_WO = X_WB · X_OB⁻¹ (``GroundTruth.X_WO``, ``objects.X_OB``).
+  frame B is O, except for a mesh whose origin lies outside the object: there B is at its centre
+  of mass (``object_sdf(body_at_com=True)``, ``objects.body_origin_O``). Its ``body_poses``
+  entry is X_WB; its pose is X_WO = X_WB · X_BO (``GroundTruth.X_WO``, ``objects.X_BO``).
 
 Cameras render only when their port is evaluated; :class:`oac_drake.systems.frame_grabber.FrameGrabber`
 samples them at a frame rate in the OAC diagram. Ground truth (true object poses and meshes) is not
@@ -56,7 +57,7 @@ from pydrake.systems.sensors import PixelType, RgbdSensor
 from oac_drake import arm as arm_model
 from oac_drake import gripper as pg70
 from oac_drake.errors import ScenarioError
-from oac_drake.objects import X_OB, ObjectSpec, get_object, mesh_object_spec, object_sdf
+from oac_drake.objects import spec_of_entry
 from oac_drake.perception.types import CameraCalibration, StereoCalibration
 from oac_drake.scenario import Scenario
 from oac_drake.station.cameras import (calibration_from, camera_info, look_at,  # noqa: F401
@@ -64,9 +65,9 @@ from oac_drake.station.cameras import (calibration_from, camera_info, look_at,  
 from oac_drake.station.contact import apply_finger_contact, plant_config
 from oac_drake.station.ik import RobotIk, X_W_ARMBASE, add_robot, filter_arm_collisions
 # where objects start (from their collision geometry, any mesh origin): oac_drake/station/placement.py
-from oac_drake.station.placement import (SETTLE_HEIGHT, PlacementWarning, geometry_centre,  # noqa: F401
-                                         initial_penetrations, placement_watch, placements,
-                                         support_down)
+from oac_drake.station.placement import (SETTLE_HEIGHT, PlacementWarning,  # noqa: F401
+                                         add_scenario_objects, initial_penetrations,
+                                         placement_watch, placements)
 
 RESERVED_NAMES = {"table", "arm", "pg70", "stereo_head", "WorldModelInstance",
                   "DefaultModelInstance"}
@@ -200,9 +201,7 @@ class StationInfo:
         return self.stereo
 
 
-def object_spec_of(entry) -> ObjectSpec:
-    """The :class:`ObjectSpec` of a scenario object entry (built-in ``model`` or user ``mesh``)."""
-    return get_object(entry.model) if entry.model else mesh_object_spec(entry.name, entry.mesh)
+object_spec_of = spec_of_entry  # the ObjectSpec of a scenario entry (objects.spec_of_entry)
 
 
 # --------------------------------------------------------------------------------------------
@@ -237,22 +236,10 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras
     arm, grip = add_robot(plant, parser)
     q_home = np.deg2rad(np.asarray(scenario.arm_home_deg, float))
     poses = placements(scenario)
-    bodies, centres, X_OBs = {}, {}, {}
-    objects = []
-    for o in scenario.objects:
-        spec = object_spec_of(o)
-        # the body frame at the centre of mass (object_sdf's body_at_com: a far mesh origin
-        # would make the turning body drift); poses of O are X_WB · X_OB⁻¹
-        sdf = object_sdf(spec, model_name=o.name, scale=o.scale, color=o.color, mass=o.mass,
-                         support_down=support_down(o, poses[o.name].rotation().matrix()),
-                         body_at_com=True)
-        (inst,) = parser.AddModelsFromString(sdf, "sdf")
-        bodies[o.name] = plant.GetBodyByName("body", inst)
-        centres[o.name] = geometry_centre(spec, o.scale)
-        X_OBs[o.name] = X_OB(spec, o.scale)
-        objects.append(inst)
-        plant.SetDefaultFloatingBaseBodyPose(bodies[o.name],
-                                             poses[o.name] @ RigidTransform(X_OBs[o.name]))
+    # every object a free body; far mesh origins get their body frame at the centre of mass
+    # (object_sdf's body_at_com: a far origin would make the turning body drift)
+    placed = add_scenario_objects(plant, parser, scenario, poses)
+    bodies, centres, objects = placed.bodies, placed.centres, placed.instances
     for i, name in enumerate(arm_model.JOINT_NAMES):
         plant.GetJointActuatorByName(name, arm).set_controller_gains(
             PdControllerGains(p=ARM_KP[i], d=ARM_KD[i]))
@@ -312,7 +299,7 @@ def build_station(scenario: Scenario, meshcat: Meshcat | None = None, *, cameras
     # ground truth for the user (never the robot): warn when an object left its placement
     watch = builder.AddNamedSystem("placement_watch", placement_watch(
         bodies, {n: X.GetAsMatrix4() for n, X in poses.items()}, centres,
-        (stereo.left, stereo.right), X_OB=X_OBs))
+        (stereo.left, stereo.right), X_BO=placed.X_BO))
     builder.Connect(plant.get_body_poses_output_port(), watch.get_input_port(0))
     if cameras:
         _add_cameras(builder, scene_graph, scenario, info_s, info_d, X_WL, X_WR, X_WD)

@@ -54,6 +54,10 @@ def stereo_calibration(self) -> StereoCalibration:
         return self.stereo
 
 
+def stereo_calibration(self) -> StereoCalibration:
+        return self.stereo
+
+
 def object_spec_of(entry) -> ObjectSpec:
     """The :class:`ObjectSpec` of a scenario object entry (built-in ``model`` or user ``mesh``)."""
     return get_object(entry.model) if entry.model else mesh_object_spec(entry.name, entry.mesh)

@@ -27,28 +27,31 @@ class GroundTruth:
     own, or that of an enclosing diagram)."""
 
     def __init__(self, station: Diagram, scenario: Scenario):
-        from oac_drake.station.builder import object_spec_of
+        from oac_drake.objects import X_BO, X_OB, spec_of_entry
 
         self.station = station
         self.plant = station.GetSubsystemByName("plant")
         self.scene_graph = station.GetSubsystemByName("scene_graph")
-        from oac_drake.objects import X_OB
-
         self._objects = {}
-        self._X_OB = {}
+        self._X_OB, self._X_BO = {}, {}
         for o in scenario.objects:
             inst = self.plant.GetModelInstanceByName(o.name)
-            spec = object_spec_of(o)
+            spec = spec_of_entry(o)
             self._objects[o.name] = (spec, float(o.scale), self.plant.GetBodyByName("body", inst))
-            # the station's bodies have their frame B at the centre of mass (object_sdf's
-            # body_at_com): X_WO = X_WB · X_OB⁻¹
-            self._X_OB[o.name] = X_OB(spec, o.scale)
+            # a far mesh origin's body frame B is at the centre of mass (object_sdf's
+            # body_at_com; else B = O): X_WO = X_WB · X_BO
+            self._X_OB[o.name], self._X_BO[o.name] = X_OB(spec, o.scale), X_BO(spec, o.scale)
         self.source = scenario.source
 
     def X_OB(self, name: str) -> np.ndarray:
         """The pose (4×4) of object ``name``'s body frame B in its frame O."""
         self._get(name)
         return self._X_OB[name].copy()
+
+    def X_BO(self, name: str) -> np.ndarray:
+        """The pose (4×4) of object ``name``'s frame O in its body frame B (``X_OB``'s inverse)."""
+        self._get(name)
+        return self._X_BO[name].copy()
 
     @property
     def object_names(self) -> list[str]:
@@ -67,7 +70,7 @@ class GroundTruth:
         """True pose of object ``name`` (4×4)."""
         ctx = self.plant.GetMyContextFromRoot(root_context)
         X_WB = self.plant.EvalBodyPoseInWorld(ctx, self._get(name)[2]).GetAsMatrix4()
-        return X_WB @ np.linalg.inv(self._X_OB[name])
+        return X_WB @ self._X_BO[name]
 
     def poses(self, root_context) -> dict[str, np.ndarray]:
         return {n: self.X_WO(root_context, n) for n in self._objects}
@@ -132,8 +135,8 @@ class StationLogger(LeafSystem):
         super().__init__()
         self._names = ground_truth.object_names
         self._idx = [ground_truth.body_index(n) for n in self._names]
-        # p_BO: where O's origin is in each body frame (X_WO = X_WB · X_OB⁻¹, a translation)
-        self._p_BO = [-ground_truth.X_OB(n)[:3, 3] for n in self._names]
+        # p_BO: where O's origin is in each body frame (X_WO = X_WB · X_BO, a translation)
+        self._p_BO = [ground_truth.X_BO(n)[:3, 3] for n in self._names]
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareAbstractInputPort("X_WG", AbstractValue.Make(RigidTransform()))
         self.DeclareVectorInputPort("gripper.width_measured", 1)

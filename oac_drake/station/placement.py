@@ -221,10 +221,11 @@ def polygons_clear(a: np.ndarray, b: np.ndarray, clearance: float = 0.0) -> bool
 
 
 def spec_of_entry(entry):
-    """The :class:`~oac_drake.objects.ObjectSpec` of a scenario entry (built-in or mesh)."""
-    from oac_drake.objects import get_object, mesh_object_spec
+    """The :class:`~oac_drake.objects.ObjectSpec` of a scenario entry (built-in or mesh):
+    :func:`oac_drake.objects.spec_of_entry`, imported lazily."""
+    from oac_drake.objects import spec_of_entry as spec
 
-    return get_object(entry.model) if entry.model else mesh_object_spec(entry.name, entry.mesh)
+    return spec(entry)
 
 
 def placement_poses(scenario) -> dict[str, np.ndarray]:
@@ -418,6 +419,45 @@ class SettleResult:
         return float(np.linalg.norm(self.settled[name][:3, 3] - self.initial[name][:3, 3]))
 
 
+@dataclass
+class PlacedObjects:
+    """What :func:`add_scenario_objects` added, by object name: the plant's bodies, the
+    centres of the collision geometry's bounding boxes in O, each body frame's pose in O
+    (``X_OB``, 4×4; ``objects.X_OB``) and its inverse ``X_BO``; the model instances in order."""
+
+    bodies: dict
+    centres: dict
+    X_OB: dict
+    X_BO: dict
+    instances: list
+
+
+def add_scenario_objects(plant, parser, scenario, poses) -> PlacedObjects:
+    """Add every object of ``scenario`` to ``plant`` (not yet finalised) as a free body at
+    its pose ``poses[name]`` (RigidTransform X_WO, :func:`placements`): its SDF from
+    ``objects.object_sdf`` with the body frame at the centre of mass for far mesh origins
+    (``body_at_com``, so X_WB = X_WO · X_OB) and support spheres on the face it rests on. The
+    one way the station builder and :func:`settle_scenario` build objects."""
+    from pydrake.math import RigidTransform
+
+    from oac_drake.objects import X_BO, X_OB, object_sdf, spec_of_entry
+
+    out = PlacedObjects({}, {}, {}, {}, [])
+    for o in scenario.objects:
+        spec = spec_of_entry(o)
+        sdf = object_sdf(spec, model_name=o.name, scale=o.scale, color=o.color, mass=o.mass,
+                         support_down=support_down(o, poses[o.name].rotation().matrix()),
+                         body_at_com=True)
+        (inst,) = parser.AddModelsFromString(sdf, "sdf")
+        body = plant.GetBodyByName("body", inst)
+        out.X_OB[o.name], out.X_BO[o.name] = X_OB(spec, o.scale), X_BO(spec, o.scale)
+        plant.SetDefaultFloatingBaseBodyPose(body, poses[o.name] @ RigidTransform(out.X_OB[o.name]))
+        out.bodies[o.name] = body
+        out.centres[o.name] = geometry_centre(spec, o.scale)
+        out.instances.append(inst)
+    return out
+
+
 def settle_scenario(scenario, seconds: float = 1.0, *, cameras: bool = True) -> SettleResult:
     """Simulate the scenario's objects alone on the table (the station's plant settings, no
     robot, no rendering) for ``seconds`` and report which objects did not stay put
@@ -428,9 +468,6 @@ def settle_scenario(scenario, seconds: float = 1.0, *, cameras: bool = True) -> 
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
 
-    from pydrake.math import RigidTransform
-
-    from oac_drake.objects import X_OB, object_sdf
     from oac_drake.station.models import TABLE_SDF_PATH
 
     b = DiagramBuilder()
@@ -440,25 +477,15 @@ def settle_scenario(scenario, seconds: float = 1.0, *, cameras: bool = True) -> 
     parser = Parser(plant)
     parser.AddModels(str(TABLE_SDF_PATH))
     poses = placements(scenario)
-    bodies, centres, B_O = {}, {}, {}
-    for o in scenario.objects:
-        spec = spec_of_entry(o)
-        sdf = object_sdf(spec, model_name=o.name, scale=o.scale, mass=o.mass,
-                         support_down=support_down(o, poses[o.name].rotation().matrix()),
-                         body_at_com=True)
-        (inst,) = parser.AddModelsFromString(sdf, "sdf")
-        body = plant.GetBodyByName("body", inst)
-        X = X_OB(spec, o.scale)
-        plant.SetDefaultFloatingBaseBodyPose(body, poses[o.name] @ RigidTransform(X))
-        bodies[o.name], B_O[o.name] = body, np.linalg.inv(X)
-        centres[o.name] = geometry_centre(spec, o.scale)
+    placed = add_scenario_objects(plant, parser, scenario, poses)
+    bodies, centres = placed.bodies, placed.centres
     plant.Finalize()
     diagram = b.Build()
     sim = Simulator(diagram)
     pctx = plant.GetMyContextFromRoot(sim.get_context())
 
     def poses_O():
-        return {n: plant.EvalBodyPoseInWorld(pctx, bd).GetAsMatrix4() @ B_O[n]
+        return {n: plant.EvalBodyPoseInWorld(pctx, bd).GetAsMatrix4() @ placed.X_BO[n]
                 for n, bd in bodies.items()}
 
     X0 = poses_O()
@@ -504,11 +531,11 @@ def _make_watch():
         the user, never an input of the robot. Input: the plant's ``body_poses``."""
 
         def __init__(self, bodies: dict, initial: dict, centres: dict, cameras=(),
-                     watch_time: float = WATCH_TIME, X_OB: dict | None = None):
+                     watch_time: float = WATCH_TIME, X_BO: dict | None = None):
             super().__init__()
             self._idx = {n: int(b.index()) for n, b in bodies.items()}
-            # the bodies' frames in O (object_sdf's body_at_com); None: B = O
-            self._B_O = {n: np.linalg.inv(np.asarray(X, float)) for n, X in (X_OB or {}).items()}
+            # O in each body frame (objects.X_BO: object_sdf's body_at_com); None: B = O
+            self._X_BO = {n: np.asarray(X, float) for n, X in (X_BO or {}).items()}
             self._X0 = {n: np.asarray(X, float) for n, X in initial.items()}
             self._centres = centres
             self._cameras = tuple(cameras)
@@ -520,7 +547,7 @@ def _make_watch():
             if context.get_time() > 1e5:
                 return EventStatus.DidNothing()
             poses = self.get_input_port(0).Eval(context)
-            X1 = {n: poses[i].GetAsMatrix4() @ self._B_O.get(n, np.eye(4))
+            X1 = {n: poses[i].GetAsMatrix4() @ self._X_BO.get(n, np.eye(4))
                   for n, i in self._idx.items()}
             found = placement_issues(self._X0, X1, self._centres, self._cameras)
             for iss in found:
