@@ -410,3 +410,40 @@ def test_poses_in_names_egas_by_pose():
     assert poses_in(X, among).tolist() == [True, False, True]
     assert poses_in(X, np.zeros((0, 4, 4))).tolist() == [False] * 3
     assert poses_in(np.zeros((0, 4, 4)), X).tolist() == []
+
+
+def test_low_edges_get_shallower_grasps_that_clear_the_table_and_are_tried_last():
+    """An EGA on the edges of a 16 mm high face reaches 27 mm below the edge (12 mm depth +
+    half the pad), into the table: ``lift_off_table`` backs each one off along its approach by
+    just enough that every gripper box clears the table top by the clearance, and no further
+    than ``max_lift``; EGAs that cleared it already are untouched; 1 cm edges (a 17 mm lift
+    is not enough) stay colliding; ``_seen_last`` tries the lifted EGAs after the full-depth
+    ones and the seen-surface hits after both."""
+    low = E.generate_egas(prims([[0.2, 0, 0.016], [0.2, 0.04, 0.016]], [[1, 0, 0]] * 2),
+                          [[0, 1]], [[0, 0, 1]])
+    high = E.generate_egas(prims([[0, 0, 0.05], [0, 0.04, 0.05]], [[1, 0, 0]] * 2),
+                           [[0, 1]], [[0, 0, 1]])
+    down = np.flatnonzero(low.X_WG[:, 2, 2] < -0.3)
+    assert len(down) and len(E.filter_table_collision(low.subset(down))) == 0
+    out, lifted = E.lift_off_table(low)
+    assert lifted[down].all() and not lifted[np.setdiff1d(np.arange(len(low)), down)].any()
+    for i in down:
+        w = E.pg70.MAX_OPENING if low.ega_type[i] == 2 else low.opening[i]
+        zmin = E.gripper_box_corners_W(out.X_WG[i], w)[:, 2].min()
+        assert 0.003 <= zmin < 0.0031                       # just clear
+        shift = low.X_WG[i, :3, 3] - out.X_WG[i, :3, 3]
+        assert np.allclose(np.cross(shift, low.X_WG[i, :3, 2]), 0, atol=1e-12)   # along -z_G
+        assert np.linalg.norm(shift) <= 0.017
+    assert len(E.filter_table_collision(out.subset(down))) == len(down)
+    same, none = E.lift_off_table(high)
+    assert not none.any() and np.array_equal(same.X_WG, high.X_WG)
+    tiny = E.generate_egas(prims([[0.2, 0, 0.010], [0.2, 0.04, 0.010]], [[1, 0, 0]] * 2),
+                           [[0, 1]], [[0, 0, 1]])
+    _, up = E.lift_off_table(tiny)
+    assert not up.any()
+    assert E.lift_off_table(low, max_lift=0.005)[1].sum() == 0
+    X = np.repeat(np.eye(4)[None], 3, axis=0)
+    X[:, 0, 3] = [0.0, 0.1, 0.2]
+    e = E.Egas(X, [0.03] * 3, [1, 1, 1], np.zeros((3, 2), int), np.arange(3), np.ones(3))
+    order = E._seen_last(e, X[[1]], X[[0]]).X_WG[:, 0, 3]
+    assert list(order) == [0.2, 0.0, 0.1]

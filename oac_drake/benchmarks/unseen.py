@@ -304,6 +304,8 @@ def _table_row(seed: int, task: dict) -> dict:
         cfg = explore_config(int(task["max_objects"]))
         if not task.get("seen_collision", True):
             cfg = cfg.with_(seen_collision=False)
+        if not task.get("lift", True):
+            cfg = cfg.with_(proposal__lift=None)
         meshcat = None
         if task.get("recordings"):
             from pydrake.geometry import Meshcat
@@ -431,6 +433,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--no-seen-collision", action="store_true",
                     help="the ablation: the proposer without the seen-surface collision stage "
                          "(OacConfig.seen_collision=False)")
+    ap.add_argument("--no-lift", action="store_true",
+                    help="the ablation: no shallower grasps for low objects (EGAs that reach "
+                         "into the table are removed, as in the paper; ProposalParams.lift=None)")
     add_bench_arguments(ap, quick=False)
     args = ap.parse_args(argv)
     split = check_table_seeds(args.seed, args.tables)
@@ -441,7 +446,8 @@ def main(argv: list[str]) -> int:
     rec_dir = str(Path(args.recordings).resolve()) if args.recordings else ""
     tasks = [dict(table=args.seed + k, dir=str(d), max_objects=args.max_objects,
                   t_max=args.t_max, recordings=rec_dir,
-                  seen_collision=not args.no_seen_collision) for k in range(args.tables)]
+                  seen_collision=not args.no_seen_collision, lift=not args.no_lift)
+             for k in range(args.tables)]
     tables = run_tasks(unseen_table_task, tasks, desc="unseen tables", **sweep_options(args))
     run.record_sweep("tables")
     s = summarise(tables)

@@ -565,6 +565,48 @@ def filter_table_collision(egas: Egas, table_z: float = 0.0, floor_z: float = -0
     return np.flatnonzero(keep)
 
 
+def lift_off_table(egas: Egas, max_lift: float = 0.017, table_z: float = 0.0,
+                   table_xy=((-0.6, 0.6), (-0.4, 0.4)), clearance: float = 0.003,
+                   min_down: float = 0.3) -> tuple[Egas, np.ndarray]:
+    """Shallower grasps for low objects (not in the paper): an EGA placed ``grasp_depth``
+    past an edge puts the fingertips 15 mm further (G is the middle of the 30 mm pads), so on
+    anything lower than about 3 cm every grasp from above reaches into the table and
+    :func:`filter_table_collision` removes it. A robot grasps such a thing with the pads
+    higher: each EGA whose gripper boxes (at the grasp pose) go below the table top
+    (+``clearance``) above the table is backed off along its approach by just enough to clear
+    it, when that is at most ``max_lift`` (default 17 mm: G at most 5 mm above the edge for the
+    12 mm default depth, so ≥ 10 mm of pad lies beside the contour) and the approach points
+    down (its z ≤ −``min_down``; backing off a side approach does not raise it). The 17 mm is
+    the pad's geometry, not a tuned figure.
+
+    Returns ``(egas, lifted)``: the EGAs with the lifted ones moved (every other one
+    unchanged) and a boolean mask (M,) of the lifted ones. EGAs that still collide (or hit the
+    floor) are left for :func:`filter_table_collision` to remove."""
+    (x0, x1), (y0, y1) = table_xy
+    X = egas.X_WG.copy()
+    lifted = np.zeros(len(egas), bool)
+    for i in range(len(egas)):
+        a_z = float(X[i, 2, 2])
+        if a_z > -min_down:
+            continue
+        w = pg70.MAX_OPENING if egas.ega_type[i] == 2 else egas.opening[i]
+        c = gripper_box_corners_W(X[i], w)
+        over = (c[:, 0] >= x0) & (c[:, 0] <= x1) & (c[:, 1] >= y0) & (c[:, 1] <= y1)
+        if not np.any(over):
+            continue
+        need = table_z + clearance - float(c[over, 2].min())
+        if need <= 0.0:
+            continue
+        d = need / -a_z + 1e-6
+        if d > max_lift:
+            continue
+        X[i, :3, 3] -= d * X[i, :3, 2]
+        lifted[i] = True
+    if not lifted.any():
+        return egas, lifted
+    return replace(egas, X_WG=X), lifted
+
+
 class SeenCloud:
     """The observed surface points (e.g. the RGB-D cloud) prepared once for the seen-surface
     stages: finite points at or above ``min_z`` (the table is handled by its own stage) and
@@ -955,6 +997,10 @@ class ProposalParams:
     seen: dict = field(default_factory=dict)
     collinear_groups: bool = True     # the collinear-group reduction (one EGA per group)
     cocolority: bool = True           # the co-colority reduction
+    #: :func:`lift_off_table`'s ``max_lift`` (m): EGAs that reach into the table are backed
+    #: off by up to this much before the table stage (tried after the full-depth ones);
+    #: None: off (every such EGA is removed, as in the paper)
+    lift: float | None = 0.017
 
     def __post_init__(self):
         import inspect
@@ -997,6 +1043,9 @@ class Proposal:
     #: (K, 4, 4) X_WG of the EGAs the seen-surface check flagged (:func:`filter_seen_collision`;
     #: removed in its "filter" mode, tried after the others in its "rank" mode)
     seen_hits: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    #: (L, 4, 4) X_WG of the EGAs :func:`lift_off_table` backed off (shallower grasps, tried
+    #: after the full-depth ones)
+    lifted: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
 
 
 def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalParams(),
@@ -1032,8 +1081,15 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
     cocolor = (rel.cocolority(P, pairs, cams[0]) if len(pairs) else np.zeros(0, bool)) \
         if params.cocolority else None
     cur, table = reduce_egas(egas, groups=groups if params.collinear_groups else None,
-                             pair_cocolor=cocolor,
-                             roi=(params.roi_lo, params.roi_hi), table_kwargs=dict(params.table))
+                             pair_cocolor=cocolor, roi=(params.roi_lo, params.roi_hi))
+    lifted = np.zeros((0, 4, 4))
+    if params.lift is not None and len(cur):
+        keys = ("table_z", "table_xy", "clearance")
+        cur, up = lift_off_table(cur, params.lift, **{k: v for k, v in params.table.items()
+                                                      if k in keys})
+        lifted = cur.X_WG[up]
+    cur, t_table = reduce_egas(cur, table_kwargs=dict(params.table))
+    table.rows += t_table.rows
     seen_hits = np.zeros((0, 4, 4))
     seen_kw = dict(params.seen)
     mode = seen_kw.pop("mode", "rank")
@@ -1052,7 +1108,7 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
             table.add(SEEN_STAGE, len(cur), int((~hit).sum()))
             cur = cur.subset(np.flatnonzero(~hit))
     cur = _seen_last(cur.subset(rank_egas(cur, params.type_priority, plane_support(cur, P))),
-                     seen_hits)
+                     seen_hits, lifted)
     if max_ik_checks is not None and len(cur) > max_ik_checks:
         before = len(cur)
         cur = cur.subset(np.arange(max_ik_checks))
@@ -1062,15 +1118,20 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
                               progress=progress)
         table.rows += t2.rows
     cur = _seen_last(cur.subset(rank_egas(cur, params.type_priority, plane_support(cur, P))),
-                     seen_hits)
-    return Proposal(P, pairs, egas, cur, table, groups, seen_hits)
+                     seen_hits, lifted)
+    return Proposal(P, pairs, egas, cur, table, groups, seen_hits, lifted)
 
 
-def _seen_last(egas: Egas, seen_hits: np.ndarray) -> Egas:
-    """``egas`` with those in ``seen_hits`` (X_WG) moved behind the others, each part in
-    its order: the seen-surface check ranks (``mode="rank"``) rather than removes, so a
-    patient robot still tries them when the rest failed."""
-    if not len(seen_hits) or not len(egas):
+def _seen_last(egas: Egas, seen_hits: np.ndarray, lifted: np.ndarray | None = None) -> Egas:
+    """``egas`` with the shallower ones in ``lifted`` (X_WG) behind the full-depth ones, and
+    those in ``seen_hits`` behind both, each part in its order: the seen-surface check ranks
+    (``mode="rank"``) rather than removes, so a patient robot still tries them when the rest
+    failed."""
+    if not len(egas) or (not len(seen_hits) and (lifted is None or not len(lifted))):
         return egas
-    hit = poses_in(egas.X_WG, seen_hits)
-    return egas.subset(np.concatenate([np.flatnonzero(~hit), np.flatnonzero(hit)]))
+    key = np.zeros(len(egas), int)
+    if lifted is not None and len(lifted):
+        key[poses_in(egas.X_WG, lifted)] = 1
+    if len(seen_hits):
+        key[poses_in(egas.X_WG, seen_hits)] = 2
+    return egas.subset(np.argsort(key, kind="stable"))
