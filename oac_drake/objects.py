@@ -8,7 +8,8 @@ frame O: origin at the centre of the object's bottom face, z up, so an object pl
 ``object_sdf`` writes the SDF that the station and the view renderer load; ``object_mesh`` gives
 one trimesh of the object's visible surface in O (ground truth for accuracy measurements, and the
 input of MVBB experiments). User meshes (OBJ, PLY, STL, OFF, GLB/glTF) go through
-:func:`mesh_object_spec`; :func:`object_sdf_for_entry` does both for a scenario entry.
+:func:`mesh_object_spec`; :func:`spec_of_entry` gives a scenario entry's spec (and
+``station.placement.add_scenario_objects`` adds a scenario's objects to a plant).
 
 Every mesh part goes through :mod:`oac_drake.geometry.mesh_import` (cleaned, normals added, a
 cached OBJ copy Drake renders). Its collision geometry is, by default
@@ -264,19 +265,6 @@ def mesh_object_spec(name: str, mesh_path: str | Path, color=None, mass: float |
                       None if mass is None else float(mass), f"user mesh {p.name}",
                       density=density, mesh_collision=mesh_collision,
                       decomposition=decomposition)
-
-
-def object_spec_for_entry(entry) -> ObjectSpec:
-    """The :class:`ObjectSpec` of a scenario :class:`~oac_drake.scenario.ObjectEntry`."""
-    if entry.model:
-        return get_object(entry.model)
-    return mesh_object_spec(entry.name, entry.mesh)
-
-
-def object_sdf_for_entry(entry) -> str:
-    """SDF of a scenario entry: its spec, model name, scale, colour and mass."""
-    return object_sdf(object_spec_for_entry(entry), model_name=entry.name, scale=entry.scale,
-                      color=entry.color, mass=entry.mass)
 
 
 def _pose_str(xyz, rpy, s, shift=None):

@@ -447,3 +447,44 @@ def test_low_edges_get_shallower_grasps_that_clear_the_table_and_are_tried_last(
     e = E.Egas(X, [0.03] * 3, [1, 1, 1], np.zeros((3, 2), int), np.arange(3), np.ones(3))
     order = E._seen_last(e, X[[1]], X[[0]]).X_WG[:, 0, 3]
     assert list(order) == [0.2, 0.0, 0.1]
+
+
+def test_propose_tries_lifted_grasps_of_a_low_block_after_full_depth_ones_and_lift_none_removes_them():
+    """``propose_egas`` on two square tops seen from the stereo head, one 5 cm and one 16 mm
+    high: with the default lift the low block's EGAs survive the table stage backed off (in
+    ``Proposal.lifted``) and every one of them is ranked after every full-depth EGA of the
+    high block; ``lift=None`` (the paper's reductions) keeps none of the low block's, and the
+    high block's reduced EGAs are the same in both. A YAML config may switch the lift off with
+    ``null`` and must give a number otherwise."""
+    from oac_drake.oac.config import oac_config_from_dict
+    from oac_drake.perception.synthetic import stereo_head
+
+    def top(h, x0, a=0.05, step=0.008):
+        pts, dirs = [], []
+        for s in np.arange(-a / 2 + step / 2, a / 2, step):
+            for y in (-a / 2, a / 2):
+                pts.append([x0 + s, y, h]); dirs.append([1, 0, 0])
+            for x in (-a / 2, a / 2):
+                pts.append([x0 + x, s, h]); dirs.append([0, 1, 0])
+        return np.array(pts), np.array(dirs)
+
+    (p1, d1), (p2, d2) = top(0.05, -0.08), top(0.016, 0.08)
+    X, D = np.concatenate([p1, p2]), np.concatenate([d1, d2])
+    n = len(X)
+    P = Primitives3D(X, D, np.full(n, np.pi / 2), np.tile([[0.8, 0.2, 0.1]] * 3, (n, 1, 1)),
+                     np.ones(n), np.full(n, 0.008))
+    st = stereo_head()
+    cams = [st.left, st.right]
+    on = E.ProposalParams(max_pairs=20000)
+    with_lift = E.propose_egas(P, cams, on)
+    without = E.propose_egas(P, cams, E.replace(on, lift=None))
+    low = with_lift.reduced.position[:, 0] > 0
+    assert low.any() and not (without.reduced.position[:, 0] > 0).any()
+    assert E.poses_in(with_lift.reduced.X_WG[low], with_lift.lifted).all()
+    assert np.flatnonzero(~low).max() < np.flatnonzero(low).min()     # full depth first
+    high_on, high_off = with_lift.reduced.X_WG[~low], without.reduced.X_WG
+    assert np.array_equal(high_on, high_off)
+    cfg = oac_config_from_dict({"proposal": {"lift": None}})
+    assert cfg.proposal.lift is None
+    with pytest.raises(InputError, match=r"proposal\.lift: expected a number"):
+        oac_config_from_dict({"proposal": {"lift": "deep"}})

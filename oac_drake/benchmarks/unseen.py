@@ -29,7 +29,7 @@ episode).
 
     oac-drake bench unseen [--tables N] [--seed S] [--workers W | --address ADDR]
                            [--max-objects 6] [--t-max 900] [--png FILE] [--json OUT]
-                           [--recordings DIR] [--no-seen-collision]
+                           [--recordings DIR] [--no-seen-collision] [--no-lift]
     oac-drake bench unseen --settle-only --tables N --seed S     # placement only, no robot
 """
 
@@ -94,7 +94,8 @@ class _Surfaces:
 def _funnel(obs, on: np.ndarray, cfg, stereo, feas) -> dict:
     """Per reduction (:data:`oac_drake.oac.failure_stages.REDUCTIONS`), how many of the EGAs of
     ``obs`` placed on an object (``on``: bool per EGA) remain: the proposer's own filters
-    replayed on them (co-colority, ROI, table collision, the seen-surface stage's removals as
+    replayed on them (co-colority, the lift off the table, ROI, table collision, the
+    seen-surface stage's removals as
     recorded when it filters), the reachability of up to
     :data:`FUNNEL_IK_CHECKS` with a fresh IK, and the count in the reduced list tried."""
     from oac_drake.grasping import ega as E
@@ -108,6 +109,7 @@ def _funnel(obs, on: np.ndarray, cfg, stereo, feas) -> dict:
             np.zeros(0, bool)
         cur = cur.subset(E.filter_cocolor(cur, cc))
     out["co-colority"] = len(cur)
+    cur = cfg.proposal.lift_egas(cur)[0]
     if len(cur):
         cur = cur.subset(E.filter_roi(cur, cfg.proposal.roi_lo, cfg.proposal.roi_hi))
     out["to region of interest"] = len(cur)
@@ -125,17 +127,20 @@ def _funnel(obs, on: np.ndarray, cfg, stereo, feas) -> dict:
             n_reach += 1
             break                     # one is enough: this reduction did not remove them all
     out["to reachable configurations"] = n_reach if len(cur) else 0
-    out["IK budget, collinear groups or self-collision"] = int(_on_reduced(obs, on))
+    out["IK budget, collinear groups or self-collision"] = int(_on_reduced(obs, on, cfg))
     return out
 
 
-def _on_reduced(obs, on: np.ndarray) -> int:
-    """How many of the reduced (tried) EGAs of ``obs`` are among the ones ``on`` the object."""
+def _on_reduced(obs, on: np.ndarray, cfg) -> int:
+    """How many of the reduced (tried) EGAs of ``obs`` are among the ones ``on`` the object
+    (as generated, or backed off the table by the proposer's lift)."""
     if not len(obs.reduced) or not on.any():
         return 0
     from oac_drake.grasping.ega import poses_in
 
-    return int(poses_in(obs.reduced.X_WG, obs.egas.X_WG[on]).sum())
+    mine = obs.egas.subset(np.flatnonzero(on))
+    among = np.concatenate([mine.X_WG, cfg.proposal.lift_egas(mine)[0].X_WG])
+    return int(poses_in(obs.reduced.X_WG, among).sum())
 
 
 def episode_records(run, scenario, cfg, t_max: float):

@@ -26,6 +26,9 @@ keeps: clustering by collinear groups (one EGA per group), co-colority of the tw
 two-edge grasps, region of interest, reachability (a callable, e.g. the station's IK),
 collision with table/floor (the gripper's bounding boxes at the EGA's opening), self-collision
 (a callable). :func:`reduce_egas` runs them and returns a count table like the paper's Table 1.
+:func:`propose_egas` (not in the paper) backs off the EGAs that reach into the table before the
+region of interest (:func:`lift_off_table`: shallower grasps for low objects, tried after the
+full-depth ones) and adds wide grasps fitted to the seen surface (:func:`fit_to_seen`).
 """
 
 from __future__ import annotations
@@ -575,9 +578,10 @@ def lift_off_table(egas: Egas, max_lift: float = 0.017, table_z: float = 0.0,
     higher: each EGA whose gripper boxes (at the grasp pose) go below the table top
     (+``clearance``) above the table is backed off along its approach by just enough to clear
     it, when that is at most ``max_lift`` (default 17 mm: G at most 5 mm above the edge for the
-    12 mm default depth, so ≥ 10 mm of pad lies beside the contour) and the approach points
-    down (its z ≤ −``min_down``; backing off a side approach does not raise it). The 17 mm is
-    the pad's geometry, not a tuned figure.
+    12 mm default ``EgaParams.grasp_depth`` — change the two together — so ≥ 10 mm of the
+    30 mm pad lies beside the contour) and the approach points down (its z ≤ −``min_down``;
+    backing off a side approach does not raise it). The 17 mm is the pad's geometry, not a
+    tuned figure.
 
     Returns ``(egas, lifted)``: the EGAs with the lifted ones moved (every other one
     unchanged) and a boolean mask (M,) of the lifted ones. EGAs that still collide (or hit the
@@ -1015,6 +1019,15 @@ class ProposalParams:
             raise InputError(f"ProposalParams.seen['mode']: expected 'rank' or 'filter', got "
                              f"{self.seen['mode']!r}")
 
+    def lift_egas(self, egas: Egas) -> tuple[Egas, np.ndarray]:
+        """:func:`lift_off_table` with ``lift`` as its ``max_lift`` and the table of
+        ``table`` (its top, footprint and clearance); ``lift`` None: unchanged, none lifted."""
+        if self.lift is None or not len(egas):
+            return egas, np.zeros(len(egas), bool)
+        keys = ("table_z", "table_xy", "clearance")
+        return lift_off_table(egas, self.lift, **{k: v for k, v in self.table.items()
+                                                  if k in keys})
+
     def relaxed(self, level: int, roi_margin: float = 0.05) -> "ProposalParams":
         """The reductions relaxed, for a robot that found no EGA to try (not in the paper):
         level 1 widens the region of interest by ``roi_margin`` on each horizontal side; level
@@ -1043,8 +1056,9 @@ class Proposal:
     #: (K, 4, 4) X_WG of the EGAs the seen-surface check flagged (:func:`filter_seen_collision`;
     #: removed in its "filter" mode, tried after the others in its "rank" mode)
     seen_hits: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
-    #: (L, 4, 4) X_WG of the EGAs :func:`lift_off_table` backed off (shallower grasps, tried
-    #: after the full-depth ones)
+    #: (L, 4, 4) X_WG of the EGAs :func:`lift_off_table` backed off and of the wide grasps
+    #: fitted around them (shallower grasps, tried after the full-depth ones); it may hold
+    #: poses a later stage removed
     lifted: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
 
 
@@ -1052,6 +1066,11 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
                  reachable=None, self_collision_free=None, max_ik_checks: int | None = None,
                  progress: bool = False, seen_points_W=None) -> Proposal:
     """Paper E §3: co-planar pairs → EGA1–4 → reductions (Table 1) → ranked EGAs.
+
+    Order: collinear groups, co-colority, the lift of EGAs that reach into the table
+    (:func:`lift_off_table`, ``params.lift``), region of interest, table/floor, the seen
+    surface (:func:`seen_flags`, :func:`fit_to_seen`), ranking, the IK budget, reachability and
+    self-collision, ranking again (full-depth EGAs, then lifted ones, then seen-surface hits).
 
     Args:
         P: 3D primitives in W.
@@ -1081,15 +1100,13 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
     cocolor = (rel.cocolority(P, pairs, cams[0]) if len(pairs) else np.zeros(0, bool)) \
         if params.cocolority else None
     cur, table = reduce_egas(egas, groups=groups if params.collinear_groups else None,
-                             pair_cocolor=cocolor, roi=(params.roi_lo, params.roi_hi))
-    lifted = np.zeros((0, 4, 4))
-    if params.lift is not None and len(cur):
-        keys = ("table_z", "table_xy", "clearance")
-        cur, up = lift_off_table(cur, params.lift, **{k: v for k, v in params.table.items()
-                                                      if k in keys})
-        lifted = cur.X_WG[up]
-    cur, t_table = reduce_egas(cur, table_kwargs=dict(params.table))
-    table.rows += t_table.rows
+                             pair_cocolor=cocolor)
+    # the lift before the region of interest, so that applies to the pose the gripper goes to
+    cur, up = params.lift_egas(cur)
+    lifted = cur.X_WG[up]
+    cur, t_rest = reduce_egas(cur, roi=(params.roi_lo, params.roi_hi),
+                              table_kwargs=dict(params.table))
+    table.rows += t_rest.rows
     seen_hits = np.zeros((0, 4, 4))
     seen_kw = dict(params.seen)
     mode = seen_kw.pop("mode", "rank")
@@ -1098,8 +1115,13 @@ def propose_egas(P: Primitives3D, cameras, params: ProposalParams = ProposalPara
         cloud = SeenCloud(seen_points_W, seen_kw.get("min_z", 0.003))
         hit = seen_flags(cur, cloud, **seen_kw)
         if fit and len(cur):
-            fitted = fit_to_seen(cur, cloud, flagged=hit, **seen_kw)   # pass the check
-            fitted = fitted.subset(filter_table_collision(fitted, **dict(params.table)))
+            # wide grasps fitted around lifted pinches are shallower too (tried with them)
+            low = poses_in(cur.X_WG, lifted)
+            parts = [fit_to_seen(cur.subset(np.flatnonzero(m)), cloud, flagged=hit[m],
+                                 **seen_kw) for m in (~low, low)]       # pass the check
+            parts = [f.subset(filter_table_collision(f, **dict(params.table))) for f in parts]
+            fitted = concat_egas(parts[0], parts[1])
+            lifted = np.concatenate([lifted, parts[1].X_WG])
             table.add_gain(FIT_STAGE, len(cur), len(cur) + len(fitted))
             egas, cur = concat_egas(egas, fitted), concat_egas(cur, fitted)
             hit = np.concatenate([hit, np.zeros(len(fitted), bool)])

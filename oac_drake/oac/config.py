@@ -98,7 +98,9 @@ def _build(cls, data, where: str):
         f = fields[key]
         default = f.default if f.default is not dataclasses.MISSING else (
             f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
-        if dataclasses.is_dataclass(default):
+        if value is None and "None" in str(f.type):
+            kw[key] = None            # an optional setting switched off (e.g. lift: null)
+        elif dataclasses.is_dataclass(default):
             kw[key] = _build(type(default), value, f"{where}.{key}")
         elif isinstance(default, tuple) and isinstance(value, list):
             kw[key] = tuple(tuple(v) if isinstance(v, list) else v for v in value)

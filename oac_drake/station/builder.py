@@ -24,8 +24,8 @@ Output ports
   ``arm.velocity_estimated`` (6), ``X_WG`` (RigidTransform of the grasp frame G: forward
   kinematics of the measured joint angles); simulation only (visualisers, evaluation code, never
   the robot's decisions): ``query_object``, ``body_poses``, ``plant_state``. An object's body
-  frame B is O, except for a mesh whose origin lies outside the object: there B is at its centre
-  of mass (``object_sdf(body_at_com=True)``, ``objects.body_origin_O``). Its ``body_poses``
+  frame B is O, except for a mesh whose origin lies outside its bounding sphere about its centre
+  of mass: there B is at that centre of mass (``object_sdf(body_at_com=True)``, ``objects.body_origin_O``). Its ``body_poses``
   entry is X_WB; its pose is X_WO = X_WB · X_BO (``GroundTruth.X_WO``, ``objects.X_BO``).
 
 Cameras render only when their port is evaluated; :class:`oac_drake.systems.frame_grabber.FrameGrabber`

@@ -50,19 +50,6 @@ def stereo_poses(cfg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return X_WH, X_WL, X_WR
 
 
-def stereo_calibration(self) -> StereoCalibration:
-        return self.stereo
-
-
-def stereo_calibration(self) -> StereoCalibration:
-        return self.stereo
-
-
-def object_spec_of(entry) -> ObjectSpec:
-    """The :class:`ObjectSpec` of a scenario object entry (built-in ``model`` or user ``mesh``)."""
-    return get_object(entry.model) if entry.model else mesh_object_spec(entry.name, entry.mesh)
-
-
 def stereo_calibration(scenario: Scenario) -> StereoCalibration:
     """The stereo head's calibration of ``scenario`` (what :func:`build_station` gives the
     robot in ``StationInfo.stereo``), without building anything."""

@@ -119,7 +119,8 @@ def build_trial_diagram(obj, R_WG: np.ndarray, params: TrialParams, meshcat=None
                              contact_model="point"), builder)
     parser = Parser(plant)
     parser.AddModelsFromString(_table_sdf(mu=params.table_friction), "sdf")
-    # body frame at the centre of mass (object_sdf's body_at_com), as in the station
+    # as in the station: a far mesh origin's body frame at the centre of mass (object_sdf's
+    # body_at_com; else B = O)
     (obj_inst,) = parser.AddModelsFromString(object_sdf(spec, "object", body_at_com=True),
                                              "sdf")
     (grip_inst,) = parser.AddModels(str(pg70.PG70_SDF_PATH))
