@@ -203,7 +203,24 @@ def test_fpfh_baselines_geometry_only_vs_with_classes():
     """The positions-only FPFH + RANSAC + ICP baseline recovers a non-symmetric object from its
     clean scene but confuses the square with itself turned (its four edges look alike without
     classes); given the classes, the same pipeline (class-restricted RANSAC, class-aware ICP)
-    recovers the square in noisy scenes within 5 % of its size and 5°."""
+    recovers the square in noisy scenes within 5 % of its size and 5°.
+
+    Run in a child process with one OpenMP thread: Open3D's RANSAC draws its samples from one
+    shared generator in parallel threads, so with several threads its result depends on their
+    scheduling (a loaded machine gave the labelled square a 5.9 m error once) even with a
+    seed; with one thread it is the same on every run."""
+    import os
+    import subprocess
+    import sys
+
+    code = "import test_pose; test_pose._fpfh_checks()"
+    r = subprocess.run([sys.executable, "-c", code], cwd=os.path.dirname(__file__),
+                       env={**os.environ, "OMP_NUM_THREADS": "1"}, capture_output=True,
+                       text=True, timeout=600)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+
+
+def _fpfh_checks():
     from oac_drake.benchmarks.pose import make_scene
     from oac_drake.pose.baseline import fpfh_ransac_icp
     from oac_drake.registration import labelled_fpfh_ransac_icp
