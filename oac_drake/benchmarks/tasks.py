@@ -7,11 +7,12 @@ Two arms on the same scenes and the same beliefs: the **planner** (PDDL from the
 pyperplan, monitoring after every action and re-planning after a failure) and the
 **fixed-order loop** (the same grasps, the objects in the order of the list, no re-planning).
 
-``--symbolic`` (the only mode so far): the planning-level evaluation — both arms execute in the
+``--symbolic`` (required): the planning-level evaluation — both arms execute in the
 symbolic/geometric simulation of :mod:`oac_drake.oac.task_sim` (no robot, no Drake), so it
 shows whether the domain's choices make a difference, not whether the arm manages the motions.
-The robot mode (the same scenes through the OAC diagram) is added when the task sequencer
-exists.
+The robot mode — the same scenes (those the robot can tell apart) through the OAC diagram, the
+arm doing the motions — is ``oac-drake bench tasks_robot``
+(:mod:`oac_drake.benchmarks.tasks_robot`).
 
 Figures per family and overall: goal reached (ground truth) by the planner and by the loop;
 plans validated by the second tool (unified-planning's validator; every plan of the planner
@@ -112,8 +113,8 @@ def main(argv: list[str]) -> int:
     add_bench_arguments(ap, seed_default=4000)
     args = ap.parse_args(argv)
     if not args.symbolic:
-        print("oac-drake bench tasks: only the planning-level evaluation exists so far; run it "
-              "with --symbolic (the robot mode comes with the task sequencer)", file=sys.stderr)
+        print("oac-drake bench tasks: this is the planning-level evaluation; run it with "
+              "--symbolic (the robot mode is 'oac-drake bench tasks_robot')", file=sys.stderr)
         return EXIT_USAGE
     fams = [f.strip() for f in args.families.split(",") if f.strip()]
     bad = [f for f in fams if f not in FAMILIES]

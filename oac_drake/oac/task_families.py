@@ -197,12 +197,16 @@ def lying(X_WO: np.ndarray, model: str, axis_deg: float) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ goal checks
-def _in(world: TrueWorld, name: str, dest: str, p: GeometryParams) -> bool:
+def _in(world: TrueWorld, name: str, dest: str, p: GeometryParams,
+        spot_fit: bool = False) -> bool:
     if name == world.holding:
         return False
     b = bottom_face(world.body(name), p)
     d = next(x for x in world.destinations if x.name == dest)
-    return bool(b.flat and b.center[2] <= p.support_tol and d.contains(b.center))
+    ok = bool(b.flat and b.center[2] <= p.support_tol and d.contains(b.center))
+    if ok and spot_fit:
+        ok = bool(np.all(footprint(world.body(name)) <= np.sort(np.asarray(d.spot_size))))
+    return ok
 
 
 def _on(world: TrueWorld, a: str, b: str, p: GeometryParams) -> bool:
@@ -213,17 +217,24 @@ def _on(world: TrueWorld, a: str, b: str, p: GeometryParams) -> bool:
                 and tf.contains_xy(bf.center, 0.01))
 
 
-def goal_holds(scene: TaskScene, world: TrueWorld) -> tuple[bool, str]:
+def goal_holds(scene: TaskScene, world: TrueWorld, spot_fit: bool = False
+               ) -> tuple[bool, str]:
     """Whether the scene's goal holds in the true world (evaluation only), and what fails.
     The default goal: every object stands in the bin or the tray, and the bin holds
-    min(capacity, number of objects) of them."""
+    min(capacity, number of objects) of them. ``spot_fit``: an object is in a destination
+    only when its true footprint also fits the destination's spots (the tray's 7 × 7 cm
+    compartments, the bin's 9.5 × 13 cm places) — the symbolic simulation has that in its
+    physics (an object that does not fit rests tilted on the rim, so it is not flat there);
+    the robot's station has the destinations as areas of the table top, so the robot mode
+    scores with ``spot_fit=True``."""
     from oac_drake.cognition.pddl import parse_goal
 
     p = GeometryParams()
     if not scene.goal:
         names = scene.names
-        stored = {n: _in(world, n, "bin", p) or _in(world, n, "tray", p) for n in names}
-        in_bin = sum(_in(world, n, "bin", p) for n in names)
+        stored = {n: _in(world, n, "bin", p, spot_fit) or _in(world, n, "tray", p, spot_fit)
+                  for n in names}
+        in_bin = sum(_in(world, n, "bin", p, spot_fit) for n in names)
         want = min(scene.bin_capacity, len(names))
         bad = [n for n, ok in stored.items() if not ok]
         ok = not bad and in_bin == want
@@ -233,11 +244,11 @@ def goal_holds(scene: TaskScene, world: TrueWorld) -> tuple[bool, str]:
     bad = []
     for a in atoms:
         if a[0] == "in":
-            ok = _in(world, a[1], a[2], p)
+            ok = _in(world, a[1], a[2], p, spot_fit)
         elif a[0] == "on":
             ok = _on(world, a[1], a[2], p)
         elif a[0] == "stored":
-            ok = _in(world, a[1], "bin", p) or _in(world, a[1], "tray", p)
+            ok = _in(world, a[1], "bin", p, spot_fit) or _in(world, a[1], "tray", p, spot_fit)
         elif a[0] == "clear":
             ok = not any(_on(world, n, a[1], p) for n in world.poses if n != a[1])
         else:
