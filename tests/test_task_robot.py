@@ -58,8 +58,8 @@ def test_goal_translated_to_the_ids_learned_from_each_model():
 
 def _row(family, planner, loop, picks=(2, 1)):
     arm = lambda ok: dict(reached=ok, picks=picks[0], picks_ok=picks[1], replans=1,  # noqa: E731
-                          plans_validated=True, effect_checks_failed=0, wall_seconds=10.0,
-                          sim_seconds=20.0)
+                          plans_validated=True if ok else None, plans_unsolved=0 if ok else 1,
+                          effect_checks_failed=0, wall_seconds=10.0, sim_seconds=20.0)
     return dict(family=family, planner=arm(planner), fixed_order=arm(loop))
 
 
@@ -77,8 +77,13 @@ def test_paired_scoring_counts_discordant_scenes_and_tests_them():
     assert s["capacity"]["fixed_order_goal_reached"] == 0.0
     assert s["all"]["planner_goal_reached"] == pytest.approx(0.9)
     assert s["all"]["planner_pick_success"] == pytest.approx(0.5)
+    # plans validated counts only the solved problems; the unsolved ones are counted apart
+    assert s["stack"]["planner_plans_validated"] == 1.0
+    assert s["stack"]["planner_plans_unsolved"] == 1
+    assert s["capacity"]["fixed_order_plans_validated"] is None
     table = markdown(dict(summary=s))
     assert "| capacity | 6 | 1.00 | 0.00 | 6 / 0 |" in table
+    assert "| stack | 4 | 0.75 | 0.75 | 0 / 0 | 1 | 4/8 | 4 | 1.00 | 1 | 0 |" in table
 
 
 def test_robot_scoring_needs_the_object_to_fit_its_compartment():

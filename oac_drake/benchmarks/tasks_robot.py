@@ -22,9 +22,14 @@ are not run. Scene k of family f is the k-th scene the robot can run among
 the robot's scenes are a subset of the symbolic ones at the same ``--seed``).
 
 Figures per family and overall: goal reached (planner, loop), the discordant pairs and p,
-picks tried / succeeded, re-plans, every plan validated, effect checks failed, objects the
-learning did not give birth to; wall and simulated seconds per arm. The papers report no such
-figures (no paper column).
+picks tried / succeeded, re-plans, plans validated (of the plans the planner found; a problem
+without a plan — a goal naming an object the robot did not recognise — counts as unsolved),
+effect checks failed, objects the learning did not give birth to; wall and simulated seconds
+per arm. The papers report no such figures (no paper column).
+
+Seeds: 4300 was the first evaluation run; its "plans validated" counted unsolved problems as
+invalid plans (0.00 for the stack family, where no problem had a plan), and the figure was
+changed after that look, so it is retired and the table is seed 4400 (docs/planning.md).
 """
 
 from __future__ import annotations
@@ -88,6 +93,7 @@ def summarise(rows: list[dict]) -> dict:
                 replans=int(sum(x["replans"] for x in xs)),
                 plans_validated=_rate(x["plans_validated"] for x in xs
                                       if x["plans_validated"] is not None),
+                plans_unsolved=int(sum(x.get("plans_unsolved", 0) for x in xs)),
                 effect_checks_failed=int(sum(x["effect_checks_failed"] for x in xs)),
                 errors=sum(1 for x in xs if x.get("error")),
                 wall_seconds_mean=float(np.mean([x["wall_seconds"] for x in xs])) if xs else None,
@@ -112,7 +118,7 @@ def main(argv: list[str]) -> int:
                     help="comma-separated families: " + ", ".join(ROBOT_FAMILIES))
     ap.add_argument("--t-max", type=float, default=600.0,
                     help="simulated seconds per arm and scene at most")
-    add_bench_arguments(ap, seed_default=4300)
+    add_bench_arguments(ap, seed_default=4400)
     args = ap.parse_args(argv)
     fams = [f.strip() for f in args.families.split(",") if f.strip()]
     bad = [f for f in fams if f not in ROBOT_FAMILIES]
@@ -171,15 +177,17 @@ def markdown(result: dict, part: str | None = None) -> str:
         return "–" if v is None else f"{v:.2f}"
 
     rows = ["| family | scenes | planner: goal reached | loop: goal reached | planner only / "
-            "loop only | McNemar p | planner picks ok | re-plans | plans validated | effect "
-            "checks failed |", "|---|---|---|---|---|---|---|---|---|---|"]
+            "loop only | McNemar p | planner picks ok | re-plans | plans validated (of the "
+            "solved) | unsolved problems | effect checks failed |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for fam, x in s.items():
         rows.append(f"| {fam} | {x['scenes']} | {f(x['planner_goal_reached'])} | "
                     f"{f(x['fixed_order_goal_reached'])} | {x['planner_only']} / "
                     f"{x['loop_only']} | {x['mcnemar_p']:.3g} | {x['planner_picks_ok']}/"
                     f"{x['planner_picks']} | {x['planner_replans']} | "
-                    f"{f(x['planner_plans_validated'])} | {x['planner_effect_checks_failed']} |")
-    rows.append("| goal (issue) | | ≥ 0.90 | | | < 0.05 | | | 1.00 | |")
+                    f"{f(x['planner_plans_validated'])} | {x['planner_plans_unsolved']} | "
+                    f"{x['planner_effect_checks_failed']} |")
+    rows.append("| goal (issue) | | ≥ 0.90 | | | < 0.05 | | | 1.00 | | |")
     return "\n".join(rows)
 
 

@@ -180,7 +180,8 @@ def run_task(scene, memory: TaskMemory, planner: str = "planner", *,
         raise InputError(f"run_task: planner: expected 'planner' or 'fixed-order', got "
                          f"{planner!r}")
     row = dict(arm=planner, reached=False, why="", picks=0, picks_ok=0, planner_calls=0,
-               replans=0, plans_validated=None, effect_checks=0, effect_checks_failed=0,
+               replans=0, plans_validated=None, plans_unsolved=0, effect_checks=0,
+               effect_checks_failed=0,
                sim_seconds=0.0, wall_seconds=0.0, plan=[], error=None)
     try:
         goal = robot_goal(scene, memory.identities)
@@ -208,11 +209,14 @@ def run_task(scene, memory: TaskMemory, planner: str = "planner", *,
     ok, why = goal_holds(scene, world, spot_fit=True)
     m = res.metrics
     s = oac.episode(ctx)
+    solved = [p for p in res.plans if p.get("solved")]
     row.update(reached=bool(ok), why=why, mode=str(oac.mode(ctx)),
                picks=len(s.step_results), picks_ok=int(sum(bool(x[1]) for x in s.step_results)),
                planner_calls=len(res.plans), replans=max(0, len(res.plans) - 1),
                replan_reasons=[p.get("reason", "") for p in res.plans[1:]],
-               plans_validated=m.get("plans_validated"), effect_checks=m["effect_checks"],
+               # of the plans the planner found (an unsolved problem has no plan to validate)
+               plans_validated=(all(p.get("validated") for p in solved) if solved else None),
+               plans_unsolved=len(res.plans) - len(solved), effect_checks=m["effect_checks"],
                effect_checks_failed=m["effect_checks_failed"],
                sim_seconds=float(ph.run.result.sim_seconds), plan=list(res.plan),
                recognition_accuracy=m.get("recognition_accuracy"),
