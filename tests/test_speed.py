@@ -491,3 +491,35 @@ def test_mvbb_meshes_row_times_first_calls_in_fresh_processes(tmp_path, monkeypa
     table = speed.markdown({"rows": [row]}, "mvbb_meshes")
     assert "trimesh/annulus" in table and "**median**" in table
     assert "no `mvbb_meshes` row" in speed.markdown({"rows": []}, "mvbb_meshes")
+
+
+def test_unseen_tables_row_projects_100_tables_from_its_sweep(monkeypatch):
+    """The unseen_tables row runs bench unseen's own task on development tables with 2 workers
+    and projects 100 tables from its rate: 4 tables in 600 s is 24 tables per hour, 250 min
+    for 100 (goal <= 30 min not met); it counts births and born objects of the rows."""
+    import itertools
+
+    from oac_drake.benchmarks import _speed_unseen as su
+    from oac_drake.benchmarks.speed import SpeedContext
+
+    seen = {}
+
+    def fake_run_tasks(fn, tasks, **kw):
+        seen.update(fn=fn, tasks=tasks, kw=kw)
+        return [dict(table=t["table"], objects=[dict(born=True), dict(born=False)],
+                     births=[1], error=None) for t in tasks]
+
+    clock = itertools.count(0.0, 600.0)
+    monkeypatch.setattr("oac_drake.sweep.run_tasks", fake_run_tasks)
+    monkeypatch.setattr(su.time, "perf_counter", lambda: next(clock))
+    row = su.row_unseen_tables(SpeedContext())
+    from oac_drake.benchmarks.unseen import unseen_table_task
+
+    assert seen["fn"] is unseen_table_task and seen["kw"]["workers"] == 2
+    assert [t["table"] for t in seen["tasks"]] == [0, 1, 2, 3]
+    assert all(t["table"] < 1000 for t in seen["tasks"])          # development tables only
+    assert row["seconds"] == 600.0
+    assert row["accuracy_value"] == pytest.approx(24.0)
+    assert row["details"]["minutes_for_100_tables"] == pytest.approx(250.0)
+    assert row["passed"] is False
+    assert (row["details"]["objects"], row["details"]["born"], row["details"]["births"]) == (8, 4, 4)
