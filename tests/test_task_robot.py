@@ -114,3 +114,50 @@ def test_robot_scoring_needs_the_object_to_fit_its_compartment():
     right = world({book: BIN_SPOTS[0], block: TRAY_SPOTS[0]})
     assert goal_holds(sc, right, spot_fit=True) == (True, "ok")
     assert np.allclose(right.poses[book][:2, 3], BIN_SPOTS[0])
+
+
+def test_a_run_that_raises_is_an_error_row_not_the_end_of_the_sweep(monkeypatch):
+    """A scene whose simulation diverges (PhysicsDiverged) gives that arm a row with the error,
+    counted as not reached; the summary and the docs table count it (before, it ended the
+    whole sweep)."""
+    import oac_drake.cognition.knowledge as knowledge
+    import oac_drake.oac.lifecycle as lifecycle
+    from oac_drake.errors import PhysicsDiverged
+    from oac_drake.oac.task_robot import TaskMemory, run_task
+
+    sc = task_scene("stack", scene_seed(0, FAMILIES.index("stack"), 0))
+    ids = {f"object_{k + 1}": m for k, m in
+           enumerate(sorted({o.model for o in sc.scenario.objects}))}
+
+    def diverge(*a, **k):
+        raise PhysicsDiverged("non-finite state at t = 3.2 s (bodies: book)")
+
+    monkeypatch.setattr(knowledge, "load_knowledge", lambda d: None)
+    monkeypatch.setattr(lifecycle, "run_lifecycle", diverge)
+    row = run_task(sc, TaskMemory("unused", ids, {}), "planner")
+    assert row["reached"] is False
+    assert row["error"].startswith("PhysicsDiverged") and "t = 3.2 s" in row["why"]
+    ok = _row("stack", True, True)
+    bad = dict(family="stack", planner=dict(ok["planner"], reached=False, error=row["error"]),
+               fixed_order=ok["fixed_order"])
+    s = summarise([ok, bad])
+    assert (s["stack"]["planner_errors"], s["stack"]["fixed_order_errors"]) == (1, 0)
+    assert s["stack"]["planner_goal_reached"] == 0.5
+    assert markdown(dict(summary=s)).splitlines()[2].endswith("| 1 / 0 |")
+
+
+def test_shared_statistics_rate_and_mcnemar():
+    """rate: the share of true values, None for none; McNemar's exact test: 6 discordant pairs
+    all one way is p = 2/64, one each way p = 1, no discordant pair p = 1; unpaired arms are
+    refused."""
+    from oac_drake.benchmarks._stats import mcnemar_exact, rate
+
+    assert rate([]) is None and rate([True, False, 1, 0]) == 0.5
+    t = mcnemar_exact([1] * 6 + [1, 0], [0] * 6 + [1, 0])
+    assert (t["first_only"], t["second_only"], t["both"], t["neither"], t["pairs"]) == \
+        (6, 0, 1, 1, 8)
+    assert t["p"] == pytest.approx(2 / 64)
+    assert mcnemar_exact([1, 0], [0, 1])["p"] == 1.0
+    assert mcnemar_exact([1, 1], [1, 1])["p"] == 1.0
+    with pytest.raises(ValueError, match="paired"):
+        mcnemar_exact([1, 0], [1])

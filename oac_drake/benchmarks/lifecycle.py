@@ -81,7 +81,7 @@ def paired_comparison(rows: list[dict]) -> dict:
     """The (scene, object) pairs where both the re-grasp and the reflex tried, each scored by
     :func:`~oac_drake.oac.lifecycle.attempt_lifted`, and McNemar's exact two-sided test
     (binomial on the discordant pairs)."""
-    from scipy.stats import binomtest
+    from oac_drake.benchmarks._stats import mcnemar_exact
 
     pairs = []
     for m in rows:
@@ -92,9 +92,8 @@ def paired_comparison(rows: list[dict]) -> dict:
             if b["object_id"] in re_:
                 pairs.append((m["episode"], b["object_id"], bool(re_[b["object_id"]]),
                               bool(b["first_attempt_lifted"])))
-    n10 = sum(1 for *_, r, f in pairs if r and not f)
-    n01 = sum(1 for *_, r, f in pairs if f and not r)
-    p = float(binomtest(n10, n10 + n01, 0.5).pvalue) if n10 + n01 else 1.0
+    t = mcnemar_exact((r for *_, r, _ in pairs), (f for *_, f in pairs))
+    n10, n01, p = t["first_only"], t["second_only"], t["p"]
     return dict(pairs=len(pairs),
                 regrasp=float(np.mean([r for *_, r, _ in pairs])) if pairs else None,
                 reflex=float(np.mean([f for *_, f in pairs])) if pairs else None,

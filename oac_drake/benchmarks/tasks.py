@@ -37,7 +37,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
+from oac_drake.benchmarks._stats import rate
 
 GOALS = dict(goal_reached=0.9, loop_blocked_capacity_max=0.5, planner_blocked_capacity=0.9,
              validated=1.0, after_failure=0.8)
@@ -61,11 +61,6 @@ def symbolic_scene(task: dict) -> dict:
     return row
 
 
-def _rate(xs):
-    xs = [bool(x) for x in xs]
-    return float(np.mean(xs)) if xs else None
-
-
 def summarise(rows: list[dict]) -> dict:
     """Per family and overall figures of the scene rows."""
     out = {}
@@ -79,17 +74,17 @@ def summarise(rows: list[dict]) -> dict:
         failed = [r for r in rs if r["planner"]["failures"] or r["planner"]["knocked"]]
         agree = [r["second_planner_agrees"] for r in rs if r["second_planner_agrees"] is not None]
         out[f] = dict(
-            scenes=len(rs), planner_goal_reached=_rate(r["planner"]["reached"] for r in rs),
-            loop_goal_reached=_rate(r["fixed_order"]["reached"] for r in rs),
-            plans=len(plans), plans_validated=_rate(p["validated"] for p in plans if p["solved"]),
+            scenes=len(rs), planner_goal_reached=rate(r["planner"]["reached"] for r in rs),
+            loop_goal_reached=rate(r["fixed_order"]["reached"] for r in rs),
+            plans=len(plans), plans_validated=rate(p["validated"] for p in plans if p["solved"]),
             plans_unsolved=sum(1 for p in plans if not p["solved"]),
-            loop_plans_validated=_rate(p["validated"] for p in loop_plans),
+            loop_plans_validated=rate(p["validated"] for p in loop_plans),
             replans=int(sum(r["planner"]["replans"] for r in rs)),
             scenes_with_failure=len(failed),
-            goal_reached_after_failure=_rate(r["planner"]["reached"] for r in failed),
-            loop_goal_reached_after_failure=_rate(r["fixed_order"]["reached"] for r in failed
+            goal_reached_after_failure=rate(r["planner"]["reached"] for r in failed),
+            loop_goal_reached_after_failure=rate(r["fixed_order"]["reached"] for r in failed
                                                   if r["fixed_order"]["knocked"]),
-            second_planner_agrees=_rate(agree) if agree else None,
+            second_planner_agrees=rate(agree) if agree else None,
             second_planner_checked=len(agree))
     return out
 

@@ -40,6 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oac_drake.benchmarks._stats import mcnemar_exact, rate
+
 GOALS = dict(planner_goal_reached=0.9, mcnemar_p=0.05)
 
 
@@ -55,24 +57,13 @@ def robot_scene_task(task: dict) -> dict:
     return row
 
 
-def _rate(xs):
-    xs = [bool(x) for x in xs]
-    return float(np.mean(xs)) if xs else None
-
-
 def paired(rows: list[dict]) -> dict:
     """Planner vs loop on the same scenes: both, planner only, loop only, neither; McNemar's
     exact two-sided p (binomial test on the discordant pairs)."""
-    from scipy.stats import binomtest
-
-    a = [bool(r["planner"]["reached"]) for r in rows]
-    b = [bool(r["fixed_order"]["reached"]) for r in rows]
-    n10 = sum(x and not y for x, y in zip(a, b))
-    n01 = sum(y and not x for x, y in zip(a, b))
-    p = float(binomtest(n10, n10 + n01, 0.5).pvalue) if n10 + n01 else 1.0
-    return dict(pairs=len(rows), both=sum(x and y for x, y in zip(a, b)), planner_only=n10,
-                loop_only=n01, neither=sum(not x and not y for x, y in zip(a, b)),
-                mcnemar_p=p)
+    t = mcnemar_exact((r["planner"]["reached"] for r in rows),
+                      (r["fixed_order"]["reached"] for r in rows))
+    return dict(pairs=t["pairs"], both=t["both"], planner_only=t["first_only"],
+                loop_only=t["second_only"], neither=t["neither"], mcnemar_p=t["p"])
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -87,11 +78,11 @@ def summarise(rows: list[dict]) -> dict:
             xs = [r[arm] for r in rs]
             picks = sum(x["picks"] for x in xs)
             arms[arm] = dict(
-                goal_reached=_rate(x["reached"] for x in xs),
+                goal_reached=rate(x["reached"] for x in xs),
                 picks=int(picks), picks_ok=int(sum(x["picks_ok"] for x in xs)),
                 pick_success=(sum(x["picks_ok"] for x in xs) / picks) if picks else None,
                 replans=int(sum(x["replans"] for x in xs)),
-                plans_validated=_rate(x["plans_validated"] for x in xs
+                plans_validated=rate(x["plans_validated"] for x in xs
                                       if x["plans_validated"] is not None),
                 plans_unsolved=int(sum(x.get("plans_unsolved", 0) for x in xs)),
                 effect_checks_failed=int(sum(x["effect_checks_failed"] for x in xs)),
@@ -162,6 +153,11 @@ def main(argv: list[str]) -> int:
                   f"{s['planner_replans']:7d} {f(s['planner_plans_validated']):>5s}")
         print("  (goal reached: ground truth at the end of the episode, the same rule for both "
               "arms; p: McNemar's exact test, planner vs loop on the same scenes)")
+        for r in rows:
+            for arm in ("planner", "fixed_order"):
+                if r[arm].get("error"):
+                    print(f"  error: {r['family']} scene {r['k']} ({arm}), counted as not "
+                          f"reached: {r[arm]['error']}")
     run.finish(dict(summary=summ, goals=GOALS, mode="robot", scenes_per_family=n,
                     families=fams, learning=mem.as_dict(), scenes=rows),
                seeds=[[args.seed, 1000 * FAMILIES.index(t["family"]) + t["draw"]]
@@ -178,16 +174,18 @@ def markdown(result: dict, part: str | None = None) -> str:
 
     rows = ["| family | scenes | planner: goal reached | loop: goal reached | planner only / "
             "loop only | McNemar p | planner picks ok | re-plans | plans validated (of the "
-            "solved) | unsolved problems | effect checks failed |",
-            "|---|---|---|---|---|---|---|---|---|---|---|"]
+            "solved) | unsolved problems | effect checks failed | runs ended by an error "
+            "(planner / loop) |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for fam, x in s.items():
         rows.append(f"| {fam} | {x['scenes']} | {f(x['planner_goal_reached'])} | "
                     f"{f(x['fixed_order_goal_reached'])} | {x['planner_only']} / "
                     f"{x['loop_only']} | {x['mcnemar_p']:.3g} | {x['planner_picks_ok']}/"
                     f"{x['planner_picks']} | {x['planner_replans']} | "
                     f"{f(x['planner_plans_validated'])} | {x['planner_plans_unsolved']} | "
-                    f"{x['planner_effect_checks_failed']} |")
-    rows.append("| goal (issue) | | ≥ 0.90 | | | < 0.05 | | | 1.00 | | |")
+                    f"{x['planner_effect_checks_failed']} | {x['planner_errors']} / "
+                    f"{x['fixed_order_errors']} |")
+    rows.append("| goal (issue) | | ≥ 0.90 | | | < 0.05 | | | 1.00 | | | |")
     return "\n".join(rows)
 
 

@@ -193,12 +193,22 @@ def run_task(scene, memory: TaskMemory, planner: str = "planner", *,
     sc = replace(scene.scenario, recognise=RecognisePart(goal=goal))
     t0 = time.perf_counter()
     ids = scene_identities(scene, memory.identities)
-    res = run_lifecycle(sc, knowledge=kb, identities=ids,
-                        reference_poses={i: memory.reference_poses[i] for i in ids
-                                         if i in memory.reference_poses}, baseline=False,
-                        scene_as_given=True, t_max_recognise=t_max,
-                        recognise_changes=dict(recognise__planner=planner,
-                                               recognise__bin_capacity=int(scene.bin_capacity)))
+    try:
+        res = run_lifecycle(sc, knowledge=kb, identities=ids,
+                            reference_poses={i: memory.reference_poses[i] for i in ids
+                                             if i in memory.reference_poses}, baseline=False,
+                            scene_as_given=True, t_max_recognise=t_max,
+                            recognise_changes=dict(
+                                recognise__planner=planner,
+                                recognise__bin_capacity=int(scene.bin_capacity)))
+    except Exception as e:  # noqa: BLE001 - one broken run is a row, the sweep goes on
+        import traceback
+
+        # e.g. PhysicsDiverged: the arm did not reach the goal, and the row says why
+        row.update(why=f"the run ended with {type(e).__name__}: {e}",
+                   error=f"{type(e).__name__}: {e}", traceback=traceback.format_exc()[-2000:],
+                   wall_seconds=time.perf_counter() - t0)
+        return row
     row["wall_seconds"] = time.perf_counter() - t0
     ph = res.phases["recognise"]
     oac, ctx = ph.run.oac, ph.run.context
